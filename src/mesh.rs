@@ -78,6 +78,9 @@ pub struct LineElement {
 pub struct Chain {
     pub name: String,
     pub segments: Vec<usize>,
+    /// Two nodes on the central aponeurosis around the fascicle's insertion (proximal
+    /// first): their chord is the aponeurosis direction that pennation is measured against.
+    pub apo_nodes: [usize; 2],
 }
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
