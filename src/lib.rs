@@ -7,3 +7,8 @@
 pub mod mesh;
 pub mod model;
 pub mod params;
+pub mod assembly;
+pub mod element;
+pub mod material;
+pub mod solver;
+pub mod integrator;

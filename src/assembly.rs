@@ -1,0 +1,446 @@
+//! Global assembly: dof numbering, the sparse pattern and per-element slots (computed
+//! once per mesh), and the residual / tangent of the whole mesh, refilled each iteration.
+//!
+//! The matrix is stored as the lower triangle (row ≥ column) of the free-free block in
+//! compressed sparse columns, which is what the sparse Cholesky factorisation reads.
+
+use rayon::prelude::*;
+
+use crate::element::hex8::{hex8_mixed, Hex8Ref, KernelError, Mat24, Vec24};
+use crate::element::line::LineGeom;
+use crate::material::active::{force_velocity, ActiveLaw};
+use crate::material::mooney_rivlin::{MooneyRivlin, Volumetric};
+use crate::material::tendon::TendonLaw;
+use crate::mesh::{LineKind, Mesh, Tissue};
+use crate::params::Materials;
+
+const NONE: u32 = u32::MAX;
+
+/// Which global dofs (3·node + component) are free, and their index among the free ones.
+#[derive(Clone, Debug)]
+pub struct DofMap {
+    pub free_index: Vec<u32>,
+    pub free_dofs: Vec<usize>,
+}
+
+impl DofMap {
+    /// `prescribed[d]` marks a global dof whose displacement is given.
+    pub fn new(prescribed: &[bool]) -> Self {
+        let mut free_index = vec![NONE; prescribed.len()];
+        let mut free_dofs = Vec::new();
+        for (d, &p) in prescribed.iter().enumerate() {
+            if !p {
+                free_index[d] = free_dofs.len() as u32;
+                free_dofs.push(d);
+            }
+        }
+        DofMap {
+            free_index,
+            free_dofs,
+        }
+    }
+    pub fn n_free(&self) -> usize {
+        self.free_dofs.len()
+    }
+}
+
+/// Lower-triangular CSC pattern of the free-free block and each element's slots.
+#[derive(Clone, Debug)]
+pub struct Pattern {
+    pub n: usize,
+    pub col_ptr: Vec<usize>,
+    pub row_idx: Vec<usize>,
+    /// For element e, `slots[576 e + 24 a + b]` is the value index of local entry (a, b),
+    /// or `NONE` when it falls on a prescribed dof or above the diagonal.
+    pub slots: Vec<u32>,
+}
+
+impl Pattern {
+    pub fn new(elem_dofs: &[[usize; 24]], dofs: &DofMap) -> Self {
+        let n = dofs.n_free();
+        let mut cols: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for ed in elem_dofs {
+            for &da in ed {
+                let ia = dofs.free_index[da];
+                if ia == NONE {
+                    continue;
+                }
+                for &db in ed {
+                    let ib = dofs.free_index[db];
+                    if ib != NONE && ia >= ib {
+                        cols[ib as usize].push(ia as usize);
+                    }
+                }
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0);
+        for c in cols.iter_mut() {
+            c.sort_unstable();
+            c.dedup();
+            row_idx.extend_from_slice(c);
+            col_ptr.push(row_idx.len());
+        }
+        let mut slots = vec![NONE; 576 * elem_dofs.len()];
+        for (e, ed) in elem_dofs.iter().enumerate() {
+            for a in 0..24 {
+                let ia = dofs.free_index[ed[a]];
+                if ia == NONE {
+                    continue;
+                }
+                for b in 0..24 {
+                    let ib = dofs.free_index[ed[b]];
+                    if ib == NONE || ia < ib {
+                        continue;
+                    }
+                    let c = ib as usize;
+                    let rows = &row_idx[col_ptr[c]..col_ptr[c + 1]];
+                    let pos = rows.binary_search(&(ia as usize)).expect("pattern entry");
+                    slots[576 * e + 24 * a + b] = (col_ptr[c] + pos) as u32;
+                }
+            }
+        }
+        Pattern {
+            n,
+            col_ptr,
+            row_idx,
+            slots,
+        }
+    }
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+}
+
+/// Terms the residual needs besides the displacement: activation, memory, the rate
+/// formula for fibre velocities and the inertia of the time integrator.
+#[derive(Clone, Debug, Default)]
+pub struct Load {
+    /// Activation of each line element (ignored for tendon fibres).
+    pub activation: Vec<f64>,
+    /// Length memory r₀ of each line element (None: not active).
+    pub r0: Vec<Option<f64>>,
+    /// Fibre rate ℓ̇ = c0 ℓ + hist[line] (None: static, fv = 1).
+    pub rate: Option<(f64, Vec<f64>)>,
+    /// Inertia M ü with ü = c_acc u + hist[global dof] (None: quasi-static).
+    pub inertia: Option<(f64, Vec<f64>)>,
+}
+
+/// Per-element results of the last evaluation.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ElemState {
+    pub theta: f64,
+    pub pressure: f64,
+}
+
+/// Result of one evaluation of the global system.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EvalInfo {
+    pub energy: f64,
+    pub max_volume_error: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AssemblyError {
+    /// An element has det F ≤ 0 at a Gauss point.
+    Inverted { element: usize },
+    /// The residual contains NaN or infinity.
+    NonFinite,
+}
+
+/// Static data of the finite-element system for one mesh.
+pub struct FeSystem {
+    pub mesh: Mesh,
+    pub refs: Vec<Hex8Ref>,
+    pub mr: Vec<MooneyRivlin>,
+    pub vol: Vec<Volumetric>,
+    pub lines: Vec<LineGeom>,
+    pub line_len0: Vec<f64>,
+    /// Lines hosted by each hex.
+    pub hosted: Vec<Vec<usize>>,
+    pub elem_dofs: Vec<[usize; 24]>,
+    pub dofs: DofMap,
+    pub pattern: Pattern,
+    /// Lumped nodal mass (t).
+    pub mass: Vec<f64>,
+    pub tendon: TendonLaw,
+    pub active: ActiveLaw,
+    /// Assemble element kernels on the rayon pool (result bit-identical to serial).
+    pub parallel: bool,
+    /// Augmented-Lagrangian multipliers λ_e (pressure estimates), MPa.
+    pub lambda: Vec<f64>,
+    pub elem_state: Vec<ElemState>,
+    /// Global internal force of the last evaluation (all dofs: reactions on prescribed ones).
+    pub f_int: Vec<f64>,
+    /// Matrix values in `pattern` order.
+    pub values: Vec<f64>,
+    local: Vec<(Vec24, Mat24)>,
+}
+
+impl FeSystem {
+    /// Builds the system; `prescribed[d]` marks dofs with given displacement.
+    pub fn new(mesh: Mesh, mat: &Materials, prescribed: &[bool]) -> Result<Self, String> {
+        let nn = mesh.nodes.len();
+        if prescribed.len() != 3 * nn {
+            return Err("prescribed mask has the wrong length".into());
+        }
+        let mut refs = Vec::with_capacity(mesh.hexes.len());
+        let mut mr = Vec::new();
+        let mut vol = Vec::new();
+        let mut mass = vec![0.0; nn];
+        let mut elem_dofs = Vec::new();
+        for (e, h) in mesh.hexes.iter().enumerate() {
+            let X: [[f64; 3]; 8] = std::array::from_fn(|a| mesh.nodes[h.nodes[a]]);
+            let r = Hex8Ref::new(&X).map_err(|_| format!("element {e} is degenerate or inverted"))?;
+            let mu = match h.tissue {
+                Tissue::Muscle => mat.mu_muscle,
+                Tissue::SuperficialAponeurosis => mat.mu_superficial_aponeurosis,
+                Tissue::CentralAponeurosis => mat.mu_central_aponeurosis,
+                Tissue::Tendon => mat.mu_tendon,
+            };
+            mr.push(MooneyRivlin::from_mu(mu, mat.mr_beta));
+            vol.push(Volumetric {
+                kappa: mat.kappa_over_mu * mu,
+            });
+            for &n in &h.nodes {
+                mass[n] += mat.density * r.volume / 8.0;
+            }
+            elem_dofs.push(std::array::from_fn(|i| 3 * h.nodes[i / 3] + i % 3));
+            refs.push(r);
+        }
+        let mut lines = Vec::new();
+        let mut line_len0 = Vec::new();
+        let mut hosted = vec![Vec::new(); mesh.hexes.len()];
+        for (i, l) in mesh.lines.iter().enumerate() {
+            if l.host >= mesh.hexes.len() {
+                return Err(format!("line {i} has no host hex {}", l.host));
+            }
+            let g = LineGeom::new(l.xi_a, l.xi_b);
+            let X: [[f64; 3]; 8] = std::array::from_fn(|a| mesh.nodes[mesh.hexes[l.host].nodes[a]]);
+            let l0 = g.length(&X);
+            if l0 <= 0.0 {
+                return Err(format!("line {i} has zero length"));
+            }
+            lines.push(g);
+            line_len0.push(l0);
+            hosted[l.host].push(i);
+        }
+        let dofs = DofMap::new(prescribed);
+        let pattern = Pattern::new(&elem_dofs, &dofs);
+        let ne = mesh.hexes.len();
+        Ok(FeSystem {
+            refs,
+            mr,
+            vol,
+            lines,
+            line_len0,
+            hosted,
+            values: vec![0.0; pattern.nnz()],
+            elem_dofs,
+            dofs,
+            pattern,
+            mass,
+            tendon: TendonLaw {
+                e: mat.tendon_e,
+                alpha: mat.tendon_alpha,
+                w: mat.tendon_w,
+            },
+            active: ActiveLaw {
+                k_min: mat.k_min,
+                v0_per_lopt: mat.v0_per_lopt,
+            },
+            parallel: false,
+            lambda: vec![0.0; ne],
+            elem_state: vec![ElemState::default(); ne],
+            f_int: vec![0.0; 3 * nn],
+            local: vec![(Vec24::zeros(), Mat24::zeros()); ne],
+            mesh,
+        })
+    }
+
+    pub fn n_free(&self) -> usize {
+        self.dofs.n_free()
+    }
+
+    /// Current nodal positions of element e.
+    pub fn element_x(&self, e: usize, u: &[f64]) -> [[f64; 3]; 8] {
+        let h = &self.mesh.hexes[e];
+        std::array::from_fn(|a| {
+            let n = h.nodes[a];
+            let X = self.mesh.nodes[n];
+            [X[0] + u[3 * n], X[1] + u[3 * n + 1], X[2] + u[3 * n + 2]]
+        })
+    }
+
+    /// Current length of line element i.
+    pub fn line_length(&self, i: usize, u: &[f64]) -> f64 {
+        self.lines[i].length(&self.element_x(self.mesh.lines[i].host, u))
+    }
+
+    /// Axial force N(ℓ) and dN/dℓ of line i at length `l`.
+    pub fn line_force(&self, i: usize, l: f64, load: &Load) -> (f64, f64) {
+        match self.mesh.lines[i].kind {
+            LineKind::Tendon { area } => {
+                let l0 = self.line_len0[i];
+                let eps = l / l0 - 1.0;
+                (
+                    self.tendon.stress(eps) * area,
+                    self.tendon.modulus(eps) * area / l0,
+                )
+            }
+            LineKind::Active { area, l_opt, .. } => {
+                let a = load.activation.get(i).copied().unwrap_or(0.0);
+                let Some(r0) = load.r0.get(i).copied().flatten() else {
+                    return (0.0, 0.0);
+                };
+                if a <= 0.0 {
+                    return (0.0, 0.0);
+                }
+                let r = l / l_opt;
+                // Shortening speed over v₀ and its derivative with respect to ℓ.
+                let (fv, dfv_dl) = match &load.rate {
+                    Some((c0, hist)) => {
+                        let ldot = c0 * l + hist[i];
+                        let v0 = self.active.v0_per_lopt * l_opt;
+                        let (fv, dfv) = force_velocity(-ldot / v0);
+                        (fv, dfv * (-c0 / v0))
+                    }
+                    None => (1.0, 0.0),
+                };
+                let (s, ds_dr) = self.active.stress(a, r, r0, 1.0);
+                (s * fv * area, (ds_dr / l_opt * fv + s * dfv_dl) * area)
+            }
+        }
+    }
+
+    fn element_local(
+        &self,
+        e: usize,
+        u: &[f64],
+        load: &Load,
+        f: &mut Vec24,
+        k: Option<&mut Mat24>,
+    ) -> Result<(f64, ElemState), KernelError> {
+        let x = self.element_x(e, u);
+        let mut k = k;
+        let out = hex8_mixed(
+            &self.refs[e],
+            &x,
+            &self.mr[e],
+            &self.vol[e],
+            self.lambda[e],
+            f,
+            k.as_deref_mut(),
+        )?;
+        for &i in &self.hosted[e] {
+            let l = self.lines[i].length(&x);
+            let (n, dn) = self.line_force(i, l, load);
+            if n != 0.0 || dn != 0.0 {
+                self.lines[i].add_force(&x, n, dn, f, k.as_deref_mut());
+            }
+        }
+        Ok((
+            out.energy,
+            ElemState {
+                theta: out.theta,
+                pressure: out.pressure,
+            },
+        ))
+    }
+
+    /// Evaluates the residual on the free dofs, `r = f_int + M ü` (restricted), and with
+    /// `tangent` the matrix values `K + c_acc M`. `u` holds all dofs (prescribed ones
+    /// set to their given values). Also stores `f_int` (reactions) and element states.
+    pub fn evaluate(
+        &mut self,
+        u: &[f64],
+        load: &Load,
+        r: &mut [f64],
+        tangent: bool,
+    ) -> Result<EvalInfo, AssemblyError> {
+        let ne = self.mesh.hexes.len();
+        let mut local = std::mem::take(&mut self.local);
+        let mut results: Vec<Result<(f64, ElemState), KernelError>> = Vec::with_capacity(ne);
+        if self.parallel {
+            local
+                .par_iter_mut()
+                .enumerate()
+                .map(|(e, (f, k))| self.element_local(e, u, load, f, if tangent { Some(k) } else { None }))
+                .collect_into_vec(&mut results);
+        } else {
+            for (e, (f, k)) in local.iter_mut().enumerate() {
+                results.push(self.element_local(e, u, load, f, if tangent { Some(k) } else { None }));
+            }
+        }
+        self.f_int.iter_mut().for_each(|v| *v = 0.0);
+        if tangent {
+            self.values.iter_mut().for_each(|v| *v = 0.0);
+        }
+        let mut info = EvalInfo::default();
+        let mut err = None;
+        for (e, res) in results.into_iter().enumerate() {
+            match res {
+                Ok((en, st)) => {
+                    info.energy += en;
+                    info.max_volume_error = info.max_volume_error.max((st.theta - 1.0).abs());
+                    self.elem_state[e] = st;
+                }
+                Err(_) => {
+                    err.get_or_insert(AssemblyError::Inverted { element: e });
+                    continue;
+                }
+            }
+            let (f, k) = &local[e];
+            let ed = &self.elem_dofs[e];
+            for a in 0..24 {
+                self.f_int[ed[a]] += f[a];
+            }
+            if tangent {
+                let slots = &self.pattern.slots[576 * e..576 * (e + 1)];
+                for a in 0..24 {
+                    for b in 0..24 {
+                        let s = slots[24 * a + b];
+                        if s != NONE {
+                            self.values[s as usize] += k[(a, b)];
+                        }
+                    }
+                }
+            }
+        }
+        self.local = local;
+        if let Some(e) = err {
+            return Err(e);
+        }
+        for (i, &d) in self.dofs.free_dofs.iter().enumerate() {
+            r[i] = self.f_int[d];
+        }
+        if let Some((c_acc, hist)) = &load.inertia {
+            for (i, &d) in self.dofs.free_dofs.iter().enumerate() {
+                let m = self.mass[d / 3];
+                r[i] += m * (c_acc * u[d] + hist[d]);
+            }
+            if tangent {
+                for (i, _) in self.dofs.free_dofs.iter().enumerate() {
+                    // Diagonal entry: first of its column in a lower-triangular CSC.
+                    let s = self.pattern.col_ptr[i];
+                    debug_assert_eq!(self.pattern.row_idx[s], i);
+                    self.values[s] += self.mass[self.dofs.free_dofs[i] / 3] * c_acc;
+                }
+            }
+        }
+        if r.iter().any(|v| !v.is_finite()) {
+            return Err(AssemblyError::NonFinite);
+        }
+        Ok(info)
+    }
+
+    /// Sum of the internal forces on a node set along `dir` (the reaction a support or
+    /// an imposed displacement must supply), N.
+    pub fn reaction(&self, nodes: &[usize], dir: [f64; 3]) -> f64 {
+        nodes
+            .iter()
+            .map(|&n| (0..3).map(|i| self.f_int[3 * n + i] * dir[i]).sum::<f64>())
+            .sum()
+    }
+}

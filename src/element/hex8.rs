@@ -1,0 +1,259 @@
+//! Mixed Q1/P0 8-node hexahedron for nearly incompressible hyperelasticity.
+//!
+//! Choice: Q1/P0 with the pressure condensed element-wise (the "mean dilatation"
+//! element) combined with an augmented Lagrangian. The element energy is
+//!
+//! ```text
+//! Π_e(u) = ∫_{Ω_e} ψ_iso(F) dV + V_e U(Θ_e),    Θ_e = v_e / V_e = (1/V_e) ∫_{Ω_e} J dV,
+//! U(Θ) = λ_e (Θ − 1) + κ/2 (Θ − 1)²,
+//! ```
+//!
+//! i.e. one constant pressure p_e = U′(Θ_e) per element. Because ψ_iso sees only the
+//! isochoric part of F, this is the same as evaluating the deviatoric energy on the
+//! modified gradient F̄ = (Θ/J)^{1/3} F of Simo–Taylor–Pister. One constraint per element
+//! (instead of one per Gauss point) removes volumetric locking; the residual and the
+//! tangent derive from one energy, so the tangent is exact and symmetric, and the
+//! pressure unknown is eliminated inside the element (no saddle-point system: the
+//! global matrix stays symmetric positive definite and sparse Cholesky applies). The
+//! multiplier λ_e is updated between Newton solves (λ ← λ + κ(Θ − 1)) until
+//! |Θ − 1| ≤ tolerance, so the constraint is met to a set accuracy with a moderate κ.
+
+#![allow(non_snake_case)]
+
+use nalgebra::{SMatrix, SVector, Vector3};
+
+use crate::material::mooney_rivlin::{MooneyRivlin, Volumetric};
+use crate::material::{flat, Mat3};
+
+pub type Vec24 = SVector<f64, 24>;
+pub type Mat24 = SMatrix<f64, 24, 24>;
+
+/// Natural coordinates of the 8 nodes (VTK order).
+pub const NODE_XI: [[f64; 3]; 8] = [
+    [-1.0, -1.0, -1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, 1.0, -1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, -1.0, 1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+];
+
+/// Trilinear shape functions N_a(ξ).
+pub fn shape(xi: [f64; 3]) -> [f64; 8] {
+    let mut n = [0.0; 8];
+    for (a, c) in NODE_XI.iter().enumerate() {
+        n[a] = 0.125 * (1.0 + c[0] * xi[0]) * (1.0 + c[1] * xi[1]) * (1.0 + c[2] * xi[2]);
+    }
+    n
+}
+
+/// ∂N_a/∂ξ_k.
+pub fn shape_grad(xi: [f64; 3]) -> [[f64; 3]; 8] {
+    let mut g = [[0.0; 3]; 8];
+    for (a, c) in NODE_XI.iter().enumerate() {
+        let f = [1.0 + c[0] * xi[0], 1.0 + c[1] * xi[1], 1.0 + c[2] * xi[2]];
+        g[a][0] = 0.125 * c[0] * f[1] * f[2];
+        g[a][1] = 0.125 * c[1] * f[0] * f[2];
+        g[a][2] = 0.125 * c[2] * f[0] * f[1];
+    }
+    g
+}
+
+/// 2×2×2 Gauss points (weights 1).
+pub fn gauss_points() -> [[f64; 3]; 8] {
+    let g = 1.0 / 3f64.sqrt();
+    let mut p = [[0.0; 3]; 8];
+    for (a, c) in NODE_XI.iter().enumerate() {
+        p[a] = [c[0] * g, c[1] * g, c[2] * g];
+    }
+    p
+}
+
+/// Reference-configuration data of one element, computed once per mesh.
+#[derive(Clone, Debug)]
+pub struct Hex8Ref {
+    /// ∂N_a/∂X at each Gauss point.
+    pub dNdX: [[Vector3<f64>; 8]; 8],
+    /// det(∂X/∂ξ) × weight at each Gauss point.
+    pub w: [f64; 8],
+    /// Reference volume V_e.
+    pub volume: f64,
+}
+
+/// Errors of the kernel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum KernelError {
+    /// det F ≤ 0 (or the reference element is degenerate).
+    Inverted,
+}
+
+impl Hex8Ref {
+    pub fn new(X: &[[f64; 3]; 8]) -> Result<Self, KernelError> {
+        let mut dNdX = [[Vector3::zeros(); 8]; 8];
+        let mut w = [0.0; 8];
+        for (q, xi) in gauss_points().iter().enumerate() {
+            let g = shape_grad(*xi);
+            let mut Jm = Mat3::zeros();
+            for a in 0..8 {
+                for i in 0..3 {
+                    for k in 0..3 {
+                        Jm[(i, k)] += X[a][i] * g[a][k];
+                    }
+                }
+            }
+            let det = Jm.determinant();
+            if det <= 0.0 {
+                return Err(KernelError::Inverted);
+            }
+            let JinvT = Jm.try_inverse().ok_or(KernelError::Inverted)?.transpose();
+            for a in 0..8 {
+                dNdX[q][a] = JinvT * Vector3::new(g[a][0], g[a][1], g[a][2]);
+            }
+            w[q] = det;
+        }
+        let volume = w.iter().sum();
+        Ok(Hex8Ref { dNdX, w, volume })
+    }
+
+    /// Deformation gradient at Gauss point q for current nodal positions x.
+    pub fn deformation_gradient(&self, q: usize, x: &[[f64; 3]; 8]) -> Mat3 {
+        let mut F = Mat3::zeros();
+        for a in 0..8 {
+            let d = &self.dNdX[q][a];
+            for i in 0..3 {
+                for k in 0..3 {
+                    F[(i, k)] += x[a][i] * d[k];
+                }
+            }
+        }
+        F
+    }
+
+    /// Current volume ratio Θ = v/V.
+    pub fn volume_ratio(&self, x: &[[f64; 3]; 8]) -> f64 {
+        let mut v = 0.0;
+        for q in 0..8 {
+            v += self.deformation_gradient(q, x).determinant() * self.w[q];
+        }
+        v / self.volume
+    }
+}
+
+/// Output of one element evaluation.
+pub struct Hex8Out {
+    pub energy: f64,
+    pub theta: f64,
+    pub pressure: f64,
+}
+
+/// Evaluates energy, internal force `f` (= ∂Π_e/∂x) and, if `k` is given, the tangent
+/// `K = ∂f/∂x` of the mixed element. Local dof order: 3·node + component.
+///
+/// `f = ∫ P_iso ∇N dV + p g`, `g_a = ∂v/∂x_a = ∫ J F⁻ᵀ∇N_a dV`, and
+/// `K = ∫ ∇N·A_iso·∇N dV + p ∂²v + (κ/V) g ⊗ g` with
+/// `∂²v_ab = ∫ J (b_a ⊗ b_b − b_b ⊗ b_a) dV`, `b_a = F⁻ᵀ∇N_a` (spatial gradients).
+pub fn hex8_mixed(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    vol: &Volumetric,
+    lambda: f64,
+    f: &mut Vec24,
+    mut k: Option<&mut Mat24>,
+) -> Result<Hex8Out, KernelError> {
+    f.fill(0.0);
+    if let Some(k) = k.as_deref_mut() {
+        k.fill(0.0);
+    }
+    let mut energy = 0.0;
+    let mut v = 0.0;
+    let mut g = [Vector3::zeros(); 8];
+    // Per Gauss point J·w and spatial gradients, for the volumetric tangent.
+    let mut jw = [0.0; 8];
+    let mut bq = [[Vector3::zeros(); 8]; 8];
+    for q in 0..8 {
+        let F = r.deformation_gradient(q, x);
+        let J = F.determinant();
+        if J <= 0.0 || !J.is_finite() {
+            return Err(KernelError::Inverted);
+        }
+        let wq = r.w[q];
+        let FinvT = F.try_inverse().ok_or(KernelError::Inverted)?.transpose();
+        jw[q] = J * wq;
+        v += jw[q];
+        for a in 0..8 {
+            bq[q][a] = FinvT * r.dNdX[q][a];
+            g[a] += jw[q] * bq[q][a];
+        }
+        energy += mat.energy(&F) * wq;
+        let (P, A) = if k.is_some() {
+            let (P, A) = mat.stress_tangent(&F);
+            (P, Some(A))
+        } else {
+            (mat.stress(&F), None)
+        };
+        for a in 0..8 {
+            let fa = P * r.dNdX[q][a] * wq;
+            for i in 0..3 {
+                f[3 * a + i] += fa[i];
+            }
+        }
+        if let (Some(k), Some(A)) = (k.as_deref_mut(), A) {
+            // T_b[(iJ), k] = Σ_L A[iJ, kL] ∂N_b/∂X_L, then K_ab[i,k] = Σ_J ∂N_a/∂X_J T_b[(iJ), k].
+            for bn in 0..8 {
+                let db = &r.dNdX[q][bn];
+                let mut t = [[0.0; 3]; 9];
+                for (row, trow) in t.iter_mut().enumerate() {
+                    for (kk, tv) in trow.iter_mut().enumerate() {
+                        *tv = A[(row, flat(kk, 0))] * db[0]
+                            + A[(row, flat(kk, 1))] * db[1]
+                            + A[(row, flat(kk, 2))] * db[2];
+                    }
+                }
+                for a in 0..8 {
+                    let da = &r.dNdX[q][a];
+                    for i in 0..3 {
+                        for kk in 0..3 {
+                            let s = da[0] * t[flat(i, 0)][kk]
+                                + da[1] * t[flat(i, 1)][kk]
+                                + da[2] * t[flat(i, 2)][kk];
+                            k[(3 * a + i, 3 * bn + kk)] += s * wq;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let theta = v / r.volume;
+    let p = vol.pressure(theta, lambda);
+    energy += r.volume * vol.energy(theta, lambda);
+    for a in 0..8 {
+        for i in 0..3 {
+            f[3 * a + i] += p * g[a][i];
+        }
+    }
+    if let Some(k) = k {
+        let kv = vol.stiffness() / r.volume;
+        for a in 0..8 {
+            for bn in 0..8 {
+                for i in 0..3 {
+                    for kk in 0..3 {
+                        let mut s = kv * g[a][i] * g[bn][kk];
+                        for q in 0..8 {
+                            let (ba, bb) = (&bq[q][a], &bq[q][bn]);
+                            s += p * jw[q] * (ba[i] * bb[kk] - bb[i] * ba[kk]);
+                        }
+                        k[(3 * a + i, 3 * bn + kk)] += s;
+                    }
+                }
+            }
+        }
+    }
+    Ok(Hex8Out {
+        energy,
+        theta,
+        pressure: p,
+    })
+}

@@ -1,0 +1,266 @@
+//! Full Newton with a backtracking line search, and Broyden's secant method reusing one
+//! factorisation with rank-one updates of the inverse, falling back to a fresh
+//! factorisation (a Newton step) when the secant direction stalls.
+
+/// What the solvers need of a problem.
+pub trait Problem {
+    fn n(&self) -> usize;
+    /// Residual at `u`; Err when it cannot be evaluated (inverted element, non-finite).
+    fn residual(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError>;
+    /// Residual at `u` and factorisation of the Jacobian there.
+    fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError>;
+    /// Applies the inverse of the last factorised Jacobian in place.
+    fn solve(&mut self, rhs: &mut [f64]);
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum EvalError {
+    Inverted { element: usize },
+    NonFinite,
+    Singular,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum SolveError {
+    /// No convergence within the iteration limit; last residual norm.
+    NoConvergence { iterations: usize, residual: f64 },
+    /// The line search could not find an admissible point (inverted or non-finite everywhere).
+    LineSearch { residual: f64 },
+    /// Evaluation failed at the starting point.
+    Eval(EvalError),
+}
+
+impl std::fmt::Display for SolveError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SolveError::NoConvergence {
+                iterations,
+                residual,
+            } => write!(f, "no convergence after {iterations} iterations (|R| = {residual:.3e} N)"),
+            SolveError::LineSearch { residual } => {
+                write!(f, "line search failed (|R| = {residual:.3e} N)")
+            }
+            SolveError::Eval(EvalError::Inverted { element }) => write!(f, "element {element} inverted"),
+            SolveError::Eval(EvalError::NonFinite) => write!(f, "non-finite residual"),
+            SolveError::Eval(EvalError::Singular) => write!(f, "singular tangent"),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// ‖R‖ ≤ abs_tol (N) ends the iteration…
+    pub abs_tol: f64,
+    /// …or ‖R‖ ≤ rel_tol ‖R₀‖ together with ‖Δu‖∞ ≤ du_tol.
+    pub rel_tol: f64,
+    pub du_tol: f64,
+    pub max_iterations: usize,
+    /// Broyden: updates before a forced refactorisation.
+    pub max_updates: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            abs_tol: 1e-7,
+            rel_tol: 1e-8,
+            du_tol: 1e-6,
+            max_iterations: 25,
+            max_updates: 12,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Stats {
+    pub iterations: usize,
+    pub factorizations: usize,
+    pub residuals: Vec<f64>,
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn converged(s: &Settings, rn: f64, r0: f64, du: f64) -> bool {
+    rn <= s.abs_tol || (rn <= s.rel_tol * r0 && du <= s.du_tol)
+}
+
+/// Backtracking line search on ‖R‖²: accepts the first α in 1, ½, ¼, … with
+/// ‖R(u + α d)‖² ≤ (1 − 10⁻⁴ α)‖R(u)‖², or the best point seen. Inadmissible points
+/// (inverted elements, NaN) count as infinitely bad. Returns (α, ‖R‖) and leaves `u`
+/// and `r` at the accepted point.
+fn line_search<P: Problem>(
+    p: &mut P,
+    u: &mut [f64],
+    d: &[f64],
+    r: &mut [f64],
+    rn: f64,
+    trial: &mut [f64],
+    rt: &mut [f64],
+) -> Option<(f64, f64)> {
+    let mut alpha = 1.0;
+    let mut best: Option<(f64, f64)> = None;
+    for _ in 0..12 {
+        for i in 0..u.len() {
+            trial[i] = u[i] + alpha * d[i];
+        }
+        if p.residual(trial, rt).is_ok() {
+            let tn = norm(rt);
+            if tn.is_finite() {
+                if tn * tn <= (1.0 - 1e-4 * alpha) * rn * rn {
+                    best = Some((alpha, tn));
+                    break;
+                }
+                if best.is_none_or(|(_, bn)| tn < bn) {
+                    best = Some((alpha, tn));
+                }
+            }
+        }
+        alpha *= 0.5;
+    }
+    let (alpha, tn) = best?;
+    if tn >= rn && alpha < 1.0 {
+        // No decrease anywhere: report failure to the caller (which may refactorise).
+        return None;
+    }
+    for i in 0..u.len() {
+        u[i] += alpha * d[i];
+    }
+    p.residual(u, r).ok()?;
+    Some((alpha, tn))
+}
+
+/// Full Newton: a fresh factorisation every iteration, line search on ‖R‖.
+pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stats, SolveError> {
+    let n = p.n();
+    let mut r = vec![0.0; n];
+    let mut d = vec![0.0; n];
+    let mut trial = vec![0.0; n];
+    let mut rt = vec![0.0; n];
+    let mut st = Stats::default();
+    p.residual(u, &mut r).map_err(SolveError::Eval)?;
+    let r0 = norm(&r);
+    let mut rn = r0;
+    st.residuals.push(rn);
+    if rn <= s.abs_tol {
+        return Ok(st);
+    }
+    while st.iterations < s.max_iterations {
+        p.residual_and_factorize(u, &mut r).map_err(SolveError::Eval)?;
+        st.factorizations += 1;
+        for i in 0..n {
+            d[i] = -r[i];
+        }
+        p.solve(&mut d);
+        st.iterations += 1;
+        let (alpha, tn) = line_search(p, u, &d, &mut r, rn, &mut trial, &mut rt)
+            .ok_or(SolveError::LineSearch { residual: rn })?;
+        rn = tn;
+        st.residuals.push(rn);
+        let du = alpha * d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if converged(s, rn, r0, du) {
+            return Ok(st);
+        }
+    }
+    Err(SolveError::NoConvergence {
+        iterations: st.iterations,
+        residual: rn,
+    })
+}
+
+/// Broyden's ("good") method on the inverse: H₀ = K(u₀)⁻¹ from one factorisation, and
+/// `H_{k+1} = H_k + (s − H_k y) sᵀ H_k / (sᵀ H_k y)` kept as a list of rank-one terms.
+/// Falls back to a fresh factorisation at the current point (and drops the updates)
+/// when the line search fails, the denominator degenerates or `max_updates` is reached.
+pub fn broyden<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stats, SolveError> {
+    let n = p.n();
+    let mut r = vec![0.0; n];
+    let mut d = vec![0.0; n];
+    let mut trial = vec![0.0; n];
+    let mut rt = vec![0.0; n];
+    let mut st = Stats::default();
+    p.residual(u, &mut r).map_err(SolveError::Eval)?;
+    let r0 = norm(&r);
+    let mut rn = r0;
+    st.residuals.push(rn);
+    if rn <= s.abs_tol {
+        return Ok(st);
+    }
+    // H = H0 + Σ a_j b_jᵀ
+    let mut ups: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+    let mut fresh = false;
+    let apply = |p: &mut P, ups: &[(Vec<f64>, Vec<f64>)], v: &mut [f64]| {
+        let orig = v.to_vec();
+        p.solve(v);
+        for (a, b) in ups {
+            let c = dot(b, &orig);
+            for i in 0..v.len() {
+                v[i] += c * a[i];
+            }
+        }
+    };
+    let apply_t = |p: &mut P, ups: &[(Vec<f64>, Vec<f64>)], v: &mut [f64]| {
+        let orig = v.to_vec();
+        p.solve(v);
+        for (a, b) in ups {
+            let c = dot(a, &orig);
+            for i in 0..v.len() {
+                v[i] += c * b[i];
+            }
+        }
+    };
+    let mut need_factor = true;
+    while st.iterations < s.max_iterations {
+        if need_factor || ups.len() >= s.max_updates {
+            p.residual_and_factorize(u, &mut r).map_err(SolveError::Eval)?;
+            st.factorizations += 1;
+            ups.clear();
+            need_factor = false;
+            fresh = true;
+        }
+        for i in 0..n {
+            d[i] = -r[i];
+        }
+        apply(p, &ups, &mut d);
+        st.iterations += 1;
+        let r_old = r.clone();
+        match line_search(p, u, &d, &mut r, rn, &mut trial, &mut rt) {
+            Some((alpha, tn)) => {
+                rn = tn;
+                st.residuals.push(rn);
+                let du = alpha * d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                if converged(s, rn, r0, du) {
+                    return Ok(st);
+                }
+                // Secant update with sₖ = α d, yₖ = R₊ − R.
+                let sv: Vec<f64> = d.iter().map(|v| alpha * v).collect();
+                let mut hy: Vec<f64> = r.iter().zip(&r_old).map(|(a, b)| a - b).collect();
+                apply(p, &ups, &mut hy);
+                let den = dot(&sv, &hy);
+                if !den.is_finite() || den.abs() <= 1e-12 * norm(&sv) * norm(&hy) {
+                    need_factor = true;
+                    continue;
+                }
+                let mut hts = sv.clone();
+                apply_t(p, &ups, &mut hts);
+                let a: Vec<f64> = sv.iter().zip(&hy).map(|(s, h)| (s - h) / den).collect();
+                ups.push((a, hts));
+                fresh = false;
+            }
+            None => {
+                if fresh {
+                    return Err(SolveError::LineSearch { residual: rn });
+                }
+                need_factor = true;
+            }
+        }
+    }
+    Err(SolveError::NoConvergence {
+        iterations: st.iterations,
+        residual: rn,
+    })
+}
