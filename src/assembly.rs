@@ -4,9 +4,11 @@
 //! The matrix is stored as the lower triangle (row ≥ column) of the free-free block in
 //! compressed sparse columns, which is what the sparse Cholesky factorisation reads.
 
+#![allow(non_snake_case)]
+
 use rayon::prelude::*;
 
-use crate::element::hex8::{hex8_mixed, Hex8Ref, KernelError, Mat24, Vec24};
+use crate::element::hex8::{hex8, Formulation, Hex8Ref, KernelError, Mat24, Vec24};
 use crate::element::line::LineGeom;
 use crate::material::active::{force_velocity, ActiveLaw};
 use crate::material::mooney_rivlin::{MooneyRivlin, Volumetric};
@@ -168,6 +170,8 @@ pub struct FeSystem {
     pub active: ActiveLaw,
     /// Assemble element kernels on the rayon pool (result bit-identical to serial).
     pub parallel: bool,
+    /// Volumetric integration (Q1/P0 by default).
+    pub formulation: Formulation,
     /// Augmented-Lagrangian multipliers λ_e (pressure estimates), MPa.
     pub lambda: Vec<f64>,
     pub elem_state: Vec<ElemState>,
@@ -175,6 +179,9 @@ pub struct FeSystem {
     pub f_int: Vec<f64>,
     /// Matrix values in `pattern` order.
     pub values: Vec<f64>,
+    /// `K_fp Δu_p` on the free dofs (coupling to a prescribed increment), filled by
+    /// [`FeSystem::evaluate`] when it is given one.
+    pub kfp_du: Vec<f64>,
     local: Vec<(Vec24, Mat24)>,
 }
 
@@ -227,6 +234,7 @@ impl FeSystem {
             hosted[l.host].push(i);
         }
         let dofs = DofMap::new(prescribed);
+        let dofs_n_free = dofs.n_free();
         let pattern = Pattern::new(&elem_dofs, &dofs);
         let ne = mesh.hexes.len();
         Ok(FeSystem {
@@ -251,9 +259,11 @@ impl FeSystem {
                 v0_per_lopt: mat.v0_per_lopt,
             },
             parallel: false,
+            formulation: Formulation::Mixed,
             lambda: vec![0.0; ne],
             elem_state: vec![ElemState::default(); ne],
             f_int: vec![0.0; 3 * nn],
+            kfp_du: vec![0.0; dofs_n_free],
             local: vec![(Vec24::zeros(), Mat24::zeros()); ne],
             mesh,
         })
@@ -324,12 +334,13 @@ impl FeSystem {
     ) -> Result<(f64, ElemState), KernelError> {
         let x = self.element_x(e, u);
         let mut k = k;
-        let out = hex8_mixed(
+        let out = hex8(
             &self.refs[e],
             &x,
             &self.mr[e],
             &self.vol[e],
             self.lambda[e],
+            self.formulation,
             f,
             k.as_deref_mut(),
         )?;
@@ -352,12 +363,15 @@ impl FeSystem {
     /// Evaluates the residual on the free dofs, `r = f_int + M ü` (restricted), and with
     /// `tangent` the matrix values `K + c_acc M`. `u` holds all dofs (prescribed ones
     /// set to their given values). Also stores `f_int` (reactions) and element states.
+    /// With `tangent` and `presc_du` (a full-length vector of prescribed increments),
+    /// also forms `kfp_du = K_fp Δu_p` from the element matrices.
     pub fn evaluate(
         &mut self,
         u: &[f64],
         load: &Load,
         r: &mut [f64],
         tangent: bool,
+        presc_du: Option<&[f64]>,
     ) -> Result<EvalInfo, AssemblyError> {
         let ne = self.mesh.hexes.len();
         let mut local = std::mem::take(&mut self.local);
@@ -377,6 +391,7 @@ impl FeSystem {
         if tangent {
             self.values.iter_mut().for_each(|v| *v = 0.0);
         }
+        self.kfp_du.iter_mut().for_each(|v| *v = 0.0);
         let mut info = EvalInfo::default();
         let mut err = None;
         for (e, res) in results.into_iter().enumerate() {
@@ -403,6 +418,19 @@ impl FeSystem {
                         let s = slots[24 * a + b];
                         if s != NONE {
                             self.values[s as usize] += k[(a, b)];
+                        }
+                    }
+                }
+                if let Some(du) = presc_du {
+                    for a in 0..24 {
+                        let ia = self.dofs.free_index[ed[a]];
+                        if ia == NONE {
+                            continue;
+                        }
+                        for b in 0..24 {
+                            if self.dofs.free_index[ed[b]] == NONE && du[ed[b]] != 0.0 {
+                                self.kfp_du[ia as usize] += k[(a, b)] * du[ed[b]];
+                            }
                         }
                     }
                 }

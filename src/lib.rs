@@ -12,3 +12,4 @@ pub mod element;
 pub mod material;
 pub mod solver;
 pub mod integrator;
+pub mod simulation;

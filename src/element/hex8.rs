@@ -161,6 +161,31 @@ pub fn hex8_mixed(
     vol: &Volumetric,
     lambda: f64,
     f: &mut Vec24,
+    k: Option<&mut Mat24>,
+) -> Result<Hex8Out, KernelError> {
+    hex8(r, x, mat, vol, lambda, Formulation::Mixed, f, k)
+}
+
+/// How the volumetric energy is integrated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Formulation {
+    /// Q1/P0: U on the element volume ratio (locking-free; the default).
+    Mixed,
+    /// Pure displacement: U(J) at every Gauss point (locks when nearly incompressible;
+    /// kept for the locking comparison).
+    Displacement,
+}
+
+/// Element kernel for either formulation; see [`hex8_mixed`].
+#[allow(clippy::too_many_arguments)]
+pub fn hex8(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    vol: &Volumetric,
+    lambda: f64,
+    form: Formulation,
+    f: &mut Vec24,
     mut k: Option<&mut Mat24>,
 ) -> Result<Hex8Out, KernelError> {
     f.fill(0.0);
@@ -227,6 +252,9 @@ pub fn hex8_mixed(
         }
     }
     let theta = v / r.volume;
+    if form == Formulation::Displacement {
+        return Ok(add_pointwise_volumetric(r, &jw, &bq, vol, lambda, energy, theta, f, k));
+    }
     let p = vol.pressure(theta, lambda);
     energy += r.volume * vol.energy(theta, lambda);
     for a in 0..8 {
@@ -256,4 +284,56 @@ pub fn hex8_mixed(
         theta,
         pressure: p,
     })
+}
+
+/// U(J) at each Gauss point: f_a += Σ U′(J) J w b_a,
+/// K_ab += Σ w [U″ J² b_a b_bᵀ + U′ J (b_a b_bᵀ − b_b b_aᵀ)].
+#[allow(clippy::too_many_arguments)]
+fn add_pointwise_volumetric(
+    r: &Hex8Ref,
+    jw: &[f64; 8],
+    bq: &[[Vector3<f64>; 8]; 8],
+    vol: &Volumetric,
+    lambda: f64,
+    mut energy: f64,
+    theta: f64,
+    f: &mut Vec24,
+    k: Option<&mut Mat24>,
+) -> Hex8Out {
+    let mut pmean = 0.0;
+    for q in 0..8 {
+        let J = jw[q] / r.w[q];
+        let p = vol.pressure(J, lambda);
+        pmean += p * r.w[q] / r.volume;
+        energy += r.w[q] * vol.energy(J, lambda);
+        for a in 0..8 {
+            for i in 0..3 {
+                f[3 * a + i] += p * jw[q] * bq[q][a][i];
+            }
+        }
+    }
+    if let Some(k) = k {
+        for q in 0..8 {
+            let J = jw[q] / r.w[q];
+            let p = vol.pressure(J, lambda);
+            let c1 = vol.stiffness() * J * jw[q];
+            let c2 = p * jw[q];
+            for a in 0..8 {
+                for bn in 0..8 {
+                    let (ba, bb) = (&bq[q][a], &bq[q][bn]);
+                    for i in 0..3 {
+                        for kk in 0..3 {
+                            k[(3 * a + i, 3 * bn + kk)] +=
+                                c1 * ba[i] * bb[kk] + c2 * (ba[i] * bb[kk] - bb[i] * ba[kk]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Hex8Out {
+        energy,
+        theta,
+        pressure: pmean,
+    }
 }

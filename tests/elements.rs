@@ -1,0 +1,211 @@
+//! Element kernels and the assembled system against finite differences.
+#![allow(non_snake_case)]
+
+mod common;
+use common::{mask, Rng};
+use myofem::assembly::{FeSystem, Load};
+use myofem::element::hex8::{hex8, Formulation, Hex8Ref, Mat24, Vec24, NODE_XI};
+use myofem::element::line::LineGeom;
+use myofem::material::mooney_rivlin::{MooneyRivlin, Volumetric};
+use myofem::mesh::{LineElement, LineKind, Mesh, Tissue};
+use myofem::params::Materials;
+
+fn distorted_hex(rng: &mut Rng) -> [[f64; 3]; 8] {
+    std::array::from_fn(|a| {
+        let c = NODE_XI[a];
+        [
+            2.0 * c[0] + 0.2 * rng.next(),
+            1.5 * c[1] + 0.2 * rng.next(),
+            c[2] + 0.2 * rng.next(),
+        ]
+    })
+}
+
+fn check_element(form: Formulation) {
+    let mut rng = Rng(3);
+    let X = distorted_hex(&mut rng);
+    let r = Hex8Ref::new(&X).unwrap();
+    let mat = MooneyRivlin::from_mu(1.0, 0.4);
+    let vol = Volumetric { kappa: 50.0 };
+    let lambda = 0.3;
+    let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+        [
+            X[a][0] * 1.1 + 0.1 * rng.next(),
+            X[a][1] * 0.95 + 0.1 * rng.next(),
+            X[a][2] + 0.1 * rng.next(),
+        ]
+    });
+    let mut f = Vec24::zeros();
+    let mut k = Mat24::zeros();
+    let out = hex8(&r, &x, &mat, &vol, lambda, form, &mut f, Some(&mut k)).unwrap();
+    let mut f_only = Vec24::zeros();
+    hex8(&r, &x, &mat, &vol, lambda, form, &mut f_only, None).unwrap();
+    assert!((f - f_only).norm() < 1e-12 * f.norm());
+    let h = 1e-6;
+    let mut fp = Vec24::zeros();
+    let mut fm = Vec24::zeros();
+    for b in 0..24 {
+        let mut xp = x;
+        xp[b / 3][b % 3] += h;
+        let mut xm = x;
+        xm[b / 3][b % 3] -= h;
+        let ep = hex8(&r, &xp, &mat, &vol, lambda, form, &mut fp, None).unwrap();
+        let em = hex8(&r, &xm, &mat, &vol, lambda, form, &mut fm, None).unwrap();
+        // residual = ∂Π/∂x
+        let fd_e = (ep.energy - em.energy) / (2.0 * h);
+        assert!((fd_e - f[b]).abs() < 1e-6 * (1.0 + f.amax()), "f[{b}]: {fd_e} vs {}", f[b]);
+        // tangent = ∂f/∂x
+        for a in 0..24 {
+            let fd = (fp[a] - fm[a]) / (2.0 * h);
+            assert!((fd - k[(a, b)]).abs() < 1e-5 * (1.0 + k.amax()), "K[{a},{b}]: {fd} vs {}", k[(a, b)]);
+        }
+    }
+    assert!((k - k.transpose()).amax() < 1e-9 * k.amax());
+    assert!(out.theta > 0.0);
+}
+
+#[test]
+fn mixed_hex8_residual_and_tangent_match_finite_differences() {
+    check_element(Formulation::Mixed);
+}
+
+#[test]
+fn displacement_hex8_residual_and_tangent_match_finite_differences() {
+    check_element(Formulation::Displacement);
+}
+
+#[test]
+fn embedded_line_force_and_stiffness_match_finite_differences() {
+    let mut rng = Rng(5);
+    let X = distorted_hex(&mut rng);
+    let g = LineGeom::new([-0.3, -1.0, 0.2], [0.4, 1.0, -0.1]);
+    // A nonlinear axial force law N(ℓ) = 3ℓ² - ℓ with energy ℓ³ − ℓ²/2.
+    let force = |l: f64| (3.0 * l * l - l, 6.0 * l - 1.0);
+    let energy = |x: &[[f64; 3]; 8]| {
+        let l = g.length(x);
+        l * l * l - 0.5 * l * l
+    };
+    let mut f = Vec24::zeros();
+    let mut k = Mat24::zeros();
+    let l = g.length(&X);
+    let (n, dn) = force(l);
+    g.add_force(&X, n, dn, &mut f, Some(&mut k));
+    let h = 1e-6;
+    for b in 0..24 {
+        let mut xp = X;
+        xp[b / 3][b % 3] += h;
+        let mut xm = X;
+        xm[b / 3][b % 3] -= h;
+        assert!(((energy(&xp) - energy(&xm)) / (2.0 * h) - f[b]).abs() < 1e-6);
+        let mut fp = Vec24::zeros();
+        let mut fm = Vec24::zeros();
+        let (np, dnp) = force(g.length(&xp));
+        g.add_force(&xp, np, dnp, &mut fp, None);
+        let (nm, dnm) = force(g.length(&xm));
+        g.add_force(&xm, nm, dnm, &mut fm, None);
+        for a in 0..24 {
+            assert!(((fp[a] - fm[a]) / (2.0 * h) - k[(a, b)]).abs() < 1e-5);
+        }
+    }
+}
+
+/// A 2×1×1 block with an active fibre and a tendon fibre in each hex, memory set,
+/// force–velocity and inertia terms on: the assembled matrix is the derivative of the
+/// assembled residual.
+#[test]
+fn assembled_jacobian_matches_finite_differences_with_fibres_memory_rate_and_inertia() {
+    let mut mesh = Mesh::block([2, 1, 1], [20.0, 10.0, 10.0], Tissue::Muscle);
+    mesh.hexes[1].tissue = Tissue::Tendon;
+    mesh.compartments = vec!["all".into()];
+    for host in 0..2 {
+        mesh.lines.push(LineElement {
+            host,
+            xi_a: [-1.0, -0.2, 0.1],
+            xi_b: [1.0, 0.3, 0.0],
+            kind: LineKind::Active {
+                area: 50.0,
+                l_opt: 9.0,
+                compartment: 0,
+            },
+            chain: None,
+        });
+        mesh.lines.push(LineElement {
+            host,
+            xi_a: [-1.0, 0.0, 0.0],
+            xi_b: [1.0, 0.0, 0.0],
+            kind: LineKind::Tendon { area: 2.0 },
+            chain: None,
+        });
+    }
+    let m = mask(&mesh, &[("x0", &[0, 1, 2])]);
+    let mut sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
+    let mut rng = Rng(9);
+    let n = 3 * sys.mesh.nodes.len();
+    let u: Vec<f64> = (0..n)
+        .map(|d| if m[d] { 0.0 } else { 0.5 * rng.next() + if d % 3 == 0 { 0.05 * (d / 3) as f64 } else { 0.0 } })
+        .collect();
+    for e in 0..2 {
+        sys.lambda[e] = 0.01;
+    }
+    let nl = sys.mesh.lines.len();
+    let load = Load {
+        activation: vec![0.7; nl],
+        r0: vec![Some(1.05); nl],
+        rate: Some((100.0, (0..nl).map(|i| -90.0 * 10.0 - i as f64).collect())),
+        inertia: Some((4.0e4, (0..n).map(|d| 0.1 * d as f64).collect())),
+    };
+    let nf = sys.n_free();
+    let mut r = vec![0.0; nf];
+    sys.evaluate(&u, &load, &mut r, true, None).unwrap();
+    // check that every fibre actually carries force (the test exercises them)
+    for i in 0..nl {
+        let l = sys.line_length(i, &u);
+        assert!(sys.line_force(i, l, &load).0.abs() > 1e-3, "line {i} carries no force");
+    }
+    // dense lower-triangular matrix from pattern
+    let p = sys.pattern.clone();
+    let vals = sys.values.clone();
+    let mut kd = vec![vec![0.0; nf]; nf];
+    for c in 0..nf {
+        for s in p.col_ptr[c]..p.col_ptr[c + 1] {
+            kd[p.row_idx[s]][c] = vals[s];
+            kd[c][p.row_idx[s]] = vals[s];
+        }
+    }
+    let h = 1e-6;
+    let mut rp = vec![0.0; nf];
+    let mut rm = vec![0.0; nf];
+    let scale = kd.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
+    for (j, &dj) in sys.dofs.free_dofs.clone().iter().enumerate() {
+        let mut up = u.clone();
+        up[dj] += h;
+        let mut um = u.clone();
+        um[dj] -= h;
+        sys.evaluate(&up, &load, &mut rp, false, None).unwrap();
+        sys.evaluate(&um, &load, &mut rm, false, None).unwrap();
+        for i in 0..nf {
+            let fd = (rp[i] - rm[i]) / (2.0 * h);
+            assert!((fd - kd[i][j]).abs() < 1e-6 * scale, "K[{i},{j}] = {} vs FD {fd}", kd[i][j]);
+        }
+    }
+}
+
+#[test]
+fn parallel_assembly_is_bit_identical_to_serial() {
+    let mesh = Mesh::block([6, 4, 3], [30.0, 20.0, 15.0], Tissue::Muscle);
+    let m = mask(&mesh, &[("x0", &[0, 1, 2])]);
+    let mut sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
+    let mut rng = Rng(1);
+    let n = 3 * sys.mesh.nodes.len();
+    let u: Vec<f64> = (0..n).map(|d| if m[d] { 0.0 } else { 0.3 * rng.next() }).collect();
+    let load = Load::default();
+    let nf = sys.n_free();
+    let mut r1 = vec![0.0; nf];
+    sys.evaluate(&u, &load, &mut r1, true, None).unwrap();
+    let v1 = sys.values.clone();
+    sys.parallel = true;
+    let mut r2 = vec![0.0; nf];
+    sys.evaluate(&u, &load, &mut r2, true, None).unwrap();
+    assert!(r1.iter().zip(&r2).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(v1.iter().zip(&sys.values).all(|(a, b)| a.to_bits() == b.to_bits()));
+}
