@@ -199,7 +199,8 @@ impl FeSystem {
         let mut elem_dofs = Vec::new();
         for (e, h) in mesh.hexes.iter().enumerate() {
             let X: [[f64; 3]; 8] = std::array::from_fn(|a| mesh.nodes[h.nodes[a]]);
-            let r = Hex8Ref::new(&X).map_err(|_| format!("element {e} is degenerate or inverted"))?;
+            let r =
+                Hex8Ref::new(&X).map_err(|_| format!("element {e} is degenerate or inverted"))?;
             let mu = match h.tissue {
                 Tissue::Muscle => mat.mu_muscle,
                 Tissue::SuperficialAponeurosis => mat.mu_superficial_aponeurosis,
@@ -380,11 +381,19 @@ impl FeSystem {
             local
                 .par_iter_mut()
                 .enumerate()
-                .map(|(e, (f, k))| self.element_local(e, u, load, f, if tangent { Some(k) } else { None }))
+                .map(|(e, (f, k))| {
+                    self.element_local(e, u, load, f, if tangent { Some(k) } else { None })
+                })
                 .collect_into_vec(&mut results);
         } else {
             for (e, (f, k)) in local.iter_mut().enumerate() {
-                results.push(self.element_local(e, u, load, f, if tangent { Some(k) } else { None }));
+                results.push(self.element_local(
+                    e,
+                    u,
+                    load,
+                    f,
+                    if tangent { Some(k) } else { None },
+                ));
             }
         }
         self.f_int.iter_mut().for_each(|v| *v = 0.0);

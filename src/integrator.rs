@@ -48,7 +48,13 @@ impl History {
         let t1 = dt / self.dt;
         let t2 = 2.0 * t1;
         // Quadratic in τ = (t_n − t)/dt_old through τ = 0, 1, 2.
-        let w = |t: f64| [(t - 1.0) * (t - 2.0) / 2.0, -t * (t - 2.0), t * (t - 1.0) / 2.0];
+        let w = |t: f64| {
+            [
+                (t - 1.0) * (t - 2.0) / 2.0,
+                -t * (t - 2.0),
+                t * (t - 1.0) / 2.0,
+            ]
+        };
         let (w1, w2) = (w(t1), w(t2));
         let [u0, u1, u2] = &self.levels;
         let n1: Vec<f64> = (0..u0.len())

@@ -4,12 +4,12 @@
 //! Layers, one direction of dependency:
 //! `mesh` / `material` → `element` → `assembly` → `solver` → `model` → `fmi`.
 
+pub mod assembly;
+pub mod element;
+pub mod integrator;
+pub mod material;
 pub mod mesh;
 pub mod model;
 pub mod params;
-pub mod assembly;
-pub mod element;
-pub mod material;
-pub mod solver;
-pub mod integrator;
 pub mod simulation;
+pub mod solver;

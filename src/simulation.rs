@@ -250,7 +250,12 @@ impl Simulation {
 
     /// One step to prescribed values `target` (full-length; only prescribed dofs read)
     /// with per-line activation `act`. On error the state is unchanged.
-    pub fn step(&mut self, target: &[f64], act: &[f64], mode: Mode) -> Result<StepReport, StepError> {
+    pub fn step(
+        &mut self,
+        target: &[f64],
+        act: &[f64],
+        mode: Mode,
+    ) -> Result<StepReport, StepError> {
         let hist_backup = self.hist.clone();
         let lambda_backup = self.sys.lambda.clone();
         let (load, old_mem) = self.build_load(act, mode);
@@ -275,7 +280,11 @@ impl Simulation {
         }
     }
 
-    fn solve_with_load(&mut self, target: &[f64], load: &Load) -> Result<(Vec<f64>, StepReport), StepError> {
+    fn solve_with_load(
+        &mut self,
+        target: &[f64],
+        load: &Load,
+    ) -> Result<(Vec<f64>, StepReport), StepError> {
         let nf = self.sys.n_free();
         let mut rep = StepReport::default();
         // Consistent predictor: linearise at the converged state with the prescribed
@@ -295,7 +304,11 @@ impl Simulation {
             .factorize(&self.sys.values)
             .map_err(|e| StepError::Linear(format!("{e:?}")))?;
         rep.factorizations += 1;
-        let mut d: Vec<f64> = r.iter().zip(&self.sys.kfp_du).map(|(a, b)| -(a + b)).collect();
+        let mut d: Vec<f64> = r
+            .iter()
+            .zip(&self.sys.kfp_du)
+            .map(|(a, b)| -(a + b))
+            .collect();
         self.chol.solve(&mut d);
         for d_ in 0..self.u.len() {
             if self.sys.dofs.free_index[d_] == u32::MAX {

@@ -53,11 +53,19 @@ fn check_element(form: Formulation) {
         let em = hex8(&r, &xm, &mat, &vol, lambda, form, &mut fm, None).unwrap();
         // residual = ∂Π/∂x
         let fd_e = (ep.energy - em.energy) / (2.0 * h);
-        assert!((fd_e - f[b]).abs() < 1e-6 * (1.0 + f.amax()), "f[{b}]: {fd_e} vs {}", f[b]);
+        assert!(
+            (fd_e - f[b]).abs() < 1e-6 * (1.0 + f.amax()),
+            "f[{b}]: {fd_e} vs {}",
+            f[b]
+        );
         // tangent = ∂f/∂x
         for a in 0..24 {
             let fd = (fp[a] - fm[a]) / (2.0 * h);
-            assert!((fd - k[(a, b)]).abs() < 1e-5 * (1.0 + k.amax()), "K[{a},{b}]: {fd} vs {}", k[(a, b)]);
+            assert!(
+                (fd - k[(a, b)]).abs() < 1e-5 * (1.0 + k.amax()),
+                "K[{a},{b}]: {fd} vs {}",
+                k[(a, b)]
+            );
         }
     }
     assert!((k - k.transpose()).amax() < 1e-9 * k.amax());
@@ -142,7 +150,18 @@ fn assembled_jacobian_matches_finite_differences_with_fibres_memory_rate_and_ine
     let mut rng = Rng(9);
     let n = 3 * sys.mesh.nodes.len();
     let u: Vec<f64> = (0..n)
-        .map(|d| if m[d] { 0.0 } else { 0.5 * rng.next() + if d % 3 == 0 { 0.05 * (d / 3) as f64 } else { 0.0 } })
+        .map(|d| {
+            if m[d] {
+                0.0
+            } else {
+                0.5 * rng.next()
+                    + if d % 3 == 0 {
+                        0.05 * (d / 3) as f64
+                    } else {
+                        0.0
+                    }
+            }
+        })
         .collect();
     for e in 0..2 {
         sys.lambda[e] = 0.01;
@@ -160,7 +179,10 @@ fn assembled_jacobian_matches_finite_differences_with_fibres_memory_rate_and_ine
     // check that every fibre actually carries force (the test exercises them)
     for i in 0..nl {
         let l = sys.line_length(i, &u);
-        assert!(sys.line_force(i, l, &load).0.abs() > 1e-3, "line {i} carries no force");
+        assert!(
+            sys.line_force(i, l, &load).0.abs() > 1e-3,
+            "line {i} carries no force"
+        );
     }
     // dense lower-triangular matrix from pattern
     let p = sys.pattern.clone();
@@ -185,7 +207,11 @@ fn assembled_jacobian_matches_finite_differences_with_fibres_memory_rate_and_ine
         sys.evaluate(&um, &load, &mut rm, false, None).unwrap();
         for i in 0..nf {
             let fd = (rp[i] - rm[i]) / (2.0 * h);
-            assert!((fd - kd[i][j]).abs() < 1e-6 * scale, "K[{i},{j}] = {} vs FD {fd}", kd[i][j]);
+            assert!(
+                (fd - kd[i][j]).abs() < 1e-6 * scale,
+                "K[{i},{j}] = {} vs FD {fd}",
+                kd[i][j]
+            );
         }
     }
 }
@@ -197,7 +223,9 @@ fn parallel_assembly_is_bit_identical_to_serial() {
     let mut sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
     let mut rng = Rng(1);
     let n = 3 * sys.mesh.nodes.len();
-    let u: Vec<f64> = (0..n).map(|d| if m[d] { 0.0 } else { 0.3 * rng.next() }).collect();
+    let u: Vec<f64> = (0..n)
+        .map(|d| if m[d] { 0.0 } else { 0.3 * rng.next() })
+        .collect();
     let load = Load::default();
     let nf = sys.n_free();
     let mut r1 = vec![0.0; nf];
@@ -207,5 +235,8 @@ fn parallel_assembly_is_bit_identical_to_serial() {
     let mut r2 = vec![0.0; nf];
     sys.evaluate(&u, &load, &mut r2, true, None).unwrap();
     assert!(r1.iter().zip(&r2).all(|(a, b)| a.to_bits() == b.to_bits()));
-    assert!(v1.iter().zip(&sys.values).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(v1
+        .iter()
+        .zip(&sys.values)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
 }

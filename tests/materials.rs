@@ -36,7 +36,11 @@ fn mooney_rivlin_stress_is_energy_derivative() {
                     let mut Fm = F;
                     Fm[(i, j)] -= h;
                     let fd = (m.energy(&Fp) - m.energy(&Fm)) / (2.0 * h);
-                    assert!((fd - P[(i, j)]).abs() < 1e-7 * (1.0 + fd.abs()), "{fd} vs {}", P[(i, j)]);
+                    assert!(
+                        (fd - P[(i, j)]).abs() < 1e-7 * (1.0 + fd.abs()),
+                        "{fd} vs {}",
+                        P[(i, j)]
+                    );
                     assert!((P2[(i, j)] - P[(i, j)]).abs() < 1e-12);
                 }
             }

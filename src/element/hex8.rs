@@ -253,7 +253,9 @@ pub fn hex8(
     }
     let theta = v / r.volume;
     if form == Formulation::Displacement {
-        return Ok(add_pointwise_volumetric(r, &jw, &bq, vol, lambda, energy, theta, f, k));
+        return Ok(add_pointwise_volumetric(
+            r, &jw, &bq, vol, lambda, energy, theta, f, k,
+        ));
     }
     let p = vol.pressure(theta, lambda);
     energy += r.volume * vol.energy(theta, lambda);

@@ -100,8 +100,8 @@ impl MooneyRivlin {
                 let dI2_E = dI2[(k, l)];
                 let dJ_E = dJ[(k, l)];
                 let d2I1 = 2.0 * E;
-                let d2I2 =
-                    2.0 * dI1_E * F + 2.0 * I1 * E - 2.0 * (E * C + F * E.transpose() * F + FFt * E);
+                let d2I2 = 2.0 * dI1_E * F + 2.0 * I1 * E
+                    - 2.0 * (E * C + F * E.transpose() * F + FFt * E);
                 let d2J = dJ_E * FinvT - J * FinvT * E.transpose() * FinvT;
                 let col = p1 * d2I1
                     + p2 * d2I2

@@ -36,11 +36,16 @@ impl std::fmt::Display for SolveError {
             SolveError::NoConvergence {
                 iterations,
                 residual,
-            } => write!(f, "no convergence after {iterations} iterations (|R| = {residual:.3e} N)"),
+            } => write!(
+                f,
+                "no convergence after {iterations} iterations (|R| = {residual:.3e} N)"
+            ),
             SolveError::LineSearch { residual } => {
                 write!(f, "line search failed (|R| = {residual:.3e} N)")
             }
-            SolveError::Eval(EvalError::Inverted { element }) => write!(f, "element {element} inverted"),
+            SolveError::Eval(EvalError::Inverted { element }) => {
+                write!(f, "element {element} inverted")
+            }
             SolveError::Eval(EvalError::NonFinite) => write!(f, "non-finite residual"),
             SolveError::Eval(EvalError::Singular) => write!(f, "singular tangent"),
         }
@@ -150,7 +155,8 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         return Ok(st);
     }
     while st.iterations < s.max_iterations {
-        p.residual_and_factorize(u, &mut r).map_err(SolveError::Eval)?;
+        p.residual_and_factorize(u, &mut r)
+            .map_err(SolveError::Eval)?;
         st.factorizations += 1;
         for i in 0..n {
             d[i] = -r[i];
@@ -216,7 +222,8 @@ pub fn broyden<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Sta
     let mut need_factor = true;
     while st.iterations < s.max_iterations {
         if need_factor || ups.len() >= s.max_updates {
-            p.residual_and_factorize(u, &mut r).map_err(SolveError::Eval)?;
+            p.residual_and_factorize(u, &mut r)
+                .map_err(SolveError::Eval)?;
             st.factorizations += 1;
             ups.clear();
             need_factor = false;

@@ -31,7 +31,10 @@ pub fn mask(mesh: &Mesh, fixed: &[(&str, &[usize])]) -> Vec<bool> {
 /// Uniaxial tension block: x0 face u_x = 0, y0 u_y = 0, z0 u_z = 0; x1 face u_x prescribed.
 pub fn uniaxial_block(n: [usize; 3], l: [f64; 3], mu: f64) -> Simulation {
     let mesh = Mesh::block(n, l, Tissue::Muscle);
-    let m = mask(&mesh, &[("x0", &[0]), ("y0", &[1]), ("z0", &[2]), ("x1", &[0])]);
+    let m = mask(
+        &mesh,
+        &[("x0", &[0]), ("y0", &[1]), ("z0", &[2]), ("x1", &[0])],
+    );
     let mat = Materials {
         mu_muscle: mu,
         ..Materials::default()

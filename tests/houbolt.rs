@@ -1,0 +1,66 @@
+//! Houbolt's scheme on a linear oscillator m ü + k u = f(t), started from rest.
+
+use myofem::integrator::{History, Houbolt};
+
+const W: f64 = 2.0 * std::f64::consts::PI;
+
+/// u(t) for f = t, k = ω², m = 1, from rest: (t − sin(ωt)/ω)/ω².
+fn exact(t: f64) -> f64 {
+    (t - (W * t).sin() / W) / (W * W)
+}
+
+/// Integrates to t_end with the step sequence `steps` (cycled).
+fn run(t_end: f64, steps: &[f64]) -> f64 {
+    let mut h = History::at_rest(&[0.0], steps[0]);
+    let mut t = 0.0;
+    let mut k = 0;
+    while t < t_end - 1e-12 {
+        let dt = steps[k % steps.len()].min(t_end - t);
+        k += 1;
+        h.resample(dt);
+        let tn = t + dt;
+        // (2/dt² + ω²) u₊ = f(t₊) − acc_hist
+        let u = (tn - Houbolt::acc_hist(&h, 0)) / (Houbolt::acc_coef(dt) + W * W);
+        h.push(&[u]);
+        t = tn;
+    }
+    h.levels[0][0]
+}
+
+#[test]
+fn houbolt_converges_with_order_two_on_a_linear_oscillator() {
+    let errs: Vec<f64> = [0.02, 0.01, 0.005, 0.0025]
+        .iter()
+        .map(|&dt| (run(1.0, &[dt]) - exact(1.0)).abs())
+        .collect();
+    for w in errs.windows(2) {
+        let order = (w[0] / w[1]).log2();
+        assert!(order > 1.8 && order < 2.3, "order {order} from {errs:?}");
+    }
+}
+
+#[test]
+fn houbolt_keeps_order_two_with_varying_steps_through_history_resampling() {
+    let errs: Vec<f64> = [0.02, 0.01, 0.005]
+        .iter()
+        .map(|&dt| (run(1.0, &[dt, 0.5 * dt, 0.75 * dt]) - exact(1.0)).abs())
+        .collect();
+    for w in errs.windows(2) {
+        let order = (w[0] / w[1]).log2();
+        assert!(order > 1.7, "order {order} from {errs:?}");
+    }
+}
+
+#[test]
+fn houbolt_is_stable_at_steps_much_larger_than_the_period() {
+    // Constant force 1 from rest: bounded by 2/k, and tends to the static 1/k.
+    let k = W * W;
+    let dt = 10.0;
+    let mut h = History::at_rest(&[0.0], dt);
+    for _ in 0..200 {
+        let u = (1.0 - Houbolt::acc_hist(&h, 0)) / (Houbolt::acc_coef(dt) + k);
+        assert!(u.abs() <= 2.0 / k);
+        h.push(&[u]);
+    }
+    assert!((h.levels[0][0] - 1.0 / k).abs() < 1e-6 / k);
+}
