@@ -4,6 +4,8 @@
 //! Layers, one direction of dependency:
 //! `mesh` / `material` → `element` → `assembly` → `solver` → `model` → `fmi`.
 
+pub mod io;
 pub mod mesh;
 pub mod model;
 pub mod params;
+pub mod ta;

@@ -1,0 +1,268 @@
+//! VTK XML UnstructuredGrid (`.vtu`, ASCII) writer for hex8 meshes and the `.pvd`
+//! collection that strings frames into a time series.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// A named nodal or cell field with `ncomp` components per entry, entries contiguous.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Field {
+    pub name: String,
+    pub ncomp: usize,
+    pub data: Vec<f64>,
+}
+
+impl Field {
+    pub fn new(name: &str, ncomp: usize, data: Vec<f64>) -> Field {
+        Field {
+            name: name.to_string(),
+            ncomp,
+            data,
+        }
+    }
+}
+
+/// One frame: points, hex8 cells (VTK node order) and fields.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VtuFrame {
+    pub points: Vec<[f64; 3]>,
+    pub cells: Vec<[usize; 8]>,
+    pub point_fields: Vec<Field>,
+    pub cell_fields: Vec<Field>,
+}
+
+const VTK_HEXAHEDRON: u8 = 12;
+
+fn check(frame: &VtuFrame) -> Result<(), String> {
+    let np = frame.points.len();
+    for c in &frame.cells {
+        if let Some(&a) = c.iter().find(|&&a| a >= np) {
+            return Err(format!("cell refers to point {a} of {np}"));
+        }
+    }
+    for (fields, n, what) in [
+        (&frame.point_fields, np, "point"),
+        (&frame.cell_fields, frame.cells.len(), "cell"),
+    ] {
+        for f in fields {
+            if f.ncomp == 0 || f.data.len() != f.ncomp * n {
+                return Err(format!(
+                    "{what} field '{}' has {} values, expected {} × {n}",
+                    f.name,
+                    f.data.len(),
+                    f.ncomp
+                ));
+            }
+            if f.name.is_empty() || f.name.contains(['"', '<', '>', '&']) {
+                return Err(format!(
+                    "field name '{}' is not a plain XML attribute",
+                    f.name
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn push_f64s(out: &mut String, v: impl Iterator<Item = f64>) {
+    for (n, x) in v.enumerate() {
+        out.push(if n % 9 == 0 { '\n' } else { ' ' });
+        // `{:e}` prints the shortest representation that reads back to the same f64.
+        let _ = write!(out, "{x:e}");
+    }
+    out.push('\n');
+}
+
+fn push_fields(out: &mut String, tag: &str, fields: &[Field]) {
+    if fields.is_empty() {
+        return;
+    }
+    let _ = writeln!(out, "      <{tag}>");
+    for f in fields {
+        let _ = write!(
+            out,
+            "        <DataArray type=\"Float64\" Name=\"{}\" NumberOfComponents=\"{}\" format=\"ascii\">",
+            f.name, f.ncomp
+        );
+        push_f64s(out, f.data.iter().copied());
+        let _ = writeln!(out, "        </DataArray>");
+    }
+    let _ = writeln!(out, "      </{tag}>");
+}
+
+/// The `.vtu` document of `frame` as a string.
+pub fn vtu_string(frame: &VtuFrame) -> Result<String, String> {
+    check(frame)?;
+    let mut o = String::new();
+    o.push_str("<?xml version=\"1.0\"?>\n");
+    o.push_str(
+        "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n",
+    );
+    o.push_str("  <UnstructuredGrid>\n");
+    let _ = writeln!(
+        o,
+        "    <Piece NumberOfPoints=\"{}\" NumberOfCells=\"{}\">",
+        frame.points.len(),
+        frame.cells.len()
+    );
+    push_fields(&mut o, "PointData", &frame.point_fields);
+    push_fields(&mut o, "CellData", &frame.cell_fields);
+    o.push_str("      <Points>\n");
+    o.push_str("        <DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">");
+    push_f64s(&mut o, frame.points.iter().flatten().copied());
+    o.push_str("        </DataArray>\n      </Points>\n      <Cells>\n");
+    o.push_str("        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">");
+    for c in &frame.cells {
+        o.push('\n');
+        let s: Vec<String> = c.iter().map(|a| a.to_string()).collect();
+        o.push_str(&s.join(" "));
+    }
+    o.push_str("\n        </DataArray>\n");
+    o.push_str("        <DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">");
+    for n in 0..frame.cells.len() {
+        o.push(if n % 12 == 0 { '\n' } else { ' ' });
+        let _ = write!(o, "{}", 8 * (n + 1));
+    }
+    o.push_str("\n        </DataArray>\n");
+    o.push_str("        <DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">");
+    for n in 0..frame.cells.len() {
+        o.push(if n % 24 == 0 { '\n' } else { ' ' });
+        let _ = write!(o, "{VTK_HEXAHEDRON}");
+    }
+    o.push_str(
+        "\n        </DataArray>\n      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n",
+    );
+    Ok(o)
+}
+
+/// Writes `frame` to `path` as an ASCII VTK XML UnstructuredGrid.
+pub fn write_vtu(path: impl AsRef<Path>, frame: &VtuFrame) -> Result<(), String> {
+    let path = path.as_ref();
+    let s = vtu_string(frame)?;
+    std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// Writes a ParaView `.pvd` collection: one `(time, file)` per frame, `file` relative to
+/// the directory of `path`.
+pub fn write_pvd<S: AsRef<str>>(path: impl AsRef<Path>, frames: &[(f64, S)]) -> Result<(), String> {
+    let path = path.as_ref();
+    let mut o = String::new();
+    o.push_str("<?xml version=\"1.0\"?>\n");
+    o.push_str("<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n");
+    o.push_str("  <Collection>\n");
+    for (t, f) in frames {
+        let f = f.as_ref();
+        if !t.is_finite() {
+            return Err(format!("time {t} of '{f}' is not finite"));
+        }
+        if f.contains(['"', '<', '>', '&']) {
+            return Err(format!("file name '{f}' is not a plain XML attribute"));
+        }
+        let _ = writeln!(
+            o,
+            "    <DataSet timestep=\"{t:e}\" group=\"\" part=\"0\" file=\"{f}\"/>"
+        );
+    }
+    o.push_str("  </Collection>\n</VTKFile>\n");
+    std::fs::write(path, o).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit_cube() -> VtuFrame {
+        let points = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [1.0, 0.0, 1.0],
+            [1.0, 1.0, 1.0],
+            [0.0, 1.0, 1.0],
+        ];
+        VtuFrame {
+            point_fields: vec![Field::new(
+                "u",
+                3,
+                points
+                    .iter()
+                    .flat_map(|p| [0.1 * p[0], 0.0, -0.25])
+                    .collect(),
+            )],
+            points,
+            cells: vec![[0, 1, 2, 3, 4, 5, 6, 7]],
+            cell_fields: vec![Field::new("material", 1, vec![2.0])],
+        }
+    }
+
+    #[test]
+    fn vtu_has_the_expected_structure_and_values() {
+        let s = vtu_string(&unit_cube()).unwrap();
+        assert!(s.starts_with("<?xml"));
+        assert!(s.contains("<Piece NumberOfPoints=\"8\" NumberOfCells=\"1\">"));
+        assert!(s.contains("Name=\"u\" NumberOfComponents=\"3\""));
+        assert!(s.contains("Name=\"material\" NumberOfComponents=\"1\""));
+        assert!(s.contains("\n0 1 2 3 4 5 6 7\n"));
+        for tag in [
+            "VTKFile",
+            "UnstructuredGrid",
+            "Piece",
+            "Points",
+            "Cells",
+            "PointData",
+            "CellData",
+        ] {
+            assert_eq!(
+                s.matches(&format!("<{tag}")).count(),
+                s.matches(&format!("</{tag}>")).count(),
+                "unbalanced <{tag}>"
+            );
+        }
+        assert_eq!(
+            s.matches("<DataArray").count(),
+            s.matches("</DataArray>").count()
+        );
+        let types = s.split("Name=\"types\" format=\"ascii\">").nth(1).unwrap();
+        assert_eq!(types.split("</DataArray>").next().unwrap().trim(), "12");
+        // Round trip of the numbers: every value of the u field reads back exactly.
+        let u = s
+            .split("Name=\"u\" NumberOfComponents=\"3\" format=\"ascii\">")
+            .nth(1)
+            .unwrap();
+        let vals: Vec<f64> = u
+            .split("</DataArray>")
+            .next()
+            .unwrap()
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
+        assert_eq!(vals, unit_cube().point_fields[0].data);
+    }
+
+    #[test]
+    fn inconsistent_frames_are_refused() {
+        let mut f = unit_cube();
+        f.cell_fields[0].data.push(1.0);
+        assert!(vtu_string(&f).is_err());
+        let mut f = unit_cube();
+        f.cells[0][7] = 8;
+        assert!(vtu_string(&f).is_err());
+    }
+
+    #[test]
+    fn pvd_lists_the_frames() {
+        let dir = std::env::temp_dir().join(format!("myofem-pvd-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("s.pvd");
+        write_pvd(&p, &[(0.0, "f0.vtu"), (0.5, "f1.vtu")]).unwrap();
+        let s = std::fs::read_to_string(&p).unwrap();
+        assert!(s.contains("type=\"Collection\""));
+        assert!(s.contains("timestep=\"5e-1\" group=\"\" part=\"0\" file=\"f1.vtu\""));
+        assert_eq!(s.matches("<DataSet").count(), 2);
+        write_vtu(dir.join("f0.vtu"), &unit_cube()).unwrap();
+        assert!(std::fs::metadata(dir.join("f0.vtu")).unwrap().len() > 100);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,660 @@
+//! Parametric bipennate tibialis anterior mesh (SPEC §2).
+//!
+//! Coordinates (mm): x along the line of action, from the proximal origin (x ≈ 0) to the
+//! distal tendon end (+x); y depth, +y anterior / superficial, −y posterior / deep; z
+//! mediolateral, the belly spanning z ∈ [−W/2, W/2].
+//!
+//! The belly is a structured block in parametric coordinates (s along, depth layers, z)
+//! sheared so that the mesh lines of constant s follow the fascicles. With d ∈ [0, h] the
+//! depth below the fascicle origin (superficial aponeurosis or bone), a muscle node sits at
+//! x = s + d·cot α₀:
+//!
+//! ```text
+//!  y = t_ca/2 + h + t_sa  ────────────────  superficial aponeurosis (x = s)
+//!  y = t_ca/2 + h         \  \  \  \  \      superficial half: d = t_ca/2 + h − y
+//!                          \  \  \  \  \     fascicles from (s, h) down to (s + h cot α₀, 0)
+//!  y = ±t_ca/2             ══════════════════════  central aponeurosis → free tendon
+//!                          /  /  /  /  /     deep half: d = y + t_ca/2 + h
+//!  y = −t_ca/2 − h        /  /  /  /  /      bone / interosseous membrane (fixed)
+//! ```
+//!
+//! Each half is therefore a sheared slab whose s-constant lines are fascicles of reference
+//! length L₀ = h / sin α₀ at pennation α₀ against the central aponeurosis (the x axis).
+//! The central aponeurosis (one element layer, thickness t_ca, its mid-plane at y = 0)
+//! continues distally beyond s = S as the free tendon of the same band section t_ca × W,
+//! straight along +x up to x = L_MT,ref.
+
+use serde::{Deserialize, Serialize};
+
+use super::ankle;
+use crate::mesh::{Chain, Hex, LineElement, LineKind, Mesh, Tissue};
+
+/// Geometric and architectural parameters of the TA model. Lengths in mm.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TaParams {
+    /// Ankle angle of the stress-free reference configuration (deg). −15° is the shortest
+    /// MTU length of the SPEC §2 table (292.6 mm), so the whole table range stretches the
+    /// MTU from its reference and nothing starts in compression.
+    pub theta_ref_deg: f64,
+    /// Passive calibration target: resting fascicle length at `rest_theta_deg`
+    /// (Ito et al. 1998: 90 ± 7 mm at 20° plantarflexion).
+    pub rest_fascicle_mm: f64,
+    /// Passive calibration target: resting pennation at `rest_theta_deg`
+    /// (Ito et al. 1998: 10 ± 1° at 20° plantarflexion).
+    pub rest_pennation_deg: f64,
+    /// Ankle angle of the calibration data (deg).
+    pub rest_theta_deg: f64,
+    /// Reference fascicle length L₀ at `theta_ref_deg`. Default derived by
+    /// [`passive_calibration`] from the three `rest_*` fields: the fascicle keeps its
+    /// thickness h = L sin α while its aponeurosis end moves distally with the MTU
+    /// stretch d = L_MT(rest_theta) − L_MT(theta_ref) = 25.1 mm (bone / superficial
+    /// aponeurosis fixed, tendon taken as inextensible), L = √((L₀ cos α₀ + d)² + h²).
+    /// Gives L₀ ≈ 65.4 mm. The FE model checks this calibration.
+    pub l0_mm: f64,
+    /// Reference pennation α₀ (deg) at `theta_ref_deg`; derived with `l0_mm` (≈ 13.8°).
+    pub alpha0_deg: f64,
+    /// Mediolateral width W of the belly and tendon band. 22 mm: the order of the TA
+    /// belly width; with h and the Ward et al. (2009) volume it sets the belly length S.
+    pub width_mm: f64,
+    /// Muscle mass (g), Ward et al. (2009): 80.1 g.
+    pub muscle_mass_g: f64,
+    /// Muscle density (g/cm³), 1.06 (Ward et al. 2009). Volume V = mass / density
+    /// ≈ 75 566 mm³ = 2·S·h·W for the two halves, which fixes S.
+    pub muscle_density_g_cm3: f64,
+    /// Free tendon cross-section (mm²). 27.5 mm²: middle of the ≈ 25–30 mm² range for the
+    /// adult human TA tendon. The central-aponeurosis / tendon band thickness is
+    /// t_ca = tendon_csa / W = 1.25 mm.
+    pub tendon_csa_mm2: f64,
+    /// Thickness t_sa of the superficial aponeurosis layer. 1 mm: a modelling choice (a
+    /// thin stiff sheet; its in-plane stiffness is what matters, μ = 15 MPa).
+    pub superficial_apo_thickness_mm: f64,
+    /// Physiological cross-sectional area (mm²), Ward et al. (2009): 10.9 cm². The active
+    /// line elements' areas add up to it over the cross-section.
+    pub pcsa_mm2: f64,
+    /// Fascicle optimal length L_opt (mm), Ward et al. (2009): 68.3 ± 7.9 mm.
+    pub l_opt_mm: f64,
+}
+
+/// Reference fascicle (L₀, α₀ in deg) such that moving its aponeurosis end by `stretch_mm`
+/// along the line of action at constant thickness h gives the resting fascicle
+/// (`rest_len_mm`, `rest_pennation_deg`): h = L sin α, L₀ cos α₀ = L cos α − d.
+pub fn passive_calibration(
+    rest_len_mm: f64,
+    rest_pennation_deg: f64,
+    stretch_mm: f64,
+) -> (f64, f64) {
+    let a = rest_pennation_deg.to_radians();
+    let h = rest_len_mm * a.sin();
+    let c = rest_len_mm * a.cos() - stretch_mm;
+    (c.hypot(h), h.atan2(c).to_degrees())
+}
+
+/// Fascicle (length mm, pennation deg) after its aponeurosis end has moved `stretch_mm`
+/// distally at constant thickness: L = √((L₀ cos α₀ + d)² + h²), h = L₀ sin α₀.
+pub fn passive_fascicle(l0_mm: f64, alpha0_deg: f64, stretch_mm: f64) -> (f64, f64) {
+    let a = alpha0_deg.to_radians();
+    let h = l0_mm * a.sin();
+    let c = l0_mm * a.cos() + stretch_mm;
+    (c.hypot(h), h.atan2(c).to_degrees())
+}
+
+impl Default for TaParams {
+    fn default() -> Self {
+        let theta_ref_deg = -15.0;
+        let (rest_fascicle_mm, rest_pennation_deg, rest_theta_deg) = (90.0, 10.0, 20.0);
+        let stretch = ankle::mtu_length_mm(rest_theta_deg) - ankle::mtu_length_mm(theta_ref_deg);
+        let (l0_mm, alpha0_deg) =
+            passive_calibration(rest_fascicle_mm, rest_pennation_deg, stretch);
+        TaParams {
+            theta_ref_deg,
+            rest_fascicle_mm,
+            rest_pennation_deg,
+            rest_theta_deg,
+            l0_mm,
+            alpha0_deg,
+            width_mm: 22.0,
+            muscle_mass_g: 80.1,
+            muscle_density_g_cm3: 1.06,
+            tendon_csa_mm2: 27.5,
+            superficial_apo_thickness_mm: 1.0,
+            pcsa_mm2: 1090.0,
+            l_opt_mm: 68.3,
+        }
+    }
+}
+
+impl TaParams {
+    /// Muscle volume V = mass / density (mm³).
+    pub fn muscle_volume_mm3(&self) -> f64 {
+        self.muscle_mass_g / self.muscle_density_g_cm3 * 1000.0
+    }
+    /// Half thickness h = L₀ sin α₀ (mm): depth of each unipennate half.
+    pub fn half_thickness_mm(&self) -> f64 {
+        self.l0_mm * self.alpha0_deg.to_radians().sin()
+    }
+    /// Belly length S along s from V = 2·S·h·W (mm).
+    pub fn belly_length_mm(&self) -> f64 {
+        self.muscle_volume_mm3() / (2.0 * self.half_thickness_mm() * self.width_mm)
+    }
+    /// Central aponeurosis / tendon band thickness t_ca = tendon CSA / W (mm).
+    pub fn central_apo_thickness_mm(&self) -> f64 {
+        self.tendon_csa_mm2 / self.width_mm
+    }
+    /// MTU length of the reference configuration (mm).
+    pub fn l_mt_ref_mm(&self) -> f64 {
+        ankle::mtu_length_mm(self.theta_ref_deg)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("l0_mm", self.l0_mm),
+            ("width_mm", self.width_mm),
+            ("muscle_mass_g", self.muscle_mass_g),
+            ("muscle_density_g_cm3", self.muscle_density_g_cm3),
+            ("tendon_csa_mm2", self.tendon_csa_mm2),
+            (
+                "superficial_apo_thickness_mm",
+                self.superficial_apo_thickness_mm,
+            ),
+            ("pcsa_mm2", self.pcsa_mm2),
+            ("l_opt_mm", self.l_opt_mm),
+        ];
+        for (name, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("ta.{name} = {v} must be finite and > 0"));
+            }
+        }
+        if !(self.alpha0_deg.is_finite() && self.alpha0_deg > 0.5 && self.alpha0_deg < 60.0) {
+            return Err(format!(
+                "ta.alpha0_deg = {} must lie in (0.5, 60)",
+                self.alpha0_deg
+            ));
+        }
+        if !self.theta_ref_deg.is_finite() {
+            return Err("ta.theta_ref_deg must be finite".into());
+        }
+        let apo_end =
+            self.belly_length_mm() + self.half_thickness_mm() / self.alpha0_deg.to_radians().tan();
+        if apo_end >= self.l_mt_ref_mm() - 1.0 {
+            return Err(format!(
+                "belly (central aponeurosis ends at x = {apo_end:.1} mm) leaves no free tendon \
+                 before L_MT,ref = {:.1} mm",
+                self.l_mt_ref_mm()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Element divisions of one mesh level.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Divisions {
+    /// Elements along s (belly).
+    pub n_s: usize,
+    /// Muscle element layers per half (through the depth, along the fascicles).
+    pub n_y: usize,
+    /// Elements across z (even, so that z = 0 is a node plane).
+    pub n_z: usize,
+    /// Elements along the free tendon.
+    pub n_t: usize,
+}
+
+impl Divisions {
+    /// Divisions of mesh level 0 (coarse, 102 hex8), 1 (default, 400 ≈ the paper's 390),
+    /// 2 (1116) or 3 (finest, 3440 = 8.6× level 1).
+    pub fn of_level(level: u32) -> Result<Divisions, String> {
+        let (n_s, n_y, n_z, n_t) = match level {
+            0 => (8, 2, 2, 3),
+            1 => (12, 3, 4, 4),
+            2 => (18, 4, 6, 6),
+            3 => (24, 6, 10, 8),
+            _ => return Err(format!("mesh level {level} must be 0, 1, 2 or 3")),
+        };
+        Ok(Divisions { n_s, n_y, n_z, n_t })
+    }
+
+    /// Number of hexahedra: two muscle halves, the central and superficial aponeuroses, the tendon.
+    pub fn hex_count(&self) -> usize {
+        2 * self.n_s * self.n_y * self.n_z + 2 * self.n_s * self.n_z + self.n_t * self.n_z
+    }
+}
+
+/// The generated TA: mesh plus the reference quantities the model needs.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TaModel {
+    pub mesh: Mesh,
+    pub params: TaParams,
+    pub divisions: Divisions,
+    /// MTU length of the reference configuration (mm) = x of the distal tendon end.
+    pub l_mt_ref_mm: f64,
+    /// Ankle angle of the reference configuration (deg).
+    pub theta_ref_deg: f64,
+    /// Unit line of action (the distal tendon end moves along it), +x.
+    pub line_of_action: [f64; 3],
+    /// Sum of the active line elements' areas over the cross-section (mm²).
+    pub pcsa_mm2: f64,
+    /// Muscle volume (mm³), both halves.
+    pub muscle_volume_mm3: f64,
+    /// Belly length S along s (mm).
+    pub belly_length_mm: f64,
+    /// Depth h of each unipennate half (mm).
+    pub half_thickness_mm: f64,
+    pub width_mm: f64,
+    pub central_apo_thickness_mm: f64,
+    pub superficial_apo_thickness_mm: f64,
+    /// Free tendon cross-section t_ca × W (mm²).
+    pub tendon_csa_mm2: f64,
+    /// x of the distal end of the central aponeurosis = start of the free tendon (mm).
+    pub apo_end_x_mm: f64,
+    /// Reference fascicle length L₀ (mm) and pennation α₀ (deg).
+    pub l0_mm: f64,
+    pub alpha0_deg: f64,
+}
+
+/// Trilinear shape functions of the 8-node hexahedron at natural coordinates ξ ∈ [−1, 1]³,
+/// VTK node order.
+pub fn hex8_shape(xi: [f64; 3]) -> [f64; 8] {
+    let mut n = [0.0; 8];
+    for (a, c) in HEX8_CORNERS.iter().enumerate() {
+        n[a] = 0.125 * (1.0 + c[0] * xi[0]) * (1.0 + c[1] * xi[1]) * (1.0 + c[2] * xi[2]);
+    }
+    n
+}
+
+/// Natural coordinates of the hex8 corners in VTK order.
+pub const HEX8_CORNERS: [[f64; 3]; 8] = [
+    [-1.0, -1.0, -1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, 1.0, -1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, -1.0, 1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+];
+
+/// ∂N_a/∂ξ_i of the hex8 shape functions.
+pub fn hex8_grad(xi: [f64; 3]) -> [[f64; 3]; 8] {
+    let mut g = [[0.0; 3]; 8];
+    for (a, c) in HEX8_CORNERS.iter().enumerate() {
+        let f = [1.0 + c[0] * xi[0], 1.0 + c[1] * xi[1], 1.0 + c[2] * xi[2]];
+        g[a] = [
+            0.125 * c[0] * f[1] * f[2],
+            0.125 * f[0] * c[1] * f[2],
+            0.125 * f[0] * f[1] * c[2],
+        ];
+    }
+    g
+}
+
+/// Point of hex `h` at natural coordinates `xi`, with nodal positions `x`.
+pub fn hex_point(x: &[[f64; 3]], hex: &Hex, xi: [f64; 3]) -> [f64; 3] {
+    let n = hex8_shape(xi);
+    let mut p = [0.0; 3];
+    for a in 0..8 {
+        for i in 0..3 {
+            p[i] += n[a] * x[hex.nodes[a]][i];
+        }
+    }
+    p
+}
+
+/// det(∂x/∂ξ) of hex `h` at `xi`.
+pub fn hex_jacobian_det(x: &[[f64; 3]], hex: &Hex, xi: [f64; 3]) -> f64 {
+    let g = hex8_grad(xi);
+    let mut j = [[0.0; 3]; 3];
+    for a in 0..8 {
+        let p = x[hex.nodes[a]];
+        for r in 0..3 {
+            for c in 0..3 {
+                j[r][c] += p[r] * g[a][c];
+            }
+        }
+    }
+    j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1])
+        - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
+        + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0])
+}
+
+/// The 2×2×2 Gauss points (weight 1 each).
+pub fn gauss8() -> [[f64; 3]; 8] {
+    let g = 1.0 / 3f64.sqrt();
+    HEX8_CORNERS.map(|c| [c[0] * g, c[1] * g, c[2] * g])
+}
+
+/// Volume of hex `h` (2×2×2 Gauss, exact for the trilinear map).
+pub fn hex_volume(x: &[[f64; 3]], hex: &Hex) -> f64 {
+    gauss8().iter().map(|&q| hex_jacobian_det(x, hex, q)).sum()
+}
+
+/// End points of line element `l` with nodal positions `x`.
+pub fn line_endpoints(mesh: &Mesh, x: &[[f64; 3]], l: &LineElement) -> ([f64; 3], [f64; 3]) {
+    let h = &mesh.hexes[l.host];
+    (hex_point(x, h, l.xi_a), hex_point(x, h, l.xi_b))
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+/// Geometry of a representative fascicle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FascicleGeometry {
+    /// Arc length of the chain of segments (mm).
+    pub length_mm: f64,
+    /// Angle between the fascicle chord and the central-aponeurosis chord of the chain's
+    /// `apo_nodes`, both projected on the mid-sagittal (x, y) plane (rad).
+    pub pennation_rad: f64,
+}
+
+/// Fascicle length and pennation of `mesh.chains[chain]` at nodal positions `x`
+/// (the reference `mesh.nodes` or a deformed configuration).
+pub fn fascicle_geometry(mesh: &Mesh, x: &[[f64; 3]], chain: usize) -> FascicleGeometry {
+    let c = &mesh.chains[chain];
+    let mut length_mm = 0.0;
+    let mut first = None;
+    let mut last = [0.0; 3];
+    for &s in &c.segments {
+        let (a, b) = line_endpoints(mesh, x, &mesh.lines[s]);
+        length_mm += norm(sub(b, a));
+        first.get_or_insert(a);
+        last = b;
+    }
+    let f = sub(last, first.unwrap_or(last));
+    let ap = sub(x[c.apo_nodes[1]], x[c.apo_nodes[0]]);
+    let (fx, fy) = (f[0], f[1]);
+    let (ax, ay) = (ap[0], ap[1]);
+    let cross = ax * fy - ay * fx;
+    let dot = ax * fx + ay * fy;
+    FascicleGeometry {
+        length_mm,
+        pennation_rad: cross.abs().atan2(dot.abs()),
+    }
+}
+
+/// Builds the TA mesh of refinement `level` (0–3); `three_heads` splits the compartments
+/// into the paper's heads A (superficial half), B (deep half, z < 0), C (deep half, z > 0)
+/// instead of "superficial" / "deep".
+pub fn build_ta(level: u32, three_heads: bool, p: &TaParams) -> Result<TaModel, String> {
+    p.validate()?;
+    let dv = Divisions::of_level(level)?;
+    let Divisions { n_s, n_y, n_z, n_t } = dv;
+    debug_assert!(n_z % 2 == 0);
+
+    let h = p.half_thickness_mm();
+    let s_len = p.belly_length_mm();
+    let w = p.width_mm;
+    let t_ca = p.central_apo_thickness_mm();
+    let t_sa = p.superficial_apo_thickness_mm;
+    let cot = 1.0 / p.alpha0_deg.to_radians().tan();
+    let l_ref = p.l_mt_ref_mm();
+    let apo_end = s_len + h * cot;
+
+    // Belly node layers j (bottom → top): 0..=n_y deep muscle (j = 0 bone, j = n_y deep face
+    // of the central aponeurosis), n_y+1..=2n_y+1 superficial muscle (n_y+1 superficial face
+    // of the central aponeurosis, 2n_y+1 under the superficial aponeurosis), 2n_y+2 top.
+    let nj = 2 * n_y + 3;
+    let ni = n_s + 1;
+    let nk = n_z + 1;
+    let bnode = |i: usize, j: usize, k: usize| i + ni * (j + nj * k);
+    let mut mesh = Mesh::default();
+    for k in 0..nk {
+        let z = -0.5 * w + w * k as f64 / n_z as f64;
+        for j in 0..nj {
+            for i in 0..ni {
+                let s = s_len * i as f64 / n_s as f64;
+                let (d, y) = if j <= n_y {
+                    let d = h * j as f64 / n_y as f64;
+                    (d, -0.5 * t_ca - h + d)
+                } else if j <= 2 * n_y + 1 {
+                    let d = h * (2 * n_y + 1 - j) as f64 / n_y as f64;
+                    (d, 0.5 * t_ca + h - d)
+                } else {
+                    (0.0, 0.5 * t_ca + h + t_sa)
+                };
+                mesh.nodes.push([s + d * cot, y, z]);
+            }
+        }
+    }
+    let tbase = mesh.nodes.len();
+    // Tendon node columns it = 1..=n_t; column 0 is the belly's distal central-apo nodes.
+    let tnode = |it: usize, jj: usize, k: usize| {
+        if it == 0 {
+            bnode(n_s, n_y + jj, k)
+        } else {
+            tbase + (it - 1) + n_t * (jj + 2 * k)
+        }
+    };
+    for k in 0..nk {
+        let z = -0.5 * w + w * k as f64 / n_z as f64;
+        for jj in 0..2 {
+            let y = if jj == 0 { -0.5 * t_ca } else { 0.5 * t_ca };
+            for it in 1..=n_t {
+                let x = apo_end + (l_ref - apo_end) * it as f64 / n_t as f64;
+                mesh.nodes.push([x, y, z]);
+            }
+        }
+    }
+
+    mesh.compartments = if three_heads {
+        vec!["A".into(), "B".into(), "C".into()]
+    } else {
+        vec!["superficial".into(), "deep".into()]
+    };
+    let deep_compartment = |k: usize| {
+        if three_heads {
+            if k < n_z / 2 {
+                1
+            } else {
+                2
+            }
+        } else {
+            1
+        }
+    };
+
+    let hex_of = |f: &dyn Fn(usize, usize, usize) -> usize, i: usize, j: usize, k: usize| {
+        [
+            f(i, j, k),
+            f(i + 1, j, k),
+            f(i + 1, j + 1, k),
+            f(i, j + 1, k),
+            f(i, j, k + 1),
+            f(i + 1, j, k + 1),
+            f(i + 1, j + 1, k + 1),
+            f(i, j + 1, k + 1),
+        ]
+    };
+    let passive = |nodes: [usize; 8], tissue: Tissue| Hex {
+        nodes,
+        tissue,
+        fibre: [1.0, 0.0, 0.0],
+        l_opt: 0.0,
+        compartment: None,
+    };
+    // Muscle hexes indexed [half][i][k] → list of hex ids from origin to insertion.
+    // half 0 = superficial, 1 = deep.
+    let mut columns: Vec<Vec<usize>> = vec![Vec::new(); 2 * n_s * n_z];
+    let col = |half: usize, i: usize, k: usize| (half * n_s + i) * n_z + k;
+    let bn = |i: usize, j: usize, k: usize| bnode(i, j, k);
+    for k in 0..n_z {
+        for j in 0..nj - 1 {
+            for i in 0..n_s {
+                let nodes = hex_of(&bn, i, j, k);
+                let id = mesh.hexes.len();
+                if j < n_y {
+                    columns[col(1, i, k)].push(id);
+                    mesh.hexes.push(Hex {
+                        compartment: Some(deep_compartment(k)),
+                        ..passive(nodes, Tissue::Muscle)
+                    });
+                } else if j == n_y {
+                    mesh.hexes.push(passive(nodes, Tissue::CentralAponeurosis));
+                } else if j <= 2 * n_y {
+                    columns[col(0, i, k)].push(id);
+                    mesh.hexes.push(Hex {
+                        compartment: Some(0),
+                        ..passive(nodes, Tissue::Muscle)
+                    });
+                } else {
+                    mesh.hexes
+                        .push(passive(nodes, Tissue::SuperficialAponeurosis));
+                }
+            }
+        }
+    }
+    // Superficial columns were pushed bottom → top: reverse to run origin → insertion.
+    for i in 0..n_s {
+        for k in 0..n_z {
+            columns[col(0, i, k)].reverse();
+        }
+    }
+    let tn = |i: usize, j: usize, k: usize| tnode(i, j, k);
+    let mut tendon_hexes = Vec::new();
+    for k in 0..n_z {
+        for it in 0..n_t {
+            tendon_hexes.push(mesh.hexes.len());
+            mesh.hexes
+                .push(passive(hex_of(&tn, it, 0, k), Tissue::Tendon));
+        }
+    }
+
+    // Active segments: origin-side face centre → aponeurosis-side face centre.
+    let (i_mid, k_mid) = (n_s / 2, n_z / 2);
+    let chain_of = |half: usize, i: usize, k: usize| (i == i_mid && k == k_mid).then_some(half);
+    mesh.chains = vec![
+        Chain {
+            name: "superficial".into(),
+            segments: Vec::new(),
+            apo_nodes: [
+                bnode(i_mid, n_y + 1, k_mid),
+                bnode(i_mid + 1, n_y + 1, k_mid),
+            ],
+        },
+        Chain {
+            name: "deep".into(),
+            segments: Vec::new(),
+            apo_nodes: [bnode(i_mid, n_y, k_mid), bnode(i_mid + 1, n_y, k_mid)],
+        },
+    ];
+    let col_vol: Vec<f64> = columns
+        .iter()
+        .map(|c| {
+            c.iter()
+                .map(|&e| hex_volume(&mesh.nodes, &mesh.hexes[e]))
+                .sum()
+        })
+        .collect();
+    let mut col_len = vec![0.0; columns.len()];
+    let mut total_w = 0.0;
+    for (ci, c) in columns.iter().enumerate() {
+        let half = ci / (n_s * n_z);
+        let (xa, xb) = if half == 0 { (1.0, -1.0) } else { (-1.0, 1.0) };
+        for &e in c {
+            let hx = &mesh.hexes[e];
+            let a = hex_point(&mesh.nodes, hx, [0.0, xa, 0.0]);
+            let b = hex_point(&mesh.nodes, hx, [0.0, xb, 0.0]);
+            col_len[ci] += norm(sub(b, a));
+        }
+        total_w += col_vol[ci] / col_len[ci];
+    }
+    for half in 0..2 {
+        let (xa, xb) = if half == 0 { (1.0, -1.0) } else { (-1.0, 1.0) };
+        for i in 0..n_s {
+            for k in 0..n_z {
+                let ci = col(half, i, k);
+                let area = p.pcsa_mm2 * (col_vol[ci] / col_len[ci]) / total_w;
+                let chain = chain_of(half, i, k);
+                for &e in &columns[ci] {
+                    let hx = &mesh.hexes[e];
+                    let a = hex_point(&mesh.nodes, hx, [0.0, xa, 0.0]);
+                    let b = hex_point(&mesh.nodes, hx, [0.0, xb, 0.0]);
+                    let d = sub(b, a);
+                    let len = norm(d);
+                    let compartment = hx.compartment.expect("muscle hex has a compartment");
+                    mesh.hexes[e].fibre = [d[0] / len, d[1] / len, d[2] / len];
+                    mesh.hexes[e].l_opt = p.l_opt_mm;
+                    if let Some(c) = chain {
+                        mesh.chains[c].segments.push(mesh.lines.len());
+                    }
+                    mesh.lines.push(LineElement {
+                        host: e,
+                        xi_a: [0.0, xa, 0.0],
+                        xi_b: [0.0, xb, 0.0],
+                        kind: LineKind::Active {
+                            area,
+                            l_opt: len * p.l_opt_mm / col_len[ci],
+                            compartment,
+                        },
+                        chain,
+                    });
+                }
+            }
+        }
+    }
+    let tendon_area = p.tendon_csa_mm2 / n_z as f64;
+    for &e in &tendon_hexes {
+        mesh.lines.push(LineElement {
+            host: e,
+            xi_a: [-1.0, 0.0, 0.0],
+            xi_b: [1.0, 0.0, 0.0],
+            kind: LineKind::Tendon { area: tendon_area },
+            chain: None,
+        });
+    }
+
+    let mut proximal: Vec<usize> = Vec::new();
+    let mut bone: Vec<usize> = Vec::new();
+    for k in 0..nk {
+        for j in 0..nj {
+            proximal.push(bnode(0, j, k));
+        }
+        for i in 0..ni {
+            bone.push(bnode(i, 0, k));
+        }
+    }
+    let mut fixed: Vec<usize> = proximal.iter().chain(bone.iter()).copied().collect();
+    fixed.sort_unstable();
+    fixed.dedup();
+    proximal.sort_unstable();
+    bone.sort_unstable();
+    let mut tendon_end: Vec<usize> = (0..nk)
+        .flat_map(|k| (0..2).map(move |jj| (jj, k)))
+        .map(|(jj, k)| tnode(n_t, jj, k))
+        .collect();
+    tendon_end.sort_unstable();
+    let apo_mid: Vec<usize> = (0..ni).map(|i| bnode(i, n_y + 1, k_mid)).collect();
+    let apo_mid_deep: Vec<usize> = (0..ni).map(|i| bnode(i, n_y, k_mid)).collect();
+    let ns = &mut mesh.node_sets;
+    ns.insert("proximal_end".into(), proximal);
+    ns.insert("bone".into(), bone);
+    ns.insert("fixed".into(), fixed);
+    ns.insert("tendon_end".into(), tendon_end);
+    ns.insert("central_apo_mid".into(), apo_mid);
+    ns.insert("central_apo_mid_deep".into(), apo_mid_deep);
+
+    Ok(TaModel {
+        mesh,
+        params: p.clone(),
+        divisions: dv,
+        l_mt_ref_mm: l_ref,
+        theta_ref_deg: p.theta_ref_deg,
+        line_of_action: [1.0, 0.0, 0.0],
+        pcsa_mm2: p.pcsa_mm2,
+        muscle_volume_mm3: 2.0 * s_len * h * w,
+        belly_length_mm: s_len,
+        half_thickness_mm: h,
+        width_mm: w,
+        central_apo_thickness_mm: t_ca,
+        superficial_apo_thickness_mm: t_sa,
+        tendon_csa_mm2: t_ca * w,
+        apo_end_x_mm: apo_end,
+        l0_mm: p.l0_mm,
+        alpha0_deg: p.alpha0_deg,
+    })
+}
