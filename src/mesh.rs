@@ -56,7 +56,11 @@ pub enum LineKind {
     /// (mm²; segments in series along one fascicle carry the same share), `l_opt` the
     /// segment's optimal length (mm), i.e. its reference length divided by the fascicle's
     /// reference length ratio r_ref = L_ref / L_opt.
-    Active { area: f64, l_opt: f64, compartment: usize },
+    Active {
+        area: f64,
+        l_opt: f64,
+        compartment: usize,
+    },
 }
 
 /// A straight 1-D element whose two end points sit at fixed natural coordinates of one

@@ -40,7 +40,10 @@ impl ModelConfig {
         let m = &self.materials;
         let pos = [
             ("materials.mu_muscle", m.mu_muscle),
-            ("materials.mu_superficial_aponeurosis", m.mu_superficial_aponeurosis),
+            (
+                "materials.mu_superficial_aponeurosis",
+                m.mu_superficial_aponeurosis,
+            ),
             ("materials.mu_central_aponeurosis", m.mu_central_aponeurosis),
             ("materials.mu_tendon", m.mu_tendon),
             ("materials.kappa_over_mu", m.kappa_over_mu),
@@ -212,7 +215,9 @@ impl Muscle {
     pub fn step(&mut self, _t: f64, h: f64, u: &Inputs) -> Result<(), ModelError> {
         self.check_inputs(u)?;
         if !(h.is_finite() && h > 0.0) {
-            return Err(ModelError::InvalidInput(format!("step size {h} s must be > 0")));
+            return Err(ModelError::InvalidInput(format!(
+                "step size {h} s must be > 0"
+            )));
         }
         self.l = u.mtu_length;
         self.a = u.activation;

@@ -1,0 +1,386 @@
+//! The parametric tibialis anterior mesh reproduces the architecture it is built from.
+
+use myofem::mesh::{LineKind, Mesh, Tissue};
+use myofem::ta::ankle;
+use myofem::ta::geometry::{
+    fascicle_geometry, gauss8, hex_jacobian_det, hex_volume, line_endpoints, passive_fascicle,
+};
+use myofem::ta::{build_ta, Divisions, TaModel, TaParams};
+
+fn model(level: u32, three_heads: bool) -> TaModel {
+    build_ta(level, three_heads, &TaParams::default()).unwrap()
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn count(m: &Mesh, t: Tissue) -> usize {
+    m.hexes.iter().filter(|h| h.tissue == t).count()
+}
+
+#[test]
+fn default_level_has_about_the_papers_390_elements() {
+    let n: Vec<usize> = (0..4).map(|l| model(l, false).mesh.hexes.len()).collect();
+    assert!((370..=410).contains(&n[1]), "level 1: {}", n[1]);
+    assert!((80..=130).contains(&n[0]), "level 0: {}", n[0]);
+    assert!(n[2] >= 2 * n[1] && n[2] <= 4 * n[1], "level 2: {}", n[2]);
+    assert!(n[3] >= 8 * n[1], "level 3: {} < 8 × {}", n[3], n[1]);
+    for (l, &nl) in n.iter().enumerate() {
+        assert_eq!(nl, Divisions::of_level(l as u32).unwrap().hex_count());
+    }
+    assert!(build_ta(4, false, &TaParams::default()).is_err());
+}
+
+#[test]
+fn every_tissue_is_present_and_tendon_fibres_only_in_the_tendon() {
+    let m = model(1, false).mesh;
+    for t in Tissue::ALL {
+        assert!(count(&m, t) > 0, "{t:?} missing");
+    }
+    let d = Divisions::of_level(1).unwrap();
+    assert_eq!(count(&m, Tissue::Muscle), 2 * d.n_s * d.n_y * d.n_z);
+    for l in &m.lines {
+        let host = &m.hexes[l.host];
+        match l.kind {
+            LineKind::Tendon { .. } => assert_eq!(host.tissue, Tissue::Tendon),
+            LineKind::Active { compartment, .. } => {
+                assert_eq!(host.tissue, Tissue::Muscle);
+                assert_eq!(host.compartment, Some(compartment));
+            }
+        }
+    }
+    // One line element per muscle hex and per tendon hex, none in the aponeuroses.
+    assert_eq!(
+        m.lines.len(),
+        count(&m, Tissue::Muscle) + count(&m, Tissue::Tendon)
+    );
+}
+
+#[test]
+fn all_jacobians_are_positive_at_all_gauss_points() {
+    for level in 0..4 {
+        let m = model(level, false).mesh;
+        for (e, h) in m.hexes.iter().enumerate() {
+            for q in gauss8() {
+                let j = hex_jacobian_det(&m.nodes, h, q);
+                assert!(
+                    j > 0.0,
+                    "level {level} hex {e} ({:?}): det J = {j}",
+                    h.tissue
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn muscle_volume_is_80_1_g_at_1_06_g_per_cm3() {
+    for level in 0..4 {
+        let m = model(level, false).mesh;
+        let v: f64 = m
+            .hexes
+            .iter()
+            .filter(|h| h.tissue == Tissue::Muscle)
+            .map(|h| hex_volume(&m.nodes, h))
+            .sum();
+        assert!(
+            (v / 75_566.0 - 1.0).abs() < 0.01,
+            "level {level}: V = {v} mm³"
+        );
+    }
+}
+
+#[test]
+fn pcsa_shares_add_up_to_1090_mm2() {
+    for level in 0..4 {
+        let ta = model(level, false);
+        let d = ta.divisions;
+        let mut total = 0.0;
+        let mut n_active = 0;
+        for l in &ta.mesh.lines {
+            if let LineKind::Active { area, .. } = l.kind {
+                total += area;
+                n_active += 1;
+            }
+        }
+        // Every segment of a column carries the column's share, so the segment sum counts
+        // each column n_y times.
+        let pcsa = total / d.n_y as f64;
+        assert_eq!(n_active, 2 * d.n_s * d.n_z * d.n_y);
+        assert!((pcsa - 1090.0).abs() < 1e-6, "level {level}: {pcsa}");
+        assert!((ta.pcsa_mm2 - 1090.0).abs() < 1e-12);
+    }
+}
+
+/// Columns of active segments rebuilt from the mesh geometry: start at segments no other
+/// segment ends at, follow end point = start point of the next.
+fn columns(m: &Mesh) -> Vec<Vec<usize>> {
+    let act: Vec<usize> = (0..m.lines.len())
+        .filter(|&i| matches!(m.lines[i].kind, LineKind::Active { .. }))
+        .collect();
+    let ends: Vec<([f64; 3], [f64; 3])> = act
+        .iter()
+        .map(|&i| line_endpoints(m, &m.nodes, &m.lines[i]))
+        .collect();
+    let tol = 1e-9;
+    let mut cols = Vec::new();
+    for (ia, &(a, _)) in ends.iter().enumerate() {
+        if ends.iter().any(|&(_, b)| dist(a, b) < tol) {
+            continue;
+        }
+        let mut c = vec![act[ia]];
+        let mut cur = ia;
+        while let Some(nx) = (0..ends.len()).find(|&j| dist(ends[cur].1, ends[j].0) < tol) {
+            c.push(act[nx]);
+            cur = nx;
+        }
+        cols.push(c);
+    }
+    cols
+}
+
+#[test]
+fn segments_of_every_column_chain_end_to_end() {
+    for level in 0..3 {
+        let ta = model(level, false);
+        let m = &ta.mesh;
+        let d = ta.divisions;
+        let cols = columns(m);
+        assert_eq!(cols.len(), 2 * d.n_s * d.n_z, "level {level}");
+        for c in &cols {
+            assert_eq!(c.len(), d.n_y);
+            let mut len = 0.0;
+            for &s in c {
+                let (a, b) = line_endpoints(m, &m.nodes, &m.lines[s]);
+                len += dist(a, b);
+            }
+            assert!((len - ta.l0_mm).abs() < 1e-9, "column length {len}");
+            // Same PCSA share along the column; the segments' l_opt add up to L_opt.
+            let shares: Vec<(f64, f64)> = c
+                .iter()
+                .map(|&s| match m.lines[s].kind {
+                    LineKind::Active { area, l_opt, .. } => (area, l_opt),
+                    _ => unreachable!(),
+                })
+                .collect();
+            assert!(shares.iter().all(|s| (s.0 - shares[0].0).abs() < 1e-12));
+            let lopt: f64 = shares.iter().map(|s| s.1).sum();
+            assert!((lopt - 68.3).abs() < 1e-9, "Σ l_opt = {lopt}");
+            // From the origin surface (superficial aponeurosis or bone) to the central
+            // aponeurosis.
+            let (a, _) = line_endpoints(m, &m.nodes, &m.lines[c[0]]);
+            let (_, b) = line_endpoints(m, &m.nodes, &m.lines[*c.last().unwrap()]);
+            let half_t = 0.5 * ta.central_apo_thickness_mm;
+            assert!((a[1].abs() - (half_t + ta.half_thickness_mm)).abs() < 1e-9);
+            assert!((b[1].abs() - half_t).abs() < 1e-9);
+        }
+        for ch in &m.chains {
+            assert!(
+                cols.contains(&ch.segments),
+                "chain {} is not a column",
+                ch.name
+            );
+        }
+    }
+}
+
+#[test]
+fn fibre_field_follows_the_segments() {
+    let m = model(1, false).mesh;
+    for l in &m.lines {
+        if let LineKind::Active { .. } = l.kind {
+            let (a, b) = line_endpoints(&m, &m.nodes, l);
+            let len = dist(a, b);
+            let f = m.hexes[l.host].fibre;
+            for i in 0..3 {
+                assert!((f[i] - (b[i] - a[i]) / len).abs() < 1e-12);
+            }
+            assert!((m.hexes[l.host].l_opt - 68.3).abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn representative_fascicles_have_the_reference_length_and_pennation() {
+    let p = TaParams::default();
+    assert!((p.l0_mm - 65.4).abs() < 0.3, "L0 = {}", p.l0_mm);
+    assert!((p.alpha0_deg - 13.8).abs() < 0.2, "α0 = {}", p.alpha0_deg);
+    for level in 0..4 {
+        let ta = model(level, false);
+        let m = &ta.mesh;
+        let names: Vec<&str> = m.chains.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["superficial", "deep"]);
+        for (ci, ch) in m.chains.iter().enumerate() {
+            let g = fascicle_geometry(m, &m.nodes, ci);
+            assert!(
+                (g.length_mm - p.l0_mm).abs() < 1e-9,
+                "{}: {}",
+                ch.name,
+                g.length_mm
+            );
+            assert!((g.pennation_rad.to_degrees() - p.alpha0_deg).abs() < 1e-9);
+            for &s in &ch.segments {
+                assert_eq!(m.lines[s].chain, Some(ci));
+            }
+            // Mid-belly, mid-width.
+            let (a, b) = line_endpoints(m, &m.nodes, &m.lines[ch.segments[0]]);
+            let ds = ta.belly_length_mm / ta.divisions.n_s as f64;
+            assert!((a[0] - 0.5 * ta.belly_length_mm).abs() <= ds + 1e-9);
+            assert!(a[2].abs() <= ta.width_mm / ta.divisions.n_z as f64 + 1e-9);
+            assert!((b[2] - a[2]).abs() < 1e-12);
+            // The aponeurosis nodes straddle the insertion, on the central aponeurosis.
+            let (_, ins) = line_endpoints(m, &m.nodes, &m.lines[*ch.segments.last().unwrap()]);
+            let [n0, n1] = ch.apo_nodes;
+            assert!(m.nodes[n0][0] < ins[0] && ins[0] < m.nodes[n1][0]);
+            assert!((m.nodes[n0][1] - ins[1]).abs() < 1e-12);
+        }
+    }
+    let on_chains = model(1, false)
+        .mesh
+        .lines
+        .iter()
+        .filter(|l| l.chain.is_some())
+        .count();
+    assert_eq!(on_chains, 2 * Divisions::of_level(1).unwrap().n_y);
+}
+
+#[test]
+fn passive_calibration_lands_on_ito_1998_at_20_degrees() {
+    let p = TaParams::default();
+    let d = ankle::mtu_length_mm(20.0) - ankle::mtu_length_mm(-15.0);
+    assert!((d - 25.1).abs() < 1e-9);
+    let (l, a) = passive_fascicle(p.l0_mm, p.alpha0_deg, d);
+    assert!((l - 90.0).abs() < 1e-9, "L(20°) = {l}");
+    assert!((a - 10.0).abs() < 1e-9, "α(20°) = {a}");
+    let ta = model(1, false);
+    assert!((ta.half_thickness_mm - 90.0 * 10f64.to_radians().sin()).abs() < 1e-9);
+}
+
+#[test]
+fn boundary_sets_are_nonempty_disjoint_and_in_place() {
+    for level in 0..4 {
+        let ta = model(level, false);
+        let m = &ta.mesh;
+        let fixed = m.node_set("fixed").unwrap();
+        let end = m.node_set("tendon_end").unwrap();
+        assert!(!fixed.is_empty() && !end.is_empty());
+        assert!(fixed.iter().all(|a| !end.contains(a)));
+        assert_eq!(end.len(), 2 * (ta.divisions.n_z + 1));
+        for &a in end {
+            assert!((m.nodes[a][0] - ta.l_mt_ref_mm).abs() < 1e-9);
+        }
+        assert!((ta.l_mt_ref_mm - 292.6).abs() < 1e-9);
+        let max_x = m.nodes.iter().map(|p| p[0]).fold(f64::MIN, f64::max);
+        assert!((max_x - 292.6).abs() < 1e-9);
+        assert!(m.nodes.iter().map(|p| p[0]).fold(f64::MAX, f64::min).abs() < 1e-9);
+        // "fixed" = the bone surface (deepest node layer) ∪ the proximal face.
+        let ymin = m.nodes.iter().map(|p| p[1]).fold(f64::MAX, f64::min);
+        let bone = m.node_set("bone").unwrap();
+        let prox = m.node_set("proximal_end").unwrap();
+        for &a in bone {
+            assert!((m.nodes[a][1] - ymin).abs() < 1e-9);
+        }
+        for &a in fixed {
+            assert!(bone.contains(&a) || prox.contains(&a));
+        }
+        assert!(bone.iter().chain(prox).all(|a| fixed.contains(a)));
+        // Central-aponeurosis mid-line: z = 0, ordered proximal → distal.
+        let apo = m.node_set("central_apo_mid").unwrap();
+        assert_eq!(apo.len(), ta.divisions.n_s + 1);
+        assert!(apo.windows(2).all(|w| m.nodes[w[1]][0] > m.nodes[w[0]][0]));
+        assert!(apo.iter().all(|&a| m.nodes[a][2].abs() < 1e-12));
+        assert!((m.nodes[*apo.last().unwrap()][0] - ta.apo_end_x_mm).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn tendon_band_has_the_tendon_cross_section() {
+    let ta = model(1, false);
+    let m = &ta.mesh;
+    assert!((25.0..=30.0).contains(&ta.tendon_csa_mm2));
+    assert!((ta.central_apo_thickness_mm * ta.width_mm - ta.tendon_csa_mm2).abs() < 1e-12);
+    let n_z = ta.divisions.n_z as f64;
+    let mut tendon_len = 0.0;
+    for l in &m.lines {
+        if let LineKind::Tendon { area } = l.kind {
+            assert!((area - ta.tendon_csa_mm2 / n_z).abs() < 1e-12);
+            let (a, b) = line_endpoints(m, &m.nodes, l);
+            assert!((b[1] - a[1]).abs() < 1e-12 && (b[2] - a[2]).abs() < 1e-12 && b[0] > a[0]);
+            tendon_len += b[0] - a[0];
+        }
+    }
+    assert!((tendon_len / n_z - (ta.l_mt_ref_mm - ta.apo_end_x_mm)).abs() < 1e-9);
+    let v: f64 = m
+        .hexes
+        .iter()
+        .filter(|h| h.tissue == Tissue::Tendon)
+        .map(|h| hex_volume(&m.nodes, h))
+        .sum();
+    assert!((v / (ta.l_mt_ref_mm - ta.apo_end_x_mm) - ta.tendon_csa_mm2).abs() < 1e-9);
+}
+
+#[test]
+fn three_heads_partition_the_muscle() {
+    for level in 0..4 {
+        let ta = model(level, true);
+        let m = &ta.mesh;
+        assert_eq!(m.compartments, ["A", "B", "C"]);
+        let mut n = [0usize; 3];
+        for h in &m.hexes {
+            match (h.tissue, h.compartment) {
+                (Tissue::Muscle, Some(c)) => {
+                    n[c] += 1;
+                    let zc: f64 = h.nodes.iter().map(|&a| m.nodes[a][2]).sum::<f64>() / 8.0;
+                    let yc: f64 = h.nodes.iter().map(|&a| m.nodes[a][1]).sum::<f64>() / 8.0;
+                    match c {
+                        0 => assert!(yc > 0.0),
+                        1 => assert!(yc < 0.0 && zc < 0.0),
+                        _ => assert!(yc < 0.0 && zc > 0.0),
+                    }
+                }
+                (Tissue::Muscle, None) => panic!("muscle hex without compartment"),
+                (_, c) => assert_eq!(c, None),
+            }
+        }
+        assert_eq!(n.iter().sum::<usize>(), count(m, Tissue::Muscle));
+        assert_eq!(n[1], n[2]);
+        assert_eq!(n[0], n[1] + n[2]);
+        let two = model(level, false).mesh;
+        assert_eq!(two.compartments, ["superficial", "deep"]);
+        assert_eq!(two.hexes.len(), m.hexes.len());
+    }
+}
+
+#[test]
+fn bad_parameters_are_refused_with_their_name() {
+    let p = TaParams {
+        width_mm: -1.0,
+        ..TaParams::default()
+    };
+    assert!(build_ta(1, false, &p).unwrap_err().contains("width_mm"));
+    let p = TaParams {
+        alpha0_deg: f64::NAN,
+        ..TaParams::default()
+    };
+    assert!(build_ta(1, false, &p).unwrap_err().contains("alpha0_deg"));
+    let p = TaParams {
+        muscle_mass_g: 300.0,
+        ..TaParams::default()
+    };
+    assert!(
+        build_ta(1, false, &p).is_err(),
+        "belly longer than the MTU accepted"
+    );
+}
+
+#[test]
+fn params_round_trip_through_json() {
+    let p = TaParams::default();
+    let s = serde_json::to_string(&p).unwrap();
+    let q: TaParams = serde_json::from_str(&s).unwrap();
+    assert_eq!(p, q);
+    let partial: TaParams = serde_json::from_str("{\"width_mm\": 20.0}").unwrap();
+    assert_eq!(partial.width_mm, 20.0);
+    assert_eq!(partial.l0_mm, p.l0_mm);
+}
