@@ -79,10 +79,16 @@ fn push_fields(out: &mut String, tag: &str, fields: &[Field]) {
     }
     let _ = writeln!(out, "      <{tag}>");
     for f in fields {
+        // Scalars without NumberOfComponents (VTK's default 1), so readers give 1-D arrays.
+        let ncomp = if f.ncomp == 1 {
+            String::new()
+        } else {
+            format!(" NumberOfComponents=\"{}\"", f.ncomp)
+        };
         let _ = write!(
             out,
-            "        <DataArray type=\"Float64\" Name=\"{}\" NumberOfComponents=\"{}\" format=\"ascii\">",
-            f.name, f.ncomp
+            "        <DataArray type=\"Float64\" Name=\"{}\"{ncomp} format=\"ascii\">",
+            f.name
         );
         push_f64s(out, f.data.iter().copied());
         let _ = writeln!(out, "        </DataArray>");
@@ -203,7 +209,7 @@ mod tests {
         assert!(s.starts_with("<?xml"));
         assert!(s.contains("<Piece NumberOfPoints=\"8\" NumberOfCells=\"1\">"));
         assert!(s.contains("Name=\"u\" NumberOfComponents=\"3\""));
-        assert!(s.contains("Name=\"material\" NumberOfComponents=\"1\""));
+        assert!(s.contains("Name=\"material\" format=\"ascii\">\n2e0\n"));
         assert!(s.contains("\n0 1 2 3 4 5 6 7\n"));
         for tag in [
             "VTKFile",

@@ -1,0 +1,57 @@
+"""The VTU writer's output reads back with meshio and matches the mesh it was written from."""
+
+import json
+import pathlib
+import subprocess
+
+import meshio
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+TISSUE_ID = {"Muscle": 0, "SuperficialAponeurosis": 1, "CentralAponeurosis": 2, "Tendon": 3}
+
+
+def write_demo(tmp_path, *extra):
+    out = tmp_path / "ta.vtu"
+    subprocess.run(
+        ["cargo", "run", "--release", "--quiet", "--example", "write_vtu_demo", "--", str(out), *extra],
+        cwd=ROOT,
+        check=True,
+    )
+    mesh = json.loads(pathlib.Path(str(out) + ".json").read_text())
+    return meshio.read(out), mesh
+
+
+@pytest.mark.parametrize("extra", [(), ("1", "--three-heads")])
+def test_vtu_matches_the_mesh(tmp_path, extra):
+    grid, mesh = write_demo(tmp_path, *extra)
+    nodes = np.array(mesh["nodes"])
+    hexes = mesh["hexes"]
+    assert grid.points.shape == nodes.shape
+    np.testing.assert_array_equal(grid.points, nodes)
+    assert [b.type for b in grid.cells] == ["hexahedron"]
+    conn = grid.cells[0].data
+    assert conn.shape == (len(hexes), 8)
+    np.testing.assert_array_equal(conn, np.array([h["nodes"] for h in hexes]))
+
+    material = grid.cell_data["material"][0]
+    np.testing.assert_array_equal(material, [TISSUE_ID[h["tissue"]] for h in hexes])
+    compartment = grid.cell_data["compartment"][0]
+    expected = [-1 if h["compartment"] is None else h["compartment"] for h in hexes]
+    np.testing.assert_array_equal(compartment, expected)
+    fibre = grid.cell_data["fibre"][0]
+    assert fibre.shape == (len(hexes), 3)
+    np.testing.assert_allclose(fibre, [h["fibre"] for h in hexes], rtol=0, atol=0)
+    np.testing.assert_allclose(np.linalg.norm(fibre, axis=1), 1.0, atol=1e-12)
+    assert set(np.unique(compartment)) == ({-1, 0, 1, 2} if extra else {-1, 0, 1})
+
+
+def test_level0_counts(tmp_path):
+    grid, mesh = write_demo(tmp_path)
+    assert 80 <= len(mesh["hexes"]) <= 130
+    # Every tissue is present, and muscle cells are exactly those with a compartment.
+    material = grid.cell_data["material"][0]
+    compartment = grid.cell_data["compartment"][0]
+    assert set(np.unique(material)) == {0, 1, 2, 3}
+    np.testing.assert_array_equal(material == 0, compartment >= 0)
