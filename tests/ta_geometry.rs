@@ -285,6 +285,12 @@ fn boundary_sets_are_nonempty_disjoint_and_in_place() {
             assert!(bone.contains(&a) || prox.contains(&a));
         }
         assert!(bone.iter().chain(prox).all(|a| fixed.contains(a)));
+        let apo_prox = m.node_set("central_apo_proximal").unwrap();
+        assert_eq!(apo_prox.len(), 2 * (ta.divisions.n_z + 1));
+        assert!(apo_prox.iter().all(|a| prox.contains(a)));
+        assert!(apo_prox
+            .iter()
+            .all(|&a| m.nodes[a][1].abs() <= 0.5 * ta.central_apo_thickness_mm + 1e-12));
         // Central-aponeurosis mid-line: z = 0, ordered proximal → distal.
         let apo = m.node_set("central_apo_mid").unwrap();
         assert_eq!(apo.len(), ta.divisions.n_s + 1);
@@ -383,4 +389,45 @@ fn params_round_trip_through_json() {
     let partial: TaParams = serde_json::from_str("{\"width_mm\": 20.0}").unwrap();
     assert_eq!(partial.width_mm, 20.0);
     assert_eq!(partial.l0_mm, p.l0_mm);
+}
+
+#[test]
+fn mesh_is_conforming_every_node_used_none_duplicated() {
+    for level in 0..3 {
+        let m = model(level, false).mesh;
+        let mut used = vec![false; m.nodes.len()];
+        for h in &m.hexes {
+            for &a in &h.nodes {
+                used[a] = true;
+            }
+        }
+        assert!(used.iter().all(|&u| u), "level {level}: unused node");
+        let mut pts: Vec<[f64; 3]> = m.nodes.clone();
+        pts.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        for w in pts.windows(2) {
+            assert!(
+                dist(w[0], w[1]) > 1e-6,
+                "level {level}: coincident nodes at {:?}",
+                w[0]
+            );
+        }
+        // Each interior face is shared by exactly two hexes, so no hanging faces.
+        let mut faces = std::collections::HashMap::new();
+        const F: [[usize; 4]; 6] = [
+            [0, 1, 2, 3],
+            [4, 5, 6, 7],
+            [0, 1, 5, 4],
+            [1, 2, 6, 5],
+            [2, 3, 7, 6],
+            [3, 0, 4, 7],
+        ];
+        for h in &m.hexes {
+            for f in F {
+                let mut k: Vec<usize> = f.iter().map(|&i| h.nodes[i]).collect();
+                k.sort_unstable();
+                *faces.entry(k).or_insert(0usize) += 1;
+            }
+        }
+        assert!(faces.values().all(|&c| c <= 2));
+    }
 }

@@ -628,6 +628,11 @@ pub fn build_ta(level: u32, three_heads: bool, p: &TaParams) -> Result<TaModel, 
         .map(|(jj, k)| tnode(n_t, jj, k))
         .collect();
     tendon_end.sort_unstable();
+    // The central aponeurosis' proximal end is part of "proximal_end" / "fixed"; a model that
+    // lets the aponeurosis slide proximally can subtract this set.
+    let apo_proximal: Vec<usize> = (0..nk)
+        .flat_map(|k| [bnode(0, n_y, k), bnode(0, n_y + 1, k)])
+        .collect();
     let apo_mid: Vec<usize> = (0..ni).map(|i| bnode(i, n_y + 1, k_mid)).collect();
     let apo_mid_deep: Vec<usize> = (0..ni).map(|i| bnode(i, n_y, k_mid)).collect();
     let ns = &mut mesh.node_sets;
@@ -636,6 +641,7 @@ pub fn build_ta(level: u32, three_heads: bool, p: &TaParams) -> Result<TaModel, 
     ns.insert("fixed".into(), fixed);
     ns.insert("tendon_end".into(), tendon_end);
     ns.insert("central_apo_mid".into(), apo_mid);
+    ns.insert("central_apo_proximal".into(), apo_proximal);
     ns.insert("central_apo_mid_deep".into(), apo_mid_deep);
 
     Ok(TaModel {
