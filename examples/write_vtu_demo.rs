@@ -3,33 +3,12 @@
 //!
 //! `cargo run --release --example write_vtu_demo -- <out.vtu> [level] [--three-heads]`
 
-use myofem::io::{write_vtu, Field, VtuFrame};
-use myofem::mesh::Mesh;
+use myofem::io::{mesh_frame, write_vtu};
 use myofem::ta::{build_ta, TaParams};
 
-/// Cell fields: `material` (Tissue::id), `compartment` (−1 for passive tissue), `fibre`.
-pub fn mesh_frame(m: &Mesh) -> VtuFrame {
-    VtuFrame {
-        points: m.nodes.clone(),
-        cells: m.hexes.iter().map(|h| h.nodes).collect(),
-        point_fields: Vec::new(),
-        cell_fields: vec![
-            Field::new(
-                "material",
-                1,
-                m.hexes.iter().map(|h| h.tissue.id() as f64).collect(),
-            ),
-            Field::new(
-                "compartment",
-                1,
-                m.hexes
-                    .iter()
-                    .map(|h| h.compartment.map_or(-1.0, |c| c as f64))
-                    .collect(),
-            ),
-            Field::new("fibre", 3, m.hexes.iter().flat_map(|h| h.fibre).collect()),
-        ],
-    }
+fn fail(e: String) -> ! {
+    eprintln!("{e}");
+    std::process::exit(1)
 }
 
 fn main() {
@@ -38,22 +17,19 @@ fn main() {
         eprintln!("usage: write_vtu_demo <out.vtu> [level] [--three-heads]");
         std::process::exit(2);
     };
-    let level = args
-        .get(1)
-        .filter(|a| !a.starts_with("--"))
-        .map(|a| a.parse().expect("level must be 0..3"))
-        .unwrap_or(0);
+    let level = match args.get(1).filter(|a| !a.starts_with("--")) {
+        Some(a) => a
+            .parse()
+            .unwrap_or_else(|_| fail(format!("level '{a}' must be 0, 1, 2 or 3"))),
+        None => 0,
+    };
     let three_heads = args.iter().any(|a| a == "--three-heads");
-    let ta = build_ta(level, three_heads, &TaParams::default()).unwrap_or_else(|e| {
-        eprintln!("{e}");
-        std::process::exit(1);
-    });
-    if let Err(e) = write_vtu(out, &mesh_frame(&ta.mesh)) {
-        eprintln!("{e}");
-        std::process::exit(1);
-    }
+    let ta = build_ta(level, three_heads, &TaParams::default()).unwrap_or_else(|e| fail(e));
+    let frame = mesh_frame(&ta.mesh, &ta.mesh.nodes).unwrap_or_else(|e| fail(e));
+    write_vtu(out, &frame).unwrap_or_else(|e| fail(e));
     let json = serde_json::to_string(&ta.mesh).expect("mesh serialises");
-    std::fs::write(format!("{out}.json"), json).expect("cannot write the JSON mesh");
+    std::fs::write(format!("{out}.json"), json)
+        .unwrap_or_else(|e| fail(format!("cannot write {out}.json: {e}")));
     println!(
         "{out}: {} points, {} hex8 (level {level})",
         ta.mesh.nodes.len(),

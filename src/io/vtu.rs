@@ -4,6 +4,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use crate::mesh::Mesh;
+
 /// A named nodal or cell field with `ncomp` components per entry, entries contiguous.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Field {
@@ -32,6 +34,48 @@ pub struct VtuFrame {
 }
 
 const VTK_HEXAHEDRON: u8 = 12;
+
+/// Frame of `mesh` at nodal positions `x` (the reference `mesh.nodes` or a deformed state),
+/// with the point field `displacement` (x − reference) and the cell fields `material`
+/// (`Tissue::id`), `compartment` (−1 for passive tissue) and `fibre` (reference direction).
+pub fn mesh_frame(mesh: &Mesh, x: &[[f64; 3]]) -> Result<VtuFrame, String> {
+    if x.len() != mesh.nodes.len() {
+        return Err(format!(
+            "{} positions for a mesh of {} nodes",
+            x.len(),
+            mesh.nodes.len()
+        ));
+    }
+    let hexes = &mesh.hexes;
+    Ok(VtuFrame {
+        points: x.to_vec(),
+        cells: hexes.iter().map(|h| h.nodes).collect(),
+        point_fields: vec![Field::new(
+            "displacement",
+            3,
+            x.iter()
+                .zip(&mesh.nodes)
+                .flat_map(|(p, q)| [p[0] - q[0], p[1] - q[1], p[2] - q[2]])
+                .collect(),
+        )],
+        cell_fields: vec![
+            Field::new(
+                "material",
+                1,
+                hexes.iter().map(|h| h.tissue.id() as f64).collect(),
+            ),
+            Field::new(
+                "compartment",
+                1,
+                hexes
+                    .iter()
+                    .map(|h| h.compartment.map_or(-1.0, |c| c as f64))
+                    .collect(),
+            ),
+            Field::new("fibre", 3, hexes.iter().flat_map(|h| h.fibre).collect()),
+        ],
+    })
+}
 
 fn check(frame: &VtuFrame) -> Result<(), String> {
     let np = frame.points.len();
@@ -245,6 +289,22 @@ mod tests {
             .map(|t| t.parse().unwrap())
             .collect();
         assert_eq!(vals, unit_cube().point_fields[0].data);
+    }
+
+    #[test]
+    fn mesh_frame_carries_the_mesh_fields() {
+        use crate::mesh::Tissue;
+        let mut m = Mesh::block([2, 1, 1], [2.0, 1.0, 1.0], Tissue::Tendon);
+        m.hexes[1].tissue = Tissue::Muscle;
+        m.hexes[1].compartment = Some(1);
+        let x: Vec<[f64; 3]> = m.nodes.iter().map(|p| [p[0] * 1.5, p[1], p[2]]).collect();
+        let f = mesh_frame(&m, &x).unwrap();
+        assert_eq!(f.cells.len(), 2);
+        assert_eq!(f.cell_fields[0].data, [3.0, 0.0]);
+        assert_eq!(f.cell_fields[1].data, [-1.0, 1.0]);
+        assert_eq!(f.point_fields[0].data[3 * 2], 1.0); // node 2 at x = 2 → 3
+        assert!(mesh_frame(&m, &x[1..]).is_err());
+        assert!(vtu_string(&f).is_ok());
     }
 
     #[test]

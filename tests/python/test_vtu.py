@@ -1,4 +1,8 @@
-"""The VTU writer's output reads back with meshio and matches the mesh it was written from."""
+"""The VTU writer's output reads back with meshio and matches the mesh it was written from.
+
+Run from the crate root: `.venv/bin/python -m pytest tests/python` (builds the
+`write_vtu_demo` example with cargo; honours CARGO_TARGET_DIR).
+"""
 
 import json
 import pathlib
@@ -45,6 +49,7 @@ def test_vtu_matches_the_mesh(tmp_path, extra):
     np.testing.assert_allclose(fibre, [h["fibre"] for h in hexes], rtol=0, atol=0)
     np.testing.assert_allclose(np.linalg.norm(fibre, axis=1), 1.0, atol=1e-12)
     assert set(np.unique(compartment)) == ({-1, 0, 1, 2} if extra else {-1, 0, 1})
+    np.testing.assert_array_equal(grid.point_data["displacement"], 0.0)
 
 
 def test_level0_counts(tmp_path):
