@@ -12,7 +12,7 @@
 //! ```text
 //!  y = t_ca/2 + h + t_sa  ────────────────  superficial aponeurosis (x = s)
 //!  y = t_ca/2 + h         \  \  \  \  \      superficial half: d = t_ca/2 + h − y
-//!                          \  \  \  \  \     fascicles from (s, h) down to (s + h cot α₀, 0)
+//!                          \  \  \  \  \     fascicle: (s, t_ca/2 + h) → (s + h cot α₀, t_ca/2)
 //!  y = ±t_ca/2             ══════════════════════  central aponeurosis → free tendon
 //!                          /  /  /  /  /     deep half: d = y + t_ca/2 + h
 //!  y = −t_ca/2 − h        /  /  /  /  /      bone / interosseous membrane (fixed)
@@ -288,7 +288,7 @@ pub fn hex8_grad(xi: [f64; 3]) -> [[f64; 3]; 8] {
     g
 }
 
-/// Point of hex `h` at natural coordinates `xi`, with nodal positions `x`.
+/// Point of `hex` at natural coordinates `xi`, with nodal positions `x`.
 pub fn hex_point(x: &[[f64; 3]], hex: &Hex, xi: [f64; 3]) -> [f64; 3] {
     let n = hex8_shape(xi);
     let mut p = [0.0; 3];
@@ -300,7 +300,7 @@ pub fn hex_point(x: &[[f64; 3]], hex: &Hex, xi: [f64; 3]) -> [f64; 3] {
     p
 }
 
-/// det(∂x/∂ξ) of hex `h` at `xi`.
+/// det(∂x/∂ξ) of `hex` at `xi`, with nodal positions `x`.
 pub fn hex_jacobian_det(x: &[[f64; 3]], hex: &Hex, xi: [f64; 3]) -> f64 {
     let g = hex8_grad(xi);
     let mut j = [[0.0; 3]; 3];
@@ -323,7 +323,7 @@ pub fn gauss8() -> [[f64; 3]; 8] {
     HEX8_CORNERS.map(|c| [c[0] * g, c[1] * g, c[2] * g])
 }
 
-/// Volume of hex `h` (2×2×2 Gauss, exact for the trilinear map).
+/// Volume of `hex` (2×2×2 Gauss, exact for the trilinear map).
 pub fn hex_volume(x: &[[f64; 3]], hex: &Hex) -> f64 {
     gauss8().iter().map(|&q| hex_jacobian_det(x, hex, q)).sum()
 }
@@ -347,8 +347,9 @@ fn norm(a: [f64; 3]) -> f64 {
 pub struct FascicleGeometry {
     /// Arc length of the chain of segments (mm).
     pub length_mm: f64,
-    /// Angle between the fascicle chord and the central-aponeurosis chord of the chain's
-    /// `apo_nodes`, both projected on the mid-sagittal (x, y) plane (rad).
+    /// Angle between the fascicle chord (first segment's start → last segment's end) and the
+    /// central-aponeurosis chord of the chain's `apo_nodes`, both projected on the
+    /// mid-sagittal (x, y) plane, as ultrasound measures it (rad, in [0, π/2]).
     pub pennation_rad: f64,
 }
 
