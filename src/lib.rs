@@ -2,14 +2,17 @@
 //! shipped as an FMI 2.0 co-simulation FMU.
 //!
 //! Layers, one direction of dependency:
-//! `mesh` / `material` → `element` → `assembly` → `solver` → `model` → `fmi`.
+//! `mesh` / `material` → `element` → `assembly` → `solver` → `simulation` → `ta` (the
+//! muscle's geometry) → `model` (inputs → state → outputs) → `fmi` (the C ABI).
 
 pub mod assembly;
 pub mod element;
 pub mod integrator;
+pub mod io;
 pub mod material;
 pub mod mesh;
 pub mod model;
 pub mod params;
 pub mod simulation;
 pub mod solver;
+pub mod ta;
