@@ -81,8 +81,8 @@ impl Default for NonlinearSolver {
     fn default() -> Self {
         NonlinearSolver {
             kind: SolverKind::Newton,
-            rel_tol: 1e-8,
-            abs_tol: 1e-7,
+            rel_tol: 1e-9,
+            abs_tol: 1e-5,
             du_tol: 1e-6,
             max_iterations: 25,
             max_broyden_updates: 12,

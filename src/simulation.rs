@@ -196,6 +196,41 @@ impl Simulation {
         Ok(())
     }
 
+    /// Current nodal positions x = X + u.
+    pub fn positions(&self) -> Vec<[f64; 3]> {
+        self.sys
+            .mesh
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(n, p)| {
+                [
+                    p[0] + self.u[3 * n],
+                    p[1] + self.u[3 * n + 1],
+                    p[2] + self.u[3 * n + 2],
+                ]
+            })
+            .collect()
+    }
+
+    /// Largest |Θ − 1| of the last evaluation.
+    pub fn max_volume_error(&self) -> f64 {
+        self.sys
+            .elem_state
+            .iter()
+            .fold(0.0f64, |m, s| m.max((s.theta - 1.0).abs()))
+    }
+
+    /// Load of the converged state without rates or inertia (activation and memory kept).
+    pub fn static_load(&self) -> Load {
+        Load {
+            activation: self.activation.clone(),
+            r0: self.memory.iter().map(|m| m.r0()).collect(),
+            rate: None,
+            inertia: None,
+        }
+    }
+
     /// Marks the present state as at rest (history = current displacement).
     pub fn settle(&mut self) {
         self.hist = History::at_rest(&self.u, self.hist.dt);

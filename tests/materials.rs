@@ -149,8 +149,21 @@ fn active_stiffness_is_positive_on_the_descending_limb() {
     let (sp, _) = law.stress(0.6, 1.2 + 1e-7, 1.3, 0.9);
     assert!(((sp - s) / 1e-7 - ds).abs() < 1e-6);
     // never negative, zero outside the window
-    assert_eq!(law.stress(1.0, 0.41, 1.55, 1.0).0, 0.0);
+    assert_eq!(law.stress(1.0, 0.5, 1.55, 1.0).0, 0.0);
     assert_eq!(law.stress(1.0, 1.65, 1.0, 1.0).0, 0.0);
+    assert_eq!(law.stress(1.0, 0.39, 0.5, 1.0).0, 0.0);
+    // the window edges are C¹: value and slope continuous, derivative matches FD
+    for r in [0.405, 0.415, 1.585, 1.595] {
+        let (s, ds) = law.stress(1.0, r, 1.2, 1.0);
+        let (sp, _) = law.stress(1.0, r + 1e-7, 1.2, 1.0);
+        let (sm, _) = law.stress(1.0, r - 1e-7, 1.2, 1.0);
+        assert!(((sp - sm) / 2e-7 - ds).abs() < 1e-5, "r = {r}");
+        assert!(s > 0.0);
+    }
+    let (s_in, _) = law.stress(1.0, 1.58, 1.2, 1.0);
+    assert!((s_in - (force_length(1.2) + law.stiffness(1.2) * 0.38)).abs() < 1e-12);
+    let edge = law.stress(1.0, 1.6 - 1e-9, 1.2, 1.0).0;
+    assert!(edge < 1e-6);
 }
 
 #[test]

@@ -3,7 +3,8 @@
 use myofem::mesh::{LineKind, Mesh, Tissue};
 use myofem::ta::ankle;
 use myofem::ta::geometry::{
-    fascicle_geometry, gauss8, hex_jacobian_det, hex_volume, line_endpoints, passive_fascicle,
+    fascicle_geometry, gauss8, hex_jacobian_det, hex_volume, line_endpoints, passive_calibration,
+    passive_fascicle,
 };
 use myofem::ta::{build_ta, Divisions, TaModel, TaParams};
 
@@ -33,7 +34,7 @@ fn default_level_has_about_the_papers_390_elements() {
 }
 
 #[test]
-fn every_tissue_is_present_and_tendon_fibres_only_in_the_tendon() {
+fn every_tissue_is_present_and_collagen_fibres_only_in_tendon_and_central_aponeurosis() {
     let m = model(1, false).mesh;
     for t in Tissue::ALL {
         assert!(count(&m, t) > 0, "{t:?} missing");
@@ -43,17 +44,23 @@ fn every_tissue_is_present_and_tendon_fibres_only_in_the_tendon() {
     for l in &m.lines {
         let host = &m.hexes[l.host];
         match l.kind {
-            LineKind::Tendon { .. } => assert_eq!(host.tissue, Tissue::Tendon),
+            LineKind::Tendon { .. } => assert!(matches!(
+                host.tissue,
+                Tissue::Tendon | Tissue::CentralAponeurosis
+            )),
             LineKind::Active { compartment, .. } => {
                 assert_eq!(host.tissue, Tissue::Muscle);
                 assert_eq!(host.compartment, Some(compartment));
             }
         }
     }
-    // One line element per muscle hex and per tendon hex, none in the aponeuroses.
+    // One line element per muscle, tendon and central-aponeurosis hex, none in the
+    // superficial aponeurosis.
     assert_eq!(
         m.lines.len(),
-        count(&m, Tissue::Muscle) + count(&m, Tissue::Tendon)
+        count(&m, Tissue::Muscle)
+            + count(&m, Tissue::Tendon)
+            + count(&m, Tissue::CentralAponeurosis)
     );
 }
 
@@ -204,8 +211,8 @@ fn fibre_field_follows_the_segments() {
 #[test]
 fn representative_fascicles_have_the_reference_length_and_pennation() {
     let p = TaParams::default();
-    assert!((p.l0_mm - 65.4).abs() < 0.3, "L0 = {}", p.l0_mm);
-    assert!((p.alpha0_deg - 13.8).abs() < 0.2, "α0 = {}", p.alpha0_deg);
+    assert!((p.l0_mm - 68.66).abs() < 0.3, "L0 = {}", p.l0_mm);
+    assert!((p.alpha0_deg - 13.07).abs() < 0.2, "α0 = {}", p.alpha0_deg);
     for level in 0..4 {
         let ta = model(level, false);
         let m = &ta.mesh;
@@ -246,15 +253,16 @@ fn representative_fascicles_have_the_reference_length_and_pennation() {
 }
 
 #[test]
-fn passive_calibration_lands_on_ito_1998_at_20_degrees() {
-    let p = TaParams::default();
+fn closed_form_passive_calibration_inverts_the_sliding_fascicle() {
     let d = ankle::mtu_length_mm(20.0) - ankle::mtu_length_mm(-15.0);
     assert!((d - 25.1).abs() < 1e-9);
-    let (l, a) = passive_fascicle(p.l0_mm, p.alpha0_deg, d);
+    let (l0, a0) = passive_calibration(90.0, 10.0, d);
+    let (l, a) = passive_fascicle(l0, a0, d);
     assert!((l - 90.0).abs() < 1e-9, "L(20°) = {l}");
     assert!((a - 10.0).abs() < 1e-9, "α(20°) = {a}");
+    let p = TaParams::default();
     let ta = model(1, false);
-    assert!((ta.half_thickness_mm - 90.0 * 10f64.to_radians().sin()).abs() < 1e-9);
+    assert!((ta.half_thickness_mm - p.l0_mm * p.alpha0_deg.to_radians().sin()).abs() < 1e-9);
 }
 
 #[test]
@@ -316,7 +324,9 @@ fn tendon_band_has_the_tendon_cross_section() {
             tendon_len += b[0] - a[0];
         }
     }
-    assert!((tendon_len / n_z - (ta.l_mt_ref_mm - ta.apo_end_x_mm)).abs() < 1e-9);
+    // Collagen fibres run from the proximal end of the central aponeurosis to the tendon end.
+    let apo_start = ta.apo_end_x_mm - ta.belly_length_mm;
+    assert!((tendon_len / n_z - (ta.l_mt_ref_mm - apo_start)).abs() < 1e-9);
     let v: f64 = m
         .hexes
         .iter()

@@ -16,6 +16,28 @@
 //! that an active fibre never has a negative stiffness (a negative one makes the
 //! equilibrium of fibres in series unstable and the tangent indefinite).
 
+/// Width (in r) of the smooth edges of the force–length window: inside
+/// `[0.4 + δ, 1.6 − δ]` the law is exactly the paper's; over the last δ it tapers to zero
+/// with a C¹ cubic instead of jumping, so that a fibre crossing the window edge does not
+/// make the residual discontinuous (Newton would chatter).
+pub const WINDOW_EDGE: f64 = 0.02;
+
+/// C¹ window χ(r) ∈ [0, 1] and χ′(r).
+pub fn window(r: f64) -> (f64, f64) {
+    let ramp = |t: f64| {
+        if t <= 0.0 {
+            (0.0, 0.0)
+        } else if t >= 1.0 {
+            (1.0, 0.0)
+        } else {
+            (t * t * (3.0 - 2.0 * t), 6.0 * t * (1.0 - t))
+        }
+    };
+    let (a, da) = ramp((r - R_MIN) / WINDOW_EDGE);
+    let (b, db) = ramp((R_MAX - r) / WINDOW_EDGE);
+    (a * b, (da * b - a * db) / WINDOW_EDGE)
+}
+
 /// Parameters of the active law.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ActiveLaw {
@@ -55,10 +77,11 @@ impl ActiveLaw {
     }
 
     /// Nominal active stress (N/mm²) at activation `a`, fibre ratio `r`, memory `r0` and
-    /// force–velocity factor `fv`, with ∂/∂r. Zero (with zero slope) outside the window
-    /// or where the linearised law would go negative.
+    /// force–velocity factor `fv`, with ∂/∂r. Zero outside the window (with the C¹ edges
+    /// of [`window`]) and where the linearised law would go negative.
     pub fn stress(&self, a: f64, r: f64, r0: f64, fv: f64) -> (f64, f64) {
-        if a <= 0.0 || !(R_MIN..=R_MAX).contains(&r) {
+        let (chi, dchi) = window(r);
+        if a <= 0.0 || chi == 0.0 {
             return (0.0, 0.0);
         }
         let k = self.stiffness(r0);
@@ -66,7 +89,7 @@ impl ActiveLaw {
         if s <= 0.0 {
             return (0.0, 0.0);
         }
-        (a * fv * s, a * fv * k)
+        (a * fv * s * chi, a * fv * (k * chi + s * dchi))
     }
 }
 

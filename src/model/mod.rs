@@ -1,13 +1,22 @@
 //! The tibialis anterior muscle as a co-simulation model: inputs → state → outputs.
 //! SI units at this interface (m, m/s, N, rad); the solver inside works in mm, N, MPa.
 //!
-//! API CONTRACT used by the FMI layer (`crate::fmi`). The body below is a TEMPORARY
-//! lumped placeholder so that the FMI layer can be built and tested while the finite-
-//! element model is wired in; it is replaced by the FE model before release.
+//! The muscle is the parametric TA mesh of [`crate::ta`] solved by
+//! [`crate::simulation::Simulation`]. Boundary conditions: the bone surface of the deep
+//! half and the proximal end of the superficial aponeurosis are fixed; the distal tendon
+//! end is moved along the line of action by ΔL = L_MT − L_MT,ref (its transverse motion
+//! held). Inside a communication step `[t, t + h]` the tendon end follows
+//! `L(τ) = L_MT(t) + v_MT(t)(τ − t)`, the first-order extrapolation of the inputs set at t.
 
 use serde::{Deserialize, Serialize};
 
-use crate::params::{IntegratorKind, Materials, NonlinearSolver, SolverKind, Time};
+use crate::assembly::FeSystem;
+use crate::mesh::LineKind;
+use crate::params::{Materials, NonlinearSolver, Time};
+use crate::simulation::{BodyState, Mode, Simulation, StepReport};
+use crate::solver::nonlinear::Settings;
+use crate::ta::geometry::fascicle_geometry;
+use crate::ta::{build_ta, TaParams};
 
 /// Everything that configures a muscle instance (FMU parameters map onto these fields).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -17,6 +26,7 @@ pub struct ModelConfig {
     pub mesh_level: u32,
     /// Use the paper's three heads A, B, C instead of the two unipennate halves.
     pub three_heads: bool,
+    pub geometry: TaParams,
     pub materials: Materials,
     pub solver: NonlinearSolver,
     pub time: Time,
@@ -27,6 +37,7 @@ impl Default for ModelConfig {
         ModelConfig {
             mesh_level: 1,
             three_heads: false,
+            geometry: TaParams::default(),
             materials: Materials::default(),
             solver: NonlinearSolver::default(),
             time: Time::default(),
@@ -142,26 +153,95 @@ impl std::fmt::Display for ModelError {
 
 impl std::error::Error for ModelError {}
 
-/// One muscle instance. `Send` (instances may live on different threads).
+/// Shortest and longest accepted muscle–tendon length (m): from well inside the slack
+/// range to beyond the longest fibres the force–length window covers.
+pub const MTU_LENGTH_RANGE: (f64, f64) = (0.280, 0.345);
+/// Largest accepted |mtu.velocity| (m/s).
+pub const MTU_SPEED_MAX: f64 = 5.0;
+
+const STATE_MAGIC: &[u8; 8] = b"MYOFEMS1";
+
+/// One muscle instance (`Send`: instances may live on different threads).
 pub struct Muscle {
     cfg: ModelConfig,
-    // placeholder state
-    l: f64,
-    a: f64,
-    f: f64,
-    iters: u64,
+    sim: Simulation,
+    l_mt_ref_mm: f64,
+    tendon_end: Vec<usize>,
+    compartments: Vec<String>,
+    /// Simulation time (s) and the tendon-end displacement (mm) of the converged state.
+    time: f64,
+    bc_mm: f64,
+    inputs: Option<Inputs>,
+    last: StepReport,
+    initial: BodyState,
+    cache: Option<Outputs>,
+}
+
+fn finite_in(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), ModelError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ModelError::InvalidInput(format!(
+            "{name} = {v} {unit} is outside [{lo}, {hi}] {unit}"
+        )))
+    }
 }
 
 impl Muscle {
     /// Builds the mesh and the solver structures (symbolic factorisation) for `cfg`.
     pub fn new(cfg: &ModelConfig) -> Result<Muscle, ModelError> {
         cfg.validate()?;
+        let ta = build_ta(cfg.mesh_level, cfg.three_heads, &cfg.geometry)
+            .map_err(ModelError::InvalidParameter)?;
+        let mesh = ta.mesh;
+        let n = mesh.nodes.len();
+        let set = |name: &str| -> Result<Vec<usize>, ModelError> {
+            mesh.node_set(name)
+                .map(|s| s.to_vec())
+                .ok_or_else(|| ModelError::InvalidParameter(format!("mesh lacks node set {name}")))
+        };
+        let bone = set("bone")?;
+        let proximal = set("proximal_end")?;
+        let tendon_end = set("tendon_end")?;
+        // The superficial aponeurosis' proximal end: proximal nodes above the muscle.
+        let y_apo = ta.central_apo_thickness_mm / 2.0 + ta.half_thickness_mm - 1e-9;
+        let mut prescribed = vec![false; 3 * n];
+        for &nd in bone
+            .iter()
+            .chain(proximal.iter().filter(|&&nd| mesh.nodes[nd][1] >= y_apo))
+        {
+            prescribed[3 * nd..3 * nd + 3].fill(true);
+        }
+        for &nd in &tendon_end {
+            prescribed[3 * nd..3 * nd + 3].fill(true);
+        }
+        let compartments = mesh.compartments.clone();
+        let sys = FeSystem::new(mesh, &cfg.materials, &prescribed)
+            .map_err(ModelError::InvalidParameter)?;
+        let mut sim = Simulation::new(sys).map_err(ModelError::InvalidParameter)?;
+        sim.solver = cfg.solver.kind;
+        sim.settings = Settings {
+            abs_tol: cfg.solver.abs_tol,
+            rel_tol: cfg.solver.rel_tol,
+            du_tol: cfg.solver.du_tol,
+            max_iterations: cfg.solver.max_iterations,
+            max_updates: cfg.solver.max_broyden_updates,
+        };
+        sim.volume_tol = cfg.solver.volume_tol;
+        sim.max_cutbacks = cfg.solver.max_cutbacks;
+        let initial = sim.state();
         Ok(Muscle {
             cfg: cfg.clone(),
-            l: 0.3,
-            a: 0.0,
-            f: 0.0,
-            iters: 0,
+            sim,
+            l_mt_ref_mm: ta.l_mt_ref_mm,
+            tendon_end,
+            compartments,
+            time: 0.0,
+            bc_mm: 0.0,
+            inputs: None,
+            last: StepReport::default(),
+            initial,
+            cache: None,
         })
     }
 
@@ -169,106 +249,366 @@ impl Muscle {
         &self.cfg
     }
 
+    /// The finite-element body (mesh, state) for exports and diagnostics.
+    pub fn simulation(&self) -> &Simulation {
+        &self.sim
+    }
+
+    /// Reference (stress-free) muscle–tendon length (m).
+    pub fn reference_length(&self) -> f64 {
+        self.l_mt_ref_mm * 1e-3
+    }
+
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Report of the last step or initialisation.
+    pub fn last_report(&self) -> &StepReport {
+        &self.last
+    }
+
     /// Compartment names in input order ("superficial", "deep"; or "A", "B", "C").
     pub fn compartment_names(&self) -> Vec<String> {
-        if self.cfg.three_heads {
-            vec!["A".into(), "B".into(), "C".into()]
-        } else {
-            vec!["superficial".into(), "deep".into()]
-        }
+        self.compartments.clone()
     }
 
-    /// Checks inputs: finite, activation and drives in [0, 1], length in the model's range.
+    /// Checks inputs: finite, activation and drives in [0, 1], length and speed in range.
     pub fn check_inputs(&self, u: &Inputs) -> Result<(), ModelError> {
-        if !(u.mtu_length.is_finite() && (0.25..=0.36).contains(&u.mtu_length)) {
+        let (lo, hi) = MTU_LENGTH_RANGE;
+        finite_in("mtu.length", u.mtu_length, lo, hi, "m")?;
+        finite_in(
+            "mtu.velocity",
+            u.mtu_velocity,
+            -MTU_SPEED_MAX,
+            MTU_SPEED_MAX,
+            "m/s",
+        )?;
+        finite_in("activation", u.activation, 0.0, 1.0, "")?;
+        if u.drives.len() != self.compartments.len() {
             return Err(ModelError::InvalidInput(format!(
-                "mtu.length = {} m outside [0.25, 0.36] m",
-                u.mtu_length
+                "{} compartment drives given, the model has {}",
+                u.drives.len(),
+                self.compartments.len()
             )));
         }
-        if !u.mtu_velocity.is_finite() || u.mtu_velocity.abs() > 5.0 {
-            return Err(ModelError::InvalidInput(format!(
-                "mtu.velocity = {} m/s must be finite with |v| ≤ 5 m/s",
-                u.mtu_velocity
-            )));
-        }
-        if !(u.activation.is_finite() && (0.0..=1.0).contains(&u.activation)) {
-            return Err(ModelError::InvalidInput(format!(
-                "activation = {} outside [0, 1]",
-                u.activation
-            )));
+        for (d, name) in u.drives.iter().zip(&self.compartments) {
+            finite_in(&format!("compartment.{name}.drive"), *d, 0.0, 1.0, "")?;
         }
         Ok(())
     }
 
-    /// Quasi-static passive equilibrium at `u.mtu_length`, time reset to 0.
+    /// Per-line activation: activation × the drive of the fibre's compartment.
+    fn line_activation(&self, u: &Inputs) -> Vec<f64> {
+        self.sim
+            .sys
+            .mesh
+            .lines
+            .iter()
+            .map(|l| match l.kind {
+                LineKind::Active { compartment, .. } => u.activation * u.drives[compartment],
+                LineKind::Tendon { .. } => 0.0,
+            })
+            .collect()
+    }
+
+    /// Quasi-static passive equilibrium at `u.mtu_length` (the muscle starts relaxed
+    /// whatever `u.activation` says; activation acts from the first step on), reached
+    /// from the reference state in increments of at most 2 mm; time reset to 0.
     pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
         self.check_inputs(u)?;
-        self.l = u.mtu_length;
-        self.a = 0.0;
-        self.f = 1000.0 * (self.l - 0.29).max(0.0);
-        Ok(())
+        self.sim
+            .set_state(&self.initial)
+            .map_err(ModelError::BadState)?;
+        let target = u.mtu_length * 1e3 - self.l_mt_ref_mm;
+        let zero = vec![0.0; self.sim.sys.mesh.lines.len()];
+        let n = (target.abs() / 2.0).ceil().max(1.0);
+        let ends = &self.tendon_end;
+        let bc = |t: f64, out: &mut [f64]| set_tendon_end(ends, t * target, out);
+        match self
+            .sim
+            .advance(0.0, 1.0, &bc, &zero, Mode::Static, 1.0 / n)
+        {
+            Ok(rep) => {
+                self.sim.settle();
+                self.last = rep;
+                self.time = 0.0;
+                self.bc_mm = target;
+                self.inputs = Some(u.clone());
+                self.cache = None;
+                Ok(())
+            }
+            Err(e) => {
+                self.sim
+                    .set_state(&self.initial)
+                    .map_err(ModelError::BadState)?;
+                Err(ModelError::NotConverged(format!(
+                    "initial equilibrium at mtu.length = {} m: {e}",
+                    u.mtu_length
+                )))
+            }
+        }
     }
 
-    /// Advances from `t` to `t + h` with inputs held (activation) / ramped (length, using
-    /// velocity) over the step. On `Err` the state is exactly that at `t`.
-    pub fn step(&mut self, _t: f64, h: f64, u: &Inputs) -> Result<(), ModelError> {
+    /// Advances from `t` to `t + h`: activation held, the tendon end moved along
+    /// `L_MT(t) + v_MT(t)(τ − t)`. On `Err` the state is exactly that at `t`.
+    pub fn step(&mut self, t: f64, h: f64, u: &Inputs) -> Result<(), ModelError> {
         self.check_inputs(u)?;
         if !(h.is_finite() && h > 0.0) {
             return Err(ModelError::InvalidInput(format!(
-                "step size {h} s must be > 0"
+                "step size h = {h} s must be finite and > 0"
             )));
         }
-        self.l = u.mtu_length;
-        self.a = u.activation;
-        self.f = 1000.0 * (self.l - 0.29).max(0.0) + 280.0 * self.a;
-        self.iters = 1;
-        Ok(())
+        if !t.is_finite() {
+            return Err(ModelError::InvalidInput(format!(
+                "time t = {t} s must be finite"
+            )));
+        }
+        let act = self.line_activation(u);
+        let (l0, v) = (u.mtu_length * 1e3 - self.l_mt_ref_mm, u.mtu_velocity * 1e3);
+        let ends = &self.tendon_end;
+        let bc = |tau: f64, out: &mut [f64]| set_tendon_end(ends, l0 + v * (tau - t), out);
+        let mode = Mode::new(self.cfg.time.integrator, self.cfg.time.max_step);
+        match self
+            .sim
+            .advance(t, t + h, &bc, &act, mode, self.cfg.time.max_step)
+        {
+            Ok(rep) => {
+                self.last = rep;
+                self.time = t + h;
+                self.bc_mm = l0 + v * h;
+                self.inputs = Some(u.clone());
+                self.cache = None;
+                Ok(())
+            }
+            Err(e) => Err(ModelError::NotConverged(format!(
+                "step t = {t} s, h = {h} s: {e}"
+            ))),
+        }
     }
 
-    pub fn outputs(&mut self) -> Outputs {
-        Outputs {
-            tendon_force: self.f,
-            fascicle_superficial_length: 0.09,
-            fascicle_deep_length: 0.09,
-            fascicle_superficial_pennation: 0.17,
-            fascicle_deep_pennation: 0.17,
-            tendon_stiffness: 1000.0,
-            volume_error: 0.0,
-            iterations: self.iters,
-            factorizations: self.iters,
+    /// Tendon force (N): the reaction the tendon end needs along the line of action.
+    pub fn tendon_force(&self) -> f64 {
+        self.sim.sys.reaction(&self.tendon_end, [1.0, 0.0, 0.0])
+    }
+
+    /// Tendon stiffness dF/dL_MT of the converged state (N/mm): the elastic tangent
+    /// with the tendon end moved by a unit amount and the rest of the body following
+    /// linearly (K_ff Δu_f = −K_fp Δu_p), evaluated as a central difference of the
+    /// reaction along that direction.
+    pub fn tendon_stiffness_n_per_mm(&mut self) -> f64 {
+        let sim = &mut self.sim;
+        let nd = sim.u.len();
+        let mut dp = vec![0.0; nd];
+        set_tendon_end(&self.tendon_end, 1.0, &mut dp);
+        let load = sim.static_load();
+        let nf = sim.sys.n_free();
+        let mut r = vec![0.0; nf];
+        if sim
+            .sys
+            .evaluate(&sim.u, &load, &mut r, true, Some(&dp))
+            .is_err()
+            || sim.chol.factorize(&sim.sys.values).is_err()
+        {
+            return f64::NAN;
         }
+        let mut df: Vec<f64> = sim.sys.kfp_du.iter().map(|v| -v).collect();
+        sim.chol.solve(&mut df);
+        for (i, &g) in sim.sys.dofs.free_dofs.iter().enumerate() {
+            dp[g] = df[i];
+        }
+        let eps = 1e-4;
+        let mut force = |s: f64| {
+            let u: Vec<f64> = sim.u.iter().zip(&dp).map(|(a, b)| a + s * b).collect();
+            sim.sys.evaluate(&u, &load, &mut r, false, None).ok()?;
+            Some(sim.sys.reaction(&self.tendon_end, [1.0, 0.0, 0.0]))
+        };
+        let k = match (force(eps), force(-eps)) {
+            (Some(a), Some(b)) => (a - b) / (2.0 * eps),
+            _ => f64::NAN,
+        };
+        // restore f_int / element states of the converged point
+        let _ = sim.sys.evaluate(&sim.u, &load, &mut r, false, None);
+        k
+    }
+
+    /// Outputs of the current converged state (computed once per state).
+    pub fn outputs(&mut self) -> Outputs {
+        if let Some(o) = &self.cache {
+            return o.clone();
+        }
+        let x = self.sim.positions();
+        let mesh = &self.sim.sys.mesh;
+        let geo = |name: &str| {
+            mesh.chains
+                .iter()
+                .position(|c| c.name == name)
+                .map(|c| fascicle_geometry(mesh, &x, c))
+        };
+        let (sup, deep) = (geo("superficial"), geo("deep"));
+        let o = Outputs {
+            tendon_force: self.tendon_force(),
+            fascicle_superficial_length: sup.map_or(f64::NAN, |g| g.length_mm * 1e-3),
+            fascicle_deep_length: deep.map_or(f64::NAN, |g| g.length_mm * 1e-3),
+            fascicle_superficial_pennation: sup.map_or(f64::NAN, |g| g.pennation_rad),
+            fascicle_deep_pennation: deep.map_or(f64::NAN, |g| g.pennation_rad),
+            tendon_stiffness: self.tendon_stiffness_n_per_mm() * 1e3,
+            volume_error: self.sim.max_volume_error(),
+            iterations: self.last.iterations as u64,
+            factorizations: self.last.factorizations as u64,
+        };
+        self.cache = Some(o.clone());
+        o
     }
 
     /// Serialises the complete dynamic state (bit-exact round trip).
     pub fn save_state(&self) -> Vec<u8> {
-        let mut v = Vec::new();
-        for x in [self.l, self.a, self.f] {
-            v.extend_from_slice(&x.to_le_bytes());
+        let mut w = Writer(Vec::new());
+        w.0.extend_from_slice(STATE_MAGIC);
+        w.f64(self.time);
+        w.f64(self.bc_mm);
+        let st = self.sim.state();
+        w.vec(&st.u);
+        w.f64(st.hist.dt);
+        for l in &st.hist.levels {
+            w.vec(l);
         }
-        v
+        w.u64(st.memory.len() as u64);
+        for m in &st.memory {
+            w.f64(m.unwrap_or(f64::NAN));
+        }
+        w.vec(&st.lambda);
+        match &self.inputs {
+            Some(i) => {
+                w.u64(1);
+                w.f64(i.mtu_length);
+                w.f64(i.mtu_velocity);
+                w.f64(i.activation);
+                w.vec(&i.drives);
+            }
+            None => w.u64(0),
+        }
+        w.0
     }
 
     /// Restores a state written by `save_state` of an instance with the same config.
     /// Corrupted or truncated bytes give `Err(BadState)` and leave the state unchanged.
     pub fn load_state(&mut self, b: &[u8]) -> Result<(), ModelError> {
-        if b.len() != 24 {
-            return Err(ModelError::BadState("wrong length".into()));
+        let bad = |m: &str| ModelError::BadState(m.to_string());
+        if b.len() < 8 || &b[..8] != STATE_MAGIC {
+            return Err(bad("not a MyoFEM muscle state (wrong magic)"));
         }
-        let g = |i: usize| f64::from_le_bytes(b[8 * i..8 * i + 8].try_into().unwrap());
-        self.l = g(0);
-        self.a = g(1);
-        self.f = g(2);
+        let mut r = Reader { b, pos: 8 };
+        let time = r.f64().ok_or_else(|| bad("truncated"))?;
+        let bc_mm = r.f64().ok_or_else(|| bad("truncated"))?;
+        let u = r.vec().ok_or_else(|| bad("truncated"))?;
+        let dt = r.f64().ok_or_else(|| bad("truncated"))?;
+        let l0 = r.vec().ok_or_else(|| bad("truncated"))?;
+        let l1 = r.vec().ok_or_else(|| bad("truncated"))?;
+        let l2 = r.vec().ok_or_else(|| bad("truncated"))?;
+        let nm = r.u64().ok_or_else(|| bad("truncated"))? as usize;
+        if nm != self.sim.memory.len() {
+            return Err(bad("state belongs to a different mesh"));
+        }
+        let mut memory = Vec::with_capacity(nm);
+        for _ in 0..nm {
+            let v = r.f64().ok_or_else(|| bad("truncated"))?;
+            memory.push(if v.is_nan() { None } else { Some(v) });
+        }
+        let lambda = r.vec().ok_or_else(|| bad("truncated"))?;
+        let inputs = match r.u64().ok_or_else(|| bad("truncated"))? {
+            0 => None,
+            1 => Some(Inputs {
+                mtu_length: r.f64().ok_or_else(|| bad("truncated"))?,
+                mtu_velocity: r.f64().ok_or_else(|| bad("truncated"))?,
+                activation: r.f64().ok_or_else(|| bad("truncated"))?,
+                drives: r.vec().ok_or_else(|| bad("truncated"))?,
+            }),
+            _ => return Err(bad("corrupted inputs flag")),
+        };
+        if r.pos != b.len() {
+            return Err(bad("trailing bytes"));
+        }
+        let all_finite = [time, bc_mm, dt].iter().all(|v| v.is_finite())
+            && [&u, &l0, &l1, &l2, &lambda]
+                .iter()
+                .all(|v| v.iter().all(|x| x.is_finite()));
+        if !all_finite || dt <= 0.0 {
+            return Err(bad("non-finite values"));
+        }
+        let st = BodyState {
+            u,
+            hist: crate::integrator::History {
+                levels: [l0, l1, l2],
+                dt,
+            },
+            memory,
+            lambda,
+        };
+        self.sim.set_state(&st).map_err(ModelError::BadState)?;
+        self.time = time;
+        self.bc_mm = bc_mm;
+        self.inputs = inputs;
+        self.cache = None;
         Ok(())
     }
 
     /// Back to the state right after `new` (for sweeps through `fmi2Reset`).
     pub fn reset(&mut self) {
-        self.l = 0.3;
-        self.a = 0.0;
-        self.f = 0.0;
+        self.sim
+            .set_state(&self.initial)
+            .expect("own initial state");
+        self.time = 0.0;
+        self.bc_mm = 0.0;
+        self.inputs = None;
+        self.last = StepReport::default();
+        self.cache = None;
     }
 }
 
-#[allow(dead_code)]
-fn _uses(_: SolverKind, _: IntegratorKind) {}
+fn set_tendon_end(ends: &[usize], d_mm: f64, out: &mut [f64]) {
+    for &nd in ends {
+        out[3 * nd] = d_mm;
+    }
+}
+
+struct Writer(Vec<u8>);
+impl Writer {
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn vec(&mut self, v: &[f64]) {
+        self.u64(v.len() as u64);
+        for x in v {
+            self.f64(*x);
+        }
+    }
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    pos: usize,
+}
+impl Reader<'_> {
+    fn take8(&mut self) -> Option<[u8; 8]> {
+        let s = self.b.get(self.pos..self.pos + 8)?;
+        self.pos += 8;
+        s.try_into().ok()
+    }
+    fn f64(&mut self) -> Option<f64> {
+        self.take8().map(f64::from_le_bytes)
+    }
+    fn u64(&mut self) -> Option<u64> {
+        self.take8().map(u64::from_le_bytes)
+    }
+    fn vec(&mut self) -> Option<Vec<f64>> {
+        let n = self.u64()? as usize;
+        if n > (self.b.len() - self.pos) / 8 {
+            return None;
+        }
+        (0..n).map(|_| self.f64()).collect()
+    }
+}

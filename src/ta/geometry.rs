@@ -45,14 +45,16 @@ pub struct TaParams {
     pub rest_pennation_deg: f64,
     /// Ankle angle of the calibration data (deg).
     pub rest_theta_deg: f64,
-    /// Reference fascicle length L₀ at `theta_ref_deg`. Default derived by
-    /// [`passive_calibration`] from the three `rest_*` fields: the fascicle keeps its
-    /// thickness h = L sin α while its aponeurosis end moves distally with the MTU
-    /// stretch d = L_MT(rest_theta) − L_MT(theta_ref) = 25.1 mm (bone / superficial
-    /// aponeurosis fixed, tendon taken as inextensible), L = √((L₀ cos α₀ + d)² + h²).
-    /// Gives L₀ ≈ 65.4 mm. The FE model checks this calibration.
+    /// Reference fascicle length L₀ at `theta_ref_deg`: the passive calibration. The
+    /// closed form [`passive_calibration`] (fascicle thickness h kept while the central
+    /// aponeurosis slides distally by the full MTU stretch d = 25.1 mm) gives the first
+    /// guess 65.4 mm, 13.8°; the finite-element passive state slides less (tendon,
+    /// aponeurosis and matrix shear take part of d), so the default is the FE-calibrated
+    /// value for which the level-1 passive state at +20° has the rest architecture
+    /// (mean of both halves 90.0 mm, 10.0°): `cargo run --release --example
+    /// calibrate_passive` reproduces it.
     pub l0_mm: f64,
-    /// Reference pennation α₀ (deg) at `theta_ref_deg`; derived with `l0_mm` (≈ 13.8°).
+    /// Reference pennation α₀ (deg) at `theta_ref_deg`, calibrated with `l0_mm`.
     pub alpha0_deg: f64,
     /// Mediolateral width W of the belly and tendon band. 22 mm: the order of the TA
     /// belly width; with h and the Ward et al. (2009) volume it sets the belly length S.
@@ -74,6 +76,10 @@ pub struct TaParams {
     pub pcsa_mm2: f64,
     /// Fascicle optimal length L_opt (mm), Ward et al. (2009): 68.3 ± 7.9 mm.
     pub l_opt_mm: f64,
+    /// Put tendon collagen fibres (toe law, section `tendon_csa_mm2`) along the central
+    /// aponeurosis too, not only in the free tendon. With the matrix alone (μ = 2 MPa on
+    /// a 1.25 mm sheet) the aponeurosis would stretch by > 100 % at MVC.
+    pub apo_tendon_fibres: bool,
 }
 
 /// Reference fascicle (L₀, α₀ in deg) such that moving its aponeurosis end by `stretch_mm`
@@ -103,9 +109,8 @@ impl Default for TaParams {
     fn default() -> Self {
         let theta_ref_deg = -15.0;
         let (rest_fascicle_mm, rest_pennation_deg, rest_theta_deg) = (90.0, 10.0, 20.0);
-        let stretch = ankle::mtu_length_mm(rest_theta_deg) - ankle::mtu_length_mm(theta_ref_deg);
-        let (l0_mm, alpha0_deg) =
-            passive_calibration(rest_fascicle_mm, rest_pennation_deg, stretch);
+        // FE passive calibration (examples/calibrate_passive.rs, level 1).
+        let (l0_mm, alpha0_deg) = (68.6556, 13.0731);
         TaParams {
             theta_ref_deg,
             rest_fascicle_mm,
@@ -120,6 +125,7 @@ impl Default for TaParams {
             superficial_apo_thickness_mm: 1.0,
             pcsa_mm2: 1090.0,
             l_opt_mm: 68.3,
+            apo_tendon_fibres: true,
         }
     }
 }
@@ -481,6 +487,7 @@ pub fn build_ta(level: u32, three_heads: bool, p: &TaParams) -> Result<TaModel, 
     // Muscle hexes indexed [half][i][k] → list of hex ids from origin to insertion.
     // half 0 = superficial, 1 = deep.
     let mut columns: Vec<Vec<usize>> = vec![Vec::new(); 2 * n_s * n_z];
+    let mut apo_hexes = Vec::new();
     let col = |half: usize, i: usize, k: usize| (half * n_s + i) * n_z + k;
     let bn = |i: usize, j: usize, k: usize| bnode(i, j, k);
     for k in 0..n_z {
@@ -495,6 +502,7 @@ pub fn build_ta(level: u32, three_heads: bool, p: &TaParams) -> Result<TaModel, 
                         ..passive(nodes, Tissue::Muscle)
                     });
                 } else if j == n_y {
+                    apo_hexes.push(id);
                     mesh.hexes.push(passive(nodes, Tissue::CentralAponeurosis));
                 } else if j <= 2 * n_y {
                     columns[col(0, i, k)].push(id);
@@ -599,7 +607,14 @@ pub fn build_ta(level: u32, three_heads: bool, p: &TaParams) -> Result<TaModel, 
         }
     }
     let tendon_area = p.tendon_csa_mm2 / n_z as f64;
-    for &e in &tendon_hexes {
+    // The central aponeurosis is the intramuscular continuation of the tendon: its
+    // collagen carries the same fibre law and section (optional).
+    let apo_fibres = if p.apo_tendon_fibres {
+        apo_hexes.as_slice()
+    } else {
+        &[]
+    };
+    for &e in tendon_hexes.iter().chain(apo_fibres) {
         mesh.lines.push(LineElement {
             host: e,
             xi_a: [-1.0, 0.0, 0.0],
