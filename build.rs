@@ -1,1 +1,512 @@
-fn main(){}
+//! Generates `modelDescription.xml` and the Rust variable table of the FMI layer from the
+//! one table of variables, `modelDescription/variables.json`. Nothing else lists variables.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use serde::Deserialize;
+
+const TABLE: &str = "modelDescription/variables.json";
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Table {
+    units: Vec<Unit>,
+    enumerations: Vec<Enumeration>,
+    log_categories: Vec<Category>,
+    variables: Vec<Variable>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Unit {
+    name: String,
+    base: BTreeMap<String, i32>,
+    #[serde(default)]
+    factor: Option<f64>,
+    #[serde(default)]
+    display: Vec<DisplayUnit>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DisplayUnit {
+    name: String,
+    factor: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Enumeration {
+    name: String,
+    description: String,
+    items: Vec<Item>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Item {
+    name: String,
+    value: i32,
+    rust: String,
+    description: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Category {
+    name: String,
+    description: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Variable {
+    name: String,
+    vr: u32,
+    #[serde(rename = "type")]
+    ty: String,
+    #[serde(default)]
+    declared_type: Option<String>,
+    causality: String,
+    variability: String,
+    #[serde(default)]
+    unit: Option<String>,
+    #[serde(default)]
+    display_unit: Option<String>,
+    #[serde(default)]
+    start: Option<f64>,
+    #[serde(default)]
+    min: Option<f64>,
+    #[serde(default)]
+    max: Option<f64>,
+    #[serde(default)]
+    min_exclusive: bool,
+    #[serde(default)]
+    max_exclusive: bool,
+    field: String,
+    description: String,
+}
+
+const BASE_UNITS: [&str; 8] = ["kg", "m", "s", "A", "K", "mol", "cd", "rad"];
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn num(x: f64) -> String {
+    format!("{x:?}")
+}
+
+fn fnv1a64(seed: u64, bytes: &[u8]) -> u64 {
+    let mut h = seed;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+fn check(t: &Table) {
+    let mut vrs = std::collections::BTreeSet::new();
+    let mut names = std::collections::BTreeSet::new();
+    let units: Vec<&str> = t.units.iter().map(|u| u.name.as_str()).collect();
+    for u in &t.units {
+        for k in u.base.keys() {
+            assert!(
+                BASE_UNITS.contains(&k.as_str()),
+                "unit {}: unknown base {k}",
+                u.name
+            );
+        }
+    }
+    for v in &t.variables {
+        assert!(vrs.insert(v.vr), "duplicate value reference {}", v.vr);
+        assert!(names.insert(v.name.clone()), "duplicate name {}", v.name);
+        assert!(
+            matches!(v.ty.as_str(), "Real" | "Integer" | "Enumeration"),
+            "{}: type {}",
+            v.name,
+            v.ty
+        );
+        assert!(
+            matches!(v.causality.as_str(), "parameter" | "input" | "output"),
+            "{}: causality {}",
+            v.name,
+            v.causality
+        );
+        let root = v.field.split('.').next().unwrap_or("");
+        let expected_root = match v.causality.as_str() {
+            "parameter" => "config",
+            "input" => "inputs",
+            _ => "outputs",
+        };
+        assert_eq!(root, expected_root, "{}: field {}", v.name, v.field);
+        if v.causality != "output" {
+            assert!(v.start.is_some(), "{}: start required", v.name);
+        } else {
+            assert!(v.start.is_none(), "{}: outputs have no start", v.name);
+        }
+        if let Some(u) = &v.unit {
+            assert!(
+                units.contains(&u.as_str()),
+                "{}: undefined unit {u}",
+                v.name
+            );
+        }
+        if v.ty == "Enumeration" {
+            let d = v
+                .declared_type
+                .as_deref()
+                .expect("enumeration needs declared_type");
+            assert!(
+                t.enumerations.iter().any(|e| e.name == d),
+                "{}: unknown type {d}",
+                v.name
+            );
+        }
+        if let (Some(s), Some(lo)) = (v.start, v.min) {
+            assert!(
+                s >= lo && !(v.min_exclusive && s == lo),
+                "{}: start below min",
+                v.name
+            );
+        }
+        if let (Some(s), Some(hi)) = (v.start, v.max) {
+            assert!(
+                s <= hi && !(v.max_exclusive && s == hi),
+                "{}: start above max",
+                v.name
+            );
+        }
+    }
+}
+
+/// Rust place expression for a `field` path, e.g. `config.materials.mu_muscle` → `cfg.materials.mu_muscle`.
+fn place(field: &str) -> String {
+    let (root, rest) = field.split_once('.').expect("field path");
+    let var = match root {
+        "config" => "cfg",
+        "inputs" => "u",
+        _ => "y",
+    };
+    format!("{var}.{rest}")
+}
+
+fn model_description(t: &Table, guid: &str) -> String {
+    let mut x = String::new();
+    let version = std::env::var("CARGO_PKG_VERSION").unwrap_or_default();
+    x.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let _ = writeln!(
+        x,
+        "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"MyoFEM\" guid=\"{guid}\" \
+         description=\"Finite-element model of the human tibialis anterior (Lemos et al. 2005)\" \
+         version=\"{version}\" generationTool=\"MyoFEM build.rs {version}\" \
+         variableNamingConvention=\"structured\" numberOfEventIndicators=\"0\">"
+    );
+    x.push_str(
+        "  <CoSimulation modelIdentifier=\"MyoFEM\" needsExecutionTool=\"false\" \
+         canHandleVariableCommunicationStepSize=\"true\" canInterpolateInputs=\"false\" \
+         maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\" \
+         canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"true\" \
+         canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" \
+         providesDirectionalDerivative=\"false\"/>\n",
+    );
+    x.push_str("  <UnitDefinitions>\n");
+    for u in &t.units {
+        let _ = write!(x, "    <Unit name=\"{}\">\n      <BaseUnit", esc(&u.name));
+        for b in BASE_UNITS {
+            if let Some(e) = u.base.get(b) {
+                let _ = write!(x, " {b}=\"{e}\"");
+            }
+        }
+        if let Some(f) = u.factor {
+            let _ = write!(x, " factor=\"{}\"", num(f));
+        }
+        x.push_str("/>\n");
+        for d in &u.display {
+            let _ = writeln!(
+                x,
+                "      <DisplayUnit name=\"{}\" factor=\"{}\"/>",
+                esc(&d.name),
+                num(d.factor)
+            );
+        }
+        x.push_str("    </Unit>\n");
+    }
+    x.push_str("  </UnitDefinitions>\n  <TypeDefinitions>\n");
+    for e in &t.enumerations {
+        let _ = writeln!(
+            x,
+            "    <SimpleType name=\"{}\" description=\"{}\">\n      <Enumeration>",
+            esc(&e.name),
+            esc(&e.description)
+        );
+        for i in &e.items {
+            let _ = writeln!(
+                x,
+                "        <Item name=\"{}\" value=\"{}\" description=\"{}\"/>",
+                esc(&i.name),
+                i.value,
+                esc(&i.description)
+            );
+        }
+        x.push_str("      </Enumeration>\n    </SimpleType>\n");
+    }
+    x.push_str("  </TypeDefinitions>\n  <LogCategories>\n");
+    for c in &t.log_categories {
+        let _ = writeln!(
+            x,
+            "    <Category name=\"{}\" description=\"{}\"/>",
+            esc(&c.name),
+            esc(&c.description)
+        );
+    }
+    x.push_str("  </LogCategories>\n");
+    x.push_str(
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"1.0\" stepSize=\"0.01\"/>\n  <ModelVariables>\n",
+    );
+    for (i, v) in t.variables.iter().enumerate() {
+        let _ = writeln!(x, "    <!-- index {} -->", i + 1);
+        let _ = write!(
+            x,
+            "    <ScalarVariable name=\"{}\" valueReference=\"{}\" description=\"{}\" causality=\"{}\" variability=\"{}\"",
+            esc(&v.name),
+            v.vr,
+            esc(&v.description),
+            v.causality,
+            v.variability
+        );
+        if v.causality == "parameter" {
+            x.push_str(" initial=\"exact\"");
+        }
+        let _ = write!(x, ">\n      <{}", v.ty);
+        if let Some(d) = &v.declared_type {
+            let _ = write!(x, " declaredType=\"{}\"", esc(d));
+        }
+        if let Some(u) = &v.unit {
+            let _ = write!(x, " unit=\"{}\"", esc(u));
+        }
+        if let Some(d) = &v.display_unit {
+            let _ = write!(x, " displayUnit=\"{}\"", esc(d));
+        }
+        let fmt = |val: f64| {
+            if v.ty == "Real" {
+                num(val)
+            } else {
+                format!("{}", val as i64)
+            }
+        };
+        if let Some(m) = v.min {
+            let _ = write!(x, " min=\"{}\"", fmt(m));
+        }
+        if let Some(m) = v.max {
+            let _ = write!(x, " max=\"{}\"", fmt(m));
+        }
+        if let Some(s) = v.start {
+            let _ = write!(x, " start=\"{}\"", fmt(s));
+        }
+        x.push_str("/>\n    </ScalarVariable>\n");
+    }
+    x.push_str("  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n");
+    let outputs: Vec<usize> = t
+        .variables
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.causality == "output")
+        .map(|(i, _)| i + 1)
+        .collect();
+    for i in &outputs {
+        let _ = writeln!(x, "      <Unknown index=\"{i}\"/>");
+    }
+    x.push_str("    </Outputs>\n    <InitialUnknowns>\n");
+    for i in &outputs {
+        let _ = writeln!(x, "      <Unknown index=\"{i}\"/>");
+    }
+    x.push_str("    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n");
+    x
+}
+
+fn opt(x: Option<f64>) -> String {
+    match x {
+        Some(v) => format!("Some({})", num(v)),
+        None => "None".into(),
+    }
+}
+
+fn rust_table(t: &Table, guid: &str) -> String {
+    let mut r = String::new();
+    let _ = writeln!(
+        r,
+        "/// GUID of this model description (hash of its content)."
+    );
+    let _ = writeln!(r, "pub const GUID: &str = {guid:?};");
+    let _ = writeln!(
+        r,
+        "/// The generated `modelDescription.xml`.\npub const MODEL_DESCRIPTION_XML: &str = include_str!(concat!(env!(\"OUT_DIR\"), \"/modelDescription.xml\"));"
+    );
+    let _ = writeln!(r, "/// Log categories declared in the model description.");
+    let cats: Vec<String> = t
+        .log_categories
+        .iter()
+        .map(|c| format!("{:?}", c.name))
+        .collect();
+    let _ = writeln!(
+        r,
+        "pub const LOG_CATEGORIES: &[&str] = &[{}];",
+        cats.join(", ")
+    );
+    let _ = writeln!(r, "/// Value references.\npub mod vr {{");
+    for v in &t.variables {
+        let id = v.name.to_uppercase().replace('.', "_");
+        let _ = writeln!(r, "    pub const {id}: u32 = {};", v.vr);
+    }
+    r.push_str("}\n");
+    let _ = writeln!(r, "/// Every variable, in model-description order.");
+    r.push_str("pub static VARIABLES: &[Variable] = &[\n");
+    for v in &t.variables {
+        let kind = match v.ty.as_str() {
+            "Real" => "Kind::Real",
+            "Integer" => "Kind::Integer",
+            _ => "Kind::Enumeration",
+        };
+        let caus = match v.causality.as_str() {
+            "parameter" => "Causality::Parameter",
+            "input" => "Causality::Input",
+            _ => "Causality::Output",
+        };
+        let _ = writeln!(
+            r,
+            "    Variable {{ name: {:?}, vr: {}, kind: {kind}, causality: {caus}, unit: {:?}, start: {}, min: {}, max: {}, min_exclusive: {}, max_exclusive: {}, field: {:?} }},",
+            v.name,
+            v.vr,
+            v.unit.as_deref().unwrap_or(""),
+            opt(v.start),
+            opt(v.min),
+            opt(v.max),
+            v.min_exclusive,
+            v.max_exclusive,
+            v.field
+        );
+    }
+    r.push_str("];\n\n");
+
+    r.push_str(
+        "/// The `f64` behind a Real value reference.\n\
+         #[allow(clippy::match_single_binding)]\n\
+         pub(crate) fn real_slot<'a>(vr: u32, cfg: &'a mut ModelConfig, u: &'a mut Inputs, y: &'a mut Outputs) -> Option<&'a mut f64> {\n    let _ = (&cfg, &u, &y);\n    match vr {\n",
+    );
+    for v in t.variables.iter().filter(|v| v.ty == "Real") {
+        let p = place(&v.field);
+        if p.starts_with("u.drives[") {
+            let idx = &p["u.drives[".len()..p.len() - 1];
+            let _ = writeln!(r, "        {} => u.drives.get_mut({idx}),", v.vr);
+        } else {
+            let _ = writeln!(r, "        {} => Some(&mut {p}),", v.vr);
+        }
+    }
+    r.push_str("        _ => None,\n    }\n}\n\n");
+
+    r.push_str(
+        "/// Value of an Integer or Enumeration value reference.\n\
+         pub(crate) fn get_integer(vr: u32, cfg: &ModelConfig, y: &Outputs) -> Option<i32> {\n    let _ = (&cfg, &y);\n    match vr {\n",
+    );
+    for v in t.variables.iter().filter(|v| v.ty != "Real") {
+        let p = place(&v.field);
+        if v.ty == "Integer" {
+            let _ = writeln!(
+                r,
+                "        {} => Some(i32::try_from({p}).unwrap_or(i32::MAX)),",
+                v.vr
+            );
+        } else {
+            let e = t
+                .enumerations
+                .iter()
+                .find(|e| Some(&e.name) == v.declared_type.as_ref())
+                .unwrap();
+            let arms: Vec<String> = e
+                .items
+                .iter()
+                .map(|i| format!("{} => {}", i.rust, i.value))
+                .collect();
+            let _ = writeln!(
+                r,
+                "        {} => Some(match {p} {{ {} }}),",
+                v.vr,
+                arms.join(", ")
+            );
+        }
+    }
+    r.push_str("        _ => None,\n    }\n}\n\n");
+
+    r.push_str(
+        "/// Stores an Integer or Enumeration value (range already checked); false if it does not fit.\n\
+         pub(crate) fn set_integer(vr: u32, cfg: &mut ModelConfig, v: i32) -> bool {\n    let _ = (&cfg, v);\n    match vr {\n",
+    );
+    for v in t
+        .variables
+        .iter()
+        .filter(|v| v.ty != "Real" && v.causality == "parameter")
+    {
+        let p = place(&v.field);
+        if v.ty == "Integer" {
+            let _ = writeln!(
+                r,
+                "        {} => match v.try_into() {{ Ok(x) => {{ {p} = x; true }} Err(_) => false }},",
+                v.vr
+            );
+        } else {
+            let e = t
+                .enumerations
+                .iter()
+                .find(|e| Some(&e.name) == v.declared_type.as_ref())
+                .unwrap();
+            let arms: Vec<String> = e
+                .items
+                .iter()
+                .map(|i| format!("{} => {}", i.value, i.rust))
+                .collect();
+            let _ = writeln!(
+                r,
+                "        {} => {{ {p} = match v {{ {}, _ => return false }}; true }}",
+                v.vr,
+                arms.join(", ")
+            );
+        }
+    }
+    r.push_str("        _ => false,\n    }\n}\n");
+    r
+}
+
+fn main() {
+    println!("cargo:rerun-if-changed={TABLE}");
+    println!("cargo:rerun-if-changed=build.rs");
+    let text = std::fs::read_to_string(TABLE).expect("read modelDescription/variables.json");
+    let table: Table = serde_json::from_str(&text).expect("parse modelDescription/variables.json");
+    check(&table);
+
+    // The GUID hashes the description itself (with a fixed placeholder in its place).
+    let placeholder = "{00000000-0000-0000-0000-000000000000}";
+    let body = model_description(&table, placeholder);
+    let a = fnv1a64(0xcbf2_9ce4_8422_2325, body.as_bytes());
+    let b = fnv1a64(a ^ 0x9e37_79b9_7f4a_7c15, body.as_bytes());
+    let guid = format!(
+        "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
+        a >> 32,
+        (a >> 16) & 0xffff,
+        a & 0xffff,
+        b >> 48,
+        b & 0xffff_ffff_ffff
+    );
+    let xml = model_description(&table, &guid);
+
+    let out = PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR"));
+    std::fs::write(out.join("modelDescription.xml"), xml).expect("write modelDescription.xml");
+    std::fs::write(out.join("fmi_variables.rs"), rust_table(&table, &guid))
+        .expect("write fmi_variables.rs");
+}

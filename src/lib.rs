@@ -4,6 +4,7 @@
 //! Layers, one direction of dependency:
 //! `mesh` / `material` → `element` → `assembly` → `solver` → `model` → `fmi`.
 
+pub mod fmi;
 pub mod mesh;
 pub mod model;
 pub mod params;

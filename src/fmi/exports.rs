@@ -1,0 +1,841 @@
+//! The 34 FMI 2.0 functions (common + co-simulation) exported from the cdylib.
+//!
+//! Each entry point: null checks, the allowed-state mask ("illegal call sequence"), then the
+//! body inside `catch_unwind`, so that no panic crosses the C ABI.
+
+#![allow(non_snake_case, clippy::missing_safety_doc)]
+
+use std::ffi::{c_char, CStr, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use super::instance::{emit, Instance, INSTANCE_MAGIC};
+use super::resource::parse_resource_location;
+use super::snapshot::{Phase, Snapshot};
+use super::types::*;
+use super::variables::GUID;
+
+const INST: u32 = Phase::Instantiated as u32;
+const INIT: u32 = Phase::InitializationMode as u32;
+const DONE: u32 = Phase::StepComplete as u32;
+const FAIL: u32 = Phase::StepFailed as u32;
+const TERM: u32 = Phase::Terminated as u32;
+const ERR: u32 = Phase::Error as u32;
+const ANY: u32 = INST | INIT | DONE | FAIL | TERM | ERR;
+
+const MASK_SET_DEBUG_LOGGING: u32 = ANY;
+const MASK_SETUP_EXPERIMENT: u32 = INST;
+const MASK_ENTER_INITIALIZATION_MODE: u32 = INST;
+const MASK_EXIT_INITIALIZATION_MODE: u32 = INIT;
+const MASK_TERMINATE: u32 = DONE | FAIL;
+const MASK_RESET: u32 = ANY;
+const MASK_GET: u32 = INIT | DONE | FAIL | TERM | ERR;
+const MASK_SET: u32 = INST | INIT | DONE;
+const MASK_FMU_STATE: u32 = ANY;
+const MASK_DIRECTIONAL_DERIVATIVE: u32 = INIT | DONE | FAIL | TERM | ERR;
+const MASK_SET_INPUT_DERIVATIVES: u32 = INST | INIT | DONE;
+const MASK_GET_OUTPUT_DERIVATIVES: u32 = DONE | FAIL | TERM | ERR;
+const MASK_DO_STEP: u32 = DONE;
+/// Steps never run asynchronously, so there is never a step to cancel.
+const MASK_CANCEL_STEP: u32 = 0;
+const MASK_GET_STATUS: u32 = DONE | FAIL | TERM;
+
+const STATE_MAGIC: u64 = 0x4d79_6f46_454d_5331; // "MyoFEMS1"
+
+/// What an `fmi2FMUstate` points to.
+struct StateBox {
+    magic: u64,
+    snapshot: Snapshot,
+    /// Serialised form, computed once on demand.
+    bytes: Option<Vec<u8>>,
+}
+
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        s.to_string()
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic".into()
+    }
+}
+
+unsafe fn instance<'a>(c: Fmi2Component) -> Option<&'a mut Instance> {
+    if c.is_null() {
+        return None;
+    }
+    let inst = &mut *(c as *mut Instance);
+    (inst.magic == INSTANCE_MAGIC).then_some(inst)
+}
+
+unsafe fn state_box<'a>(s: Fmi2FMUstate) -> Option<&'a mut StateBox> {
+    if s.is_null() {
+        return None;
+    }
+    let b = &mut *(s as *mut StateBox);
+    (b.magic == STATE_MAGIC).then_some(b)
+}
+
+unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
+    if n == 0 {
+        Some(&[])
+    } else if p.is_null() {
+        None
+    } else {
+        Some(std::slice::from_raw_parts(p, n))
+    }
+}
+
+unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
+    if n == 0 {
+        Some(&mut [])
+    } else if p.is_null() {
+        None
+    } else {
+        Some(std::slice::from_raw_parts_mut(p, n))
+    }
+}
+
+/// Runs `f` on a valid instance in an allowed state; catches panics.
+unsafe fn with_instance(
+    c: Fmi2Component,
+    func: &'static str,
+    mask: u32,
+    f: impl FnOnce(&mut Instance) -> Status,
+) -> Fmi2Status {
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        let Some(inst) = instance(c) else {
+            return Status::Error;
+        };
+        if inst.phase.bit() & mask == 0 {
+            return inst.error(&format!(
+                "{func}: illegal call sequence (instance is in state {:?})",
+                inst.phase
+            ));
+        }
+        f(inst)
+    }));
+    match r {
+        Ok(s) => s as Fmi2Status,
+        Err(p) => {
+            let what = panic_text(p.as_ref());
+            let _ = catch_unwind(AssertUnwindSafe(|| {
+                if let Some(inst) = instance(c) {
+                    inst.poison(func, &what);
+                }
+            }));
+            Status::Error as Fmi2Status
+        }
+    }
+}
+
+fn result(inst: &Instance, func: &str, r: Result<(), String>) -> Status {
+    match r {
+        Ok(()) => Status::Ok,
+        Err(e) => inst.error(&format!("{func}: {e}")),
+    }
+}
+
+unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
+    if p.is_null() {
+        None
+    } else {
+        CStr::from_ptr(p).to_str().ok()
+    }
+}
+
+// ---- common functions ----
+
+#[no_mangle]
+pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+    c"default".as_ptr()
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2GetVersion() -> *const c_char {
+    c"2.0".as_ptr()
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetDebugLogging(
+    c: Fmi2Component,
+    logging_on: Fmi2Boolean,
+    n_categories: usize,
+    categories: *const Fmi2String,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SetDebugLogging", MASK_SET_DEBUG_LOGGING, |inst| {
+        let Some(ptrs) = slice(categories, n_categories) else {
+            return inst.error("fmi2SetDebugLogging: categories is NULL");
+        };
+        let mut names = Vec::with_capacity(ptrs.len());
+        for &p in ptrs {
+            match c_str(p) {
+                Some(s) => names.push(s.to_string()),
+                None => return inst.error("fmi2SetDebugLogging: NULL or non-UTF-8 category"),
+            }
+        }
+        inst.set_debug_logging(logging_on != FMI2_FALSE, &names)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Instantiate(
+    instance_name: Fmi2String,
+    fmu_type: Fmi2Type,
+    fmu_guid: Fmi2String,
+    fmu_resource_location: Fmi2String,
+    functions: *const Fmi2CallbackFunctions,
+    _visible: Fmi2Boolean,
+    logging_on: Fmi2Boolean,
+) -> Fmi2Component {
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        if functions.is_null() {
+            return std::ptr::null_mut();
+        }
+        let cb = *functions;
+        let name = if instance_name.is_null() {
+            CString::default()
+        } else {
+            CStr::from_ptr(instance_name).to_owned()
+        };
+        let fail = |msg: &str| {
+            emit(&cb, &name, Status::Error, "logStatusError", msg);
+            std::ptr::null_mut()
+        };
+        if name.as_bytes().is_empty() {
+            return fail("fmi2Instantiate: instanceName must be a non-empty string");
+        }
+        if fmu_type != FMI2_CO_SIMULATION {
+            let kind = if fmu_type == FMI2_MODEL_EXCHANGE {
+                "fmi2ModelExchange".to_string()
+            } else {
+                format!("fmuType {fmu_type}")
+            };
+            return fail(&format!(
+                "fmi2Instantiate: {kind} is not supported, MyoFEM is a co-simulation FMU"
+            ));
+        }
+        match c_str(fmu_guid) {
+            Some(g) if g == GUID => {}
+            g => {
+                return fail(&format!(
+                    "fmi2Instantiate: GUID {:?} does not match this FMU's {GUID}",
+                    g.unwrap_or("(NULL)")
+                ))
+            }
+        }
+        let mut inst = Box::new(Instance::new(name, cb, logging_on != FMI2_FALSE));
+        match c_str(fmu_resource_location).filter(|s| !s.is_empty()) {
+            None => inst.event("fmi2Instantiate: no fmuResourceLocation given"),
+            Some(uri) => match parse_resource_location(uri) {
+                Ok(dir) => {
+                    if dir.is_dir() {
+                        inst.event(&format!("resource location: {}", dir.display()));
+                    } else {
+                        inst.log(
+                            Status::Warning,
+                            "logStatusWarning",
+                            &format!("resource location {} is not a directory", dir.display()),
+                        );
+                    }
+                    inst.resource_dir = Some(dir);
+                }
+                Err(e) => inst.log(
+                    Status::Warning,
+                    "logStatusWarning",
+                    &format!("fmi2Instantiate: ignoring fmuResourceLocation: {e}"),
+                ),
+            },
+        }
+        inst.event("instantiated");
+        Box::into_raw(inst) as Fmi2Component
+    }));
+    r.unwrap_or(std::ptr::null_mut())
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeInstance(c: Fmi2Component) {
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        if let Some(inst) = instance(c) {
+            inst.event("fmi2FreeInstance");
+            inst.magic = 0;
+            drop(Box::from_raw(c as *mut Instance));
+        }
+    }));
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetupExperiment(
+    c: Fmi2Component,
+    tolerance_defined: Fmi2Boolean,
+    tolerance: Fmi2Real,
+    start_time: Fmi2Real,
+    stop_time_defined: Fmi2Boolean,
+    stop_time: Fmi2Real,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SetupExperiment", MASK_SETUP_EXPERIMENT, |inst| {
+        if !start_time.is_finite() {
+            return inst.error(&format!(
+                "fmi2SetupExperiment: startTime = {start_time} must be finite"
+            ));
+        }
+        if stop_time_defined != FMI2_FALSE && !(stop_time.is_finite() && stop_time >= start_time) {
+            return inst.error(&format!(
+                "fmi2SetupExperiment: stopTime = {stop_time} must be finite and >= startTime = {start_time}"
+            ));
+        }
+        inst.start_time = start_time;
+        inst.time = start_time;
+        inst.stop_time = (stop_time_defined != FMI2_FALSE).then_some(stop_time);
+        inst.tolerance = (tolerance_defined != FMI2_FALSE).then_some(tolerance);
+        inst.event(&format!(
+            "fmi2SetupExperiment: start {start_time} s, stop {:?}, tolerance {:?} (the solver uses solver.rel_tol)",
+            inst.stop_time, inst.tolerance
+        ));
+        Status::Ok
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Fmi2Component) -> Fmi2Status {
+    with_instance(
+        c,
+        "fmi2EnterInitializationMode",
+        MASK_ENTER_INITIALIZATION_MODE,
+        |inst| {
+            inst.phase = Phase::InitializationMode;
+            inst.live = false;
+            inst.event("entered initialization mode");
+            Status::Ok
+        },
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Fmi2Component) -> Fmi2Status {
+    with_instance(
+        c,
+        "fmi2ExitInitializationMode",
+        MASK_EXIT_INITIALIZATION_MODE,
+        |inst| match inst.ensure_initialized() {
+            Ok(()) => {
+                inst.phase = Phase::StepComplete;
+                inst.time = inst.start_time;
+                inst.terminated = false;
+                inst.event("initialized (passive equilibrium)");
+                Status::Ok
+            }
+            Err(e) => {
+                inst.phase = Phase::Error;
+                inst.error(&format!("fmi2ExitInitializationMode: {e}"))
+            }
+        },
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Terminate(c: Fmi2Component) -> Fmi2Status {
+    with_instance(c, "fmi2Terminate", MASK_TERMINATE, |inst| {
+        inst.phase = Phase::Terminated;
+        inst.event("terminated");
+        Status::Ok
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Reset(c: Fmi2Component) -> Fmi2Status {
+    with_instance(c, "fmi2Reset", MASK_RESET, |inst| {
+        inst.reset();
+        inst.event("reset to the instantiated state with default parameters");
+        Status::Ok
+    })
+}
+
+// ---- getting and setting values ----
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetReal(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *mut Fmi2Real,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetReal", MASK_GET, |inst| {
+        let (Some(vr), Some(value)) = (slice(vr, nvr), slice_mut(value, nvr)) else {
+            return inst.error("fmi2GetReal: vr or value is NULL");
+        };
+        let r = inst.get_real(vr, value);
+        result(inst, "fmi2GetReal", r)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetInteger(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *mut Fmi2Integer,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetInteger", MASK_GET, |inst| {
+        let (Some(vr), Some(value)) = (slice(vr, nvr), slice_mut(value, nvr)) else {
+            return inst.error("fmi2GetInteger: vr or value is NULL");
+        };
+        let r = inst.get_integer(vr, value);
+        result(inst, "fmi2GetInteger", r)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetBoolean(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *mut Fmi2Boolean,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetBoolean", MASK_GET, |inst| {
+        let (Some(vr), Some(_)) = (slice(vr, nvr), slice_mut(value, nvr)) else {
+            return inst.error("fmi2GetBoolean: vr or value is NULL");
+        };
+        match vr.first() {
+            None => Status::Ok,
+            Some(v) => inst.error(&format!(
+                "fmi2GetBoolean: unknown Boolean value reference {v}"
+            )),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetString(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *mut Fmi2String,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetString", MASK_GET, |inst| {
+        let (Some(vr), Some(_)) = (slice(vr, nvr), slice_mut(value, nvr)) else {
+            return inst.error("fmi2GetString: vr or value is NULL");
+        };
+        match vr.first() {
+            None => Status::Ok,
+            Some(v) => inst.error(&format!(
+                "fmi2GetString: unknown String value reference {v}"
+            )),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetReal(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *const Fmi2Real,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SetReal", MASK_SET, |inst| {
+        let (Some(vr), Some(value)) = (slice(vr, nvr), slice(value, nvr)) else {
+            return inst.error("fmi2SetReal: vr or value is NULL");
+        };
+        let r = inst.set_real(vr, value);
+        result(inst, "fmi2SetReal", r)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetInteger(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *const Fmi2Integer,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SetInteger", MASK_SET, |inst| {
+        let (Some(vr), Some(value)) = (slice(vr, nvr), slice(value, nvr)) else {
+            return inst.error("fmi2SetInteger: vr or value is NULL");
+        };
+        let r = inst.set_integer(vr, value);
+        result(inst, "fmi2SetInteger", r)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetBoolean(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *const Fmi2Boolean,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SetBoolean", MASK_SET, |inst| {
+        let (Some(vr), Some(_)) = (slice(vr, nvr), slice(value, nvr)) else {
+            return inst.error("fmi2SetBoolean: vr or value is NULL");
+        };
+        match vr.first() {
+            None => Status::Ok,
+            Some(v) => inst.error(&format!(
+                "fmi2SetBoolean: unknown Boolean value reference {v}"
+            )),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetString(
+    c: Fmi2Component,
+    vr: *const Fmi2ValueReference,
+    nvr: usize,
+    value: *const Fmi2String,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SetString", MASK_SET, |inst| {
+        let (Some(vr), Some(_)) = (slice(vr, nvr), slice(value, nvr)) else {
+            return inst.error("fmi2SetString: vr or value is NULL");
+        };
+        match vr.first() {
+            None => Status::Ok,
+            Some(v) => inst.error(&format!(
+                "fmi2SetString: unknown String value reference {v}"
+            )),
+        }
+    })
+}
+
+// ---- FMU state ----
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, state: *mut Fmi2FMUstate) -> Fmi2Status {
+    with_instance(c, "fmi2GetFMUstate", MASK_FMU_STATE, |inst| {
+        if state.is_null() {
+            return inst.error("fmi2GetFMUstate: FMUstate is NULL");
+        }
+        let snapshot = inst.snapshot();
+        if let Some(b) = state_box(*state) {
+            b.snapshot = snapshot;
+            b.bytes = None;
+        } else if (*state).is_null() {
+            let b = Box::new(StateBox {
+                magic: STATE_MAGIC,
+                snapshot,
+                bytes: None,
+            });
+            *state = Box::into_raw(b) as Fmi2FMUstate;
+        } else {
+            return inst.error("fmi2GetFMUstate: *FMUstate is neither NULL nor a MyoFEM state");
+        }
+        inst.event(&format!("FMU state taken at t = {} s", inst.time));
+        Status::Ok
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetFMUstate(c: Fmi2Component, state: Fmi2FMUstate) -> Fmi2Status {
+    with_instance(c, "fmi2SetFMUstate", MASK_FMU_STATE, |inst| {
+        let Some(b) = state_box(state) else {
+            return inst.error("fmi2SetFMUstate: FMUstate is NULL or not a MyoFEM state");
+        };
+        let r = inst.restore(&b.snapshot);
+        if r.is_ok() {
+            inst.event(&format!("FMU state set: t = {} s", inst.time));
+        }
+        result(inst, "fmi2SetFMUstate", r)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeFMUstate(
+    c: Fmi2Component,
+    state: *mut Fmi2FMUstate,
+) -> Fmi2Status {
+    with_instance(c, "fmi2FreeFMUstate", MASK_FMU_STATE, |inst| {
+        if state.is_null() {
+            return inst.error("fmi2FreeFMUstate: FMUstate is NULL");
+        }
+        if (*state).is_null() {
+            return Status::Ok;
+        }
+        let Some(b) = state_box(*state) else {
+            return inst.error("fmi2FreeFMUstate: not a MyoFEM state");
+        };
+        b.magic = 0;
+        drop(Box::from_raw(*state as *mut StateBox));
+        *state = std::ptr::null_mut();
+        Status::Ok
+    })
+}
+
+fn serialized<'a>(inst: &Instance, b: &'a mut StateBox) -> Result<&'a [u8], Status> {
+    if b.bytes.is_none() {
+        match b.snapshot.serialize() {
+            Ok(v) => b.bytes = Some(v),
+            Err(e) => return Err(inst.error(&format!("cannot serialise the FMU state: {e}"))),
+        }
+    }
+    Ok(b.bytes.as_deref().unwrap_or(&[]))
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+    c: Fmi2Component,
+    state: Fmi2FMUstate,
+    size: *mut usize,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SerializedFMUstateSize", MASK_FMU_STATE, |inst| {
+        let Some(b) = state_box(state) else {
+            return inst
+                .error("fmi2SerializedFMUstateSize: FMUstate is NULL or not a MyoFEM state");
+        };
+        if size.is_null() {
+            return inst.error("fmi2SerializedFMUstateSize: size is NULL");
+        }
+        match serialized(inst, b) {
+            Ok(bytes) => {
+                *size = bytes.len();
+                Status::Ok
+            }
+            Err(s) => s,
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializeFMUstate(
+    c: Fmi2Component,
+    state: Fmi2FMUstate,
+    serialized_state: *mut Fmi2Byte,
+    size: usize,
+) -> Fmi2Status {
+    with_instance(c, "fmi2SerializeFMUstate", MASK_FMU_STATE, |inst| {
+        let Some(b) = state_box(state) else {
+            return inst.error("fmi2SerializeFMUstate: FMUstate is NULL or not a MyoFEM state");
+        };
+        let bytes = match serialized(inst, b) {
+            Ok(bytes) => bytes,
+            Err(s) => return s,
+        };
+        if size < bytes.len() {
+            return inst.error(&format!(
+                "fmi2SerializeFMUstate: buffer of {size} bytes, {} needed",
+                bytes.len()
+            ));
+        }
+        let Some(out) = slice_mut(serialized_state as *mut u8, bytes.len()) else {
+            return inst.error("fmi2SerializeFMUstate: serializedState is NULL");
+        };
+        out.copy_from_slice(bytes);
+        Status::Ok
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+    c: Fmi2Component,
+    serialized_state: *const Fmi2Byte,
+    size: usize,
+    state: *mut Fmi2FMUstate,
+) -> Fmi2Status {
+    with_instance(c, "fmi2DeSerializeFMUstate", MASK_FMU_STATE, |inst| {
+        if state.is_null() {
+            return inst.error("fmi2DeSerializeFMUstate: FMUstate is NULL");
+        }
+        let Some(bytes) = slice(serialized_state as *const u8, size) else {
+            return inst.error("fmi2DeSerializeFMUstate: serializedState is NULL");
+        };
+        let snapshot = match Snapshot::deserialize(bytes, GUID) {
+            Ok(s) => s,
+            Err(e) => return inst.error(&format!("fmi2DeSerializeFMUstate: {e}")),
+        };
+        if let Some(b) = state_box(*state) {
+            b.snapshot = snapshot;
+            b.bytes = None;
+        } else if (*state).is_null() {
+            let b = Box::new(StateBox {
+                magic: STATE_MAGIC,
+                snapshot,
+                bytes: None,
+            });
+            *state = Box::into_raw(b) as Fmi2FMUstate;
+        } else {
+            return inst
+                .error("fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a MyoFEM state");
+        }
+        Status::Ok
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+    c: Fmi2Component,
+    _v_unknown_ref: *const Fmi2ValueReference,
+    _n_unknown: usize,
+    _v_known_ref: *const Fmi2ValueReference,
+    _n_known: usize,
+    _dv_known: *const Fmi2Real,
+    _dv_unknown: *mut Fmi2Real,
+) -> Fmi2Status {
+    with_instance(
+        c,
+        "fmi2GetDirectionalDerivative",
+        MASK_DIRECTIONAL_DERIVATIVE,
+        |inst| {
+            inst.error(
+                "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative=false)",
+            )
+        },
+    )
+}
+
+// ---- co-simulation ----
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+    c: Fmi2Component,
+    _vr: *const Fmi2ValueReference,
+    nvr: usize,
+    _order: *const Fmi2Integer,
+    _value: *const Fmi2Real,
+) -> Fmi2Status {
+    with_instance(
+        c,
+        "fmi2SetRealInputDerivatives",
+        MASK_SET_INPUT_DERIVATIVES,
+        |inst| {
+            if nvr == 0 {
+                return Status::Ok;
+            }
+            inst.error("fmi2SetRealInputDerivatives: not supported (canInterpolateInputs=false)")
+        },
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+    c: Fmi2Component,
+    _vr: *const Fmi2ValueReference,
+    nvr: usize,
+    _order: *const Fmi2Integer,
+    _value: *mut Fmi2Real,
+) -> Fmi2Status {
+    with_instance(
+        c,
+        "fmi2GetRealOutputDerivatives",
+        MASK_GET_OUTPUT_DERIVATIVES,
+        |inst| {
+            if nvr == 0 {
+                return Status::Ok;
+            }
+            inst.error("fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder=0)")
+        },
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2DoStep(
+    c: Fmi2Component,
+    current_communication_point: Fmi2Real,
+    communication_step_size: Fmi2Real,
+    _no_set_fmu_state_prior_to_current_point: Fmi2Boolean,
+) -> Fmi2Status {
+    with_instance(c, "fmi2DoStep", MASK_DO_STEP, |inst| {
+        inst.do_step(current_communication_point, communication_step_size)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2CancelStep(c: Fmi2Component) -> Fmi2Status {
+    with_instance(c, "fmi2CancelStep", MASK_CANCEL_STEP, |_| Status::Error)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStatus(
+    c: Fmi2Component,
+    kind: Fmi2StatusKind,
+    value: *mut Fmi2Status,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetStatus", MASK_GET_STATUS, |inst| {
+        if value.is_null() {
+            return inst.error("fmi2GetStatus: value is NULL");
+        }
+        let what = match kind {
+            FMI2_DO_STEP_STATUS => "fmi2DoStepStatus",
+            FMI2_PENDING_STATUS => "fmi2PendingStatus",
+            _ => "this status kind",
+        };
+        inst.error(&format!(
+            "fmi2GetStatus: {what} is not available, fmi2DoStep never returns fmi2Pending"
+        ))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealStatus(
+    c: Fmi2Component,
+    kind: Fmi2StatusKind,
+    value: *mut Fmi2Real,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetRealStatus", MASK_GET_STATUS, |inst| {
+        if value.is_null() {
+            return inst.error("fmi2GetRealStatus: value is NULL");
+        }
+        if kind == FMI2_LAST_SUCCESSFUL_TIME {
+            *value = inst.time;
+            Status::Ok
+        } else {
+            inst.error(&format!(
+                "fmi2GetRealStatus: status kind {kind} is not a Real status (use fmi2LastSuccessfulTime)"
+            ))
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetIntegerStatus(
+    c: Fmi2Component,
+    kind: Fmi2StatusKind,
+    value: *mut Fmi2Integer,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetIntegerStatus", MASK_GET_STATUS, |inst| {
+        if value.is_null() {
+            return inst.error("fmi2GetIntegerStatus: value is NULL");
+        }
+        inst.error(&format!(
+            "fmi2GetIntegerStatus: status kind {kind} has no Integer value"
+        ))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetBooleanStatus(
+    c: Fmi2Component,
+    kind: Fmi2StatusKind,
+    value: *mut Fmi2Boolean,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetBooleanStatus", MASK_GET_STATUS, |inst| {
+        if value.is_null() {
+            return inst.error("fmi2GetBooleanStatus: value is NULL");
+        }
+        if kind == FMI2_TERMINATED {
+            *value = if inst.terminated {
+                FMI2_TRUE
+            } else {
+                FMI2_FALSE
+            };
+            Status::Ok
+        } else {
+            inst.error(&format!(
+                "fmi2GetBooleanStatus: status kind {kind} is not a Boolean status (use fmi2Terminated)"
+            ))
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStringStatus(
+    c: Fmi2Component,
+    kind: Fmi2StatusKind,
+    value: *mut Fmi2String,
+) -> Fmi2Status {
+    with_instance(c, "fmi2GetStringStatus", MASK_GET_STATUS, |inst| {
+        if value.is_null() {
+            return inst.error("fmi2GetStringStatus: value is NULL");
+        }
+        inst.error(&format!(
+            "fmi2GetStringStatus: status kind {kind} is not available, fmi2DoStep never returns fmi2Pending"
+        ))
+    })
+}

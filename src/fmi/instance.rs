@@ -1,0 +1,451 @@
+//! One FMU instance: configuration, inputs, cached outputs, the muscle, the life-cycle phase
+//! and logging. Everything here is per instance; nothing is global.
+
+use std::ffi::CString;
+use std::path::PathBuf;
+
+use super::snapshot::{Phase, Snapshot};
+use super::types::{Fmi2CallbackFunctions, Status};
+use super::variables::{self, Causality, Kind, Variable, GUID, LOG_CATEGORIES, VARIABLES};
+use crate::model::{Inputs, ModelConfig, ModelError, Muscle, Outputs};
+
+pub const INSTANCE_MAGIC: u64 = 0x4d79_6f46_454d_4931; // "MyoFEMI1"
+
+/// Sends one message to the host's logger (if any); `%` is escaped, the logger is printf-like.
+pub fn emit(cb: &Fmi2CallbackFunctions, name: &CString, status: Status, category: &str, msg: &str) {
+    let Some(logger) = cb.logger else { return };
+    let text = msg.replace('%', "%%").replace('\0', " ");
+    let (Ok(msg), Ok(cat)) = (CString::new(text), CString::new(category)) else {
+        return;
+    };
+    // SAFETY: the host promised a valid logger; all strings are NUL terminated and outlive the call.
+    unsafe {
+        logger(
+            cb.component_environment,
+            name.as_ptr(),
+            status as i32,
+            cat.as_ptr(),
+            msg.as_ptr(),
+        )
+    };
+}
+
+pub struct Instance {
+    pub magic: u64,
+    pub name: CString,
+    pub callbacks: Fmi2CallbackFunctions,
+    pub logging_on: bool,
+    /// Bit i set: `LOG_CATEGORIES[i]` enabled.
+    pub categories: u64,
+    pub resource_dir: Option<PathBuf>,
+    pub phase: Phase,
+    pub time: f64,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    pub tolerance: Option<f64>,
+    /// `fmi2Terminated` status: true after a discarded step.
+    pub terminated: bool,
+    pub config: ModelConfig,
+    pub inputs: Inputs,
+    pub outputs: Outputs,
+    /// Kept across `fmi2Reset` so a sweep with an unchanged config skips the mesh set-up.
+    pub muscle: Option<Muscle>,
+    /// The muscle holds this instance's current state (initialised with `config`/`inputs`).
+    pub live: bool,
+}
+
+fn all_categories() -> u64 {
+    (1u64 << LOG_CATEGORIES.len()) - 1
+}
+
+fn category_bit(name: &str) -> Option<u64> {
+    LOG_CATEGORIES
+        .iter()
+        .position(|c| *c == name)
+        .map(|i| 1u64 << i)
+}
+
+impl Instance {
+    pub fn new(name: CString, callbacks: Fmi2CallbackFunctions, logging_on: bool) -> Instance {
+        Instance {
+            magic: INSTANCE_MAGIC,
+            name,
+            callbacks,
+            logging_on,
+            categories: all_categories(),
+            resource_dir: None,
+            phase: Phase::Instantiated,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            tolerance: None,
+            terminated: false,
+            config: ModelConfig::default(),
+            inputs: variables::start_inputs(),
+            outputs: Outputs::default(),
+            muscle: None,
+            live: false,
+        }
+    }
+
+    /// Discard and worse are always reported so the host can say why; the rest honours
+    /// `loggingOn` and the categories of `fmi2SetDebugLogging`.
+    pub fn log(&self, status: Status, category: &str, msg: &str) {
+        let wanted = status >= Status::Discard
+            || (self.logging_on
+                && (category_bit(category).is_some_and(|b| self.categories & b != 0)
+                    || category_bit("logAll").is_some_and(|b| self.categories & b != 0)));
+        if wanted {
+            emit(&self.callbacks, &self.name, status, category, msg);
+        }
+    }
+
+    pub fn error(&self, msg: &str) -> Status {
+        self.log(Status::Error, "logStatusError", msg);
+        Status::Error
+    }
+
+    pub fn event(&self, msg: &str) {
+        self.log(Status::Ok, "logEvents", msg);
+    }
+
+    pub fn set_debug_logging(&mut self, on: bool, cats: &[String]) -> Status {
+        if cats.is_empty() {
+            self.logging_on = on;
+            self.categories = if on { all_categories() } else { 0 };
+            return Status::Ok;
+        }
+        let mut bits = 0;
+        for c in cats {
+            match category_bit(c) {
+                Some(b) => bits |= b,
+                None => {
+                    return self.error(&format!(
+                        "fmi2SetDebugLogging: unknown log category '{c}' (known: {})",
+                        LOG_CATEGORIES.join(", ")
+                    ))
+                }
+            }
+        }
+        if on {
+            self.logging_on = true;
+            self.categories = bits;
+        } else {
+            self.categories &= !bits;
+        }
+        Status::Ok
+    }
+
+    /// A panic inside an entry point: the muscle may be half updated, so it is dropped.
+    pub fn poison(&mut self, func: &str, what: &str) {
+        self.muscle = None;
+        self.live = false;
+        self.phase = Phase::Error;
+        self.log(
+            Status::Error,
+            "logStatusError",
+            &format!("{func}: internal error (panic: {what}); restore an FMU state or reset"),
+        );
+    }
+
+    pub fn reset(&mut self) {
+        self.phase = Phase::Instantiated;
+        self.time = 0.0;
+        self.start_time = 0.0;
+        self.stop_time = None;
+        self.tolerance = None;
+        self.terminated = false;
+        self.config = ModelConfig::default();
+        self.inputs = variables::start_inputs();
+        self.outputs = Outputs::default();
+        self.live = false;
+    }
+
+    /// Builds (or reuses) the muscle and finds the passive equilibrium at the start inputs.
+    pub fn ensure_initialized(&mut self) -> Result<(), String> {
+        if self.live && self.muscle.is_some() {
+            return Ok(());
+        }
+        self.live = false;
+        let reuse = matches!(&self.muscle, Some(m) if *m.config() == self.config);
+        if reuse {
+            if let Some(m) = self.muscle.as_mut() {
+                m.reset();
+            }
+        } else {
+            self.muscle = None;
+            let m = Muscle::new(&self.config).map_err(|e| e.to_string())?;
+            self.event(&format!(
+                "muscle built: mesh level {}, compartments {:?}",
+                self.config.mesh_level,
+                m.compartment_names()
+            ));
+            self.muscle = Some(m);
+        }
+        let Some(m) = self.muscle.as_mut() else {
+            return Err("muscle missing".into());
+        };
+        let names = m.compartment_names();
+        if names.len() != self.inputs.drives.len() {
+            return Err(format!(
+                "the model has compartments {names:?}, the FMU interface has {} drive inputs",
+                self.inputs.drives.len()
+            ));
+        }
+        m.initialize(&self.inputs).map_err(|e| e.to_string())?;
+        self.outputs = m.outputs();
+        self.live = true;
+        Ok(())
+    }
+
+    fn real_var(&self, vr: u32) -> Result<&'static Variable, String> {
+        match variables::lookup(vr) {
+            Some(v) if v.kind == Kind::Real => Ok(v),
+            _ => Err(format!("unknown Real value reference {vr}")),
+        }
+    }
+
+    fn int_var(&self, vr: u32) -> Result<&'static Variable, String> {
+        match variables::lookup(vr) {
+            Some(v) if v.kind != Kind::Real => Ok(v),
+            _ => Err(format!("unknown Integer value reference {vr}")),
+        }
+    }
+
+    /// Whether `v` may be set now; the message names the variable.
+    fn settable(&self, v: &Variable) -> Result<(), String> {
+        match v.causality {
+            Causality::Output => Err(format!("{} is an output and cannot be set", v.name)),
+            Causality::Parameter if self.phase == Phase::StepComplete => Err(format!(
+                "{} is a fixed parameter and cannot be set after initialization",
+                v.name
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    fn values_changed(&mut self) {
+        // Before the first step the muscle must be re-initialised with the new values.
+        if matches!(self.phase, Phase::Instantiated | Phase::InitializationMode) {
+            self.live = false;
+        }
+    }
+
+    fn outputs_ready(&mut self, vars: &[&Variable]) -> Result<(), String> {
+        if self.phase == Phase::InitializationMode
+            && vars.iter().any(|v| v.causality == Causality::Output)
+        {
+            self.ensure_initialized()?;
+        }
+        Ok(())
+    }
+
+    pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), String> {
+        let vars = vrs
+            .iter()
+            .map(|&vr| self.real_var(vr))
+            .collect::<Result<Vec<_>, _>>()?;
+        self.outputs_ready(&vars)?;
+        for (v, o) in vars.iter().zip(out.iter_mut()) {
+            *o = variables::real_slot(v.vr, &mut self.config, &mut self.inputs, &mut self.outputs)
+                .map(|x| *x)
+                .ok_or_else(|| format!("{} has no storage", v.name))?;
+        }
+        Ok(())
+    }
+
+    /// All values are checked before any is stored: on error nothing changes.
+    pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Result<(), String> {
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            let v = self.real_var(vr)?;
+            self.settable(v)?;
+            v.check_value(x)?;
+        }
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            if let Some(slot) =
+                variables::real_slot(vr, &mut self.config, &mut self.inputs, &mut self.outputs)
+            {
+                *slot = x;
+            }
+        }
+        if !vrs.is_empty() {
+            self.values_changed();
+        }
+        Ok(())
+    }
+
+    pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Result<(), String> {
+        let vars = vrs
+            .iter()
+            .map(|&vr| self.int_var(vr))
+            .collect::<Result<Vec<_>, _>>()?;
+        self.outputs_ready(&vars)?;
+        for (v, o) in vars.iter().zip(out.iter_mut()) {
+            *o = variables::get_integer(v.vr, &self.config, &self.outputs)
+                .ok_or_else(|| format!("{} has no storage", v.name))?;
+        }
+        Ok(())
+    }
+
+    pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Result<(), String> {
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            let v = self.int_var(vr)?;
+            self.settable(v)?;
+            v.check_value(x as f64)?;
+            let mut probe = self.config.clone();
+            if !variables::set_integer(vr, &mut probe, x) {
+                return Err(format!(
+                    "{} = {x} rejected: allowed {}",
+                    v.name,
+                    v.range_text()
+                ));
+            }
+        }
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            variables::set_integer(vr, &mut self.config, x);
+        }
+        if !vrs.is_empty() {
+            self.values_changed();
+        }
+        Ok(())
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Status {
+        let tol = 1e-9 * (1.0 + self.time.abs().max(h.abs()));
+        if !(h.is_finite() && h > 0.0) {
+            return self.error(&format!(
+                "fmi2DoStep: communicationStepSize = {h} s must be finite and > 0"
+            ));
+        }
+        if !t.is_finite() || (t - self.time).abs() > tol {
+            return self.error(&format!(
+                "fmi2DoStep: currentCommunicationPoint = {t} s does not match the instance time {} s",
+                self.time
+            ));
+        }
+        if let Some(stop) = self.stop_time {
+            if t + h > stop + tol {
+                return self.error(&format!(
+                    "fmi2DoStep: step to {} s goes past the stop time {stop} s",
+                    t + h
+                ));
+            }
+        }
+        let Some(m) = self.muscle.as_mut() else {
+            self.phase = Phase::Error;
+            return self.error("fmi2DoStep: no muscle (internal error)");
+        };
+        match m.step(self.time, h, &self.inputs) {
+            Ok(()) => {
+                self.outputs = m.outputs();
+                self.time = t + h;
+                let o = &self.outputs;
+                let msg = format!(
+                    "step to t = {} s: {} iterations, {} factorizations, volume error {:e}",
+                    self.time, o.iterations, o.factorizations, o.volume_error
+                );
+                self.log(Status::Ok, "logSolver", &msg);
+                Status::Ok
+            }
+            Err(ModelError::NotConverged(why)) => {
+                self.phase = Phase::StepFailed;
+                self.terminated = true;
+                self.log(
+                    Status::Discard,
+                    "logStatusDiscard",
+                    &format!(
+                        "fmi2DoStep: step from t = {} s with h = {h} s did not converge ({why}); \
+                         state kept at t = {} s",
+                        self.time, self.time
+                    ),
+                );
+                Status::Discard
+            }
+            Err(e) => {
+                self.phase = Phase::Error;
+                self.error(&format!("fmi2DoStep at t = {} s: {e}", self.time))
+            }
+        }
+    }
+
+    pub fn snapshot(&self) -> Snapshot {
+        let muscle = match (&self.muscle, self.live) {
+            (Some(m), true) => Some(m.save_state()),
+            _ => None,
+        };
+        Snapshot {
+            guid: GUID.to_string(),
+            phase: self.phase,
+            time: self.time,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            terminated: self.terminated,
+            config: self.config.clone(),
+            inputs: self.inputs.clone(),
+            outputs: self.outputs.clone(),
+            muscle,
+        }
+    }
+
+    fn check_snapshot(s: &Snapshot) -> Result<(), String> {
+        if s.guid != GUID {
+            return Err(format!("state of model {}, this FMU is {GUID}", s.guid));
+        }
+        s.config.validate().map_err(|e| e.to_string())?;
+        let stepping = matches!(
+            s.phase,
+            Phase::StepComplete | Phase::StepFailed | Phase::Terminated
+        );
+        if stepping && s.muscle.is_none() {
+            return Err(format!(
+                "state in phase {:?} without a muscle state",
+                s.phase
+            ));
+        }
+        let mut u = s.inputs.clone();
+        if u.drives.len() != variables::start_inputs().drives.len() {
+            return Err("state has a different number of compartment drives".into());
+        }
+        let mut cfg = s.config.clone();
+        let mut y = s.outputs.clone();
+        for v in VARIABLES.iter().filter(|v| v.causality == Causality::Input) {
+            if let Some(x) = variables::real_slot(v.vr, &mut cfg, &mut u, &mut y) {
+                v.check_value(*x)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Puts the instance where the snapshot was; on error the instance is unchanged.
+    pub fn restore(&mut self, s: &Snapshot) -> Result<(), String> {
+        Self::check_snapshot(s)?;
+        if let Some(bytes) = &s.muscle {
+            let reuse = matches!(&self.muscle, Some(m) if *m.config() == s.config);
+            match self.muscle.as_mut() {
+                Some(m) if reuse => m.load_state(bytes).map_err(|e| e.to_string())?,
+                _ => {
+                    let mut m = Muscle::new(&s.config).map_err(|e| e.to_string())?;
+                    m.load_state(bytes).map_err(|e| e.to_string())?;
+                    self.muscle = Some(m);
+                }
+            }
+            self.live = true;
+        } else {
+            self.live = false;
+        }
+        // A discarded step leaves the state at the start of that step, which is good.
+        let (phase, terminated) = match s.phase {
+            Phase::StepFailed => (Phase::StepComplete, false),
+            p => (p, s.terminated),
+        };
+        self.phase = phase;
+        self.terminated = terminated;
+        self.time = s.time;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.config = s.config.clone();
+        self.inputs = s.inputs.clone();
+        self.outputs = s.outputs.clone();
+        Ok(())
+    }
+}
