@@ -335,9 +335,17 @@ impl Instance {
             self.phase = Phase::Error;
             return self.error("fmi2DoStep: no muscle (internal error)");
         };
-        match m.step(self.time, h, &self.inputs) {
+        let r = m.step(self.time, h, &self.inputs);
+        if r.is_ok() {
+            self.outputs = m.outputs();
+        }
+        self.finish_step(t, h, r)
+    }
+
+    /// Phase, time and log after `Muscle::step` returned `r` for the step `t → t + h`.
+    pub fn finish_step(&mut self, t: f64, h: f64, r: Result<(), ModelError>) -> Status {
+        match r {
             Ok(()) => {
-                self.outputs = m.outputs();
                 self.time = t + h;
                 let o = &self.outputs;
                 let msg = format!(
@@ -447,5 +455,65 @@ impl Instance {
         self.inputs = s.inputs.clone();
         self.outputs = s.outputs.clone();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ready() -> Instance {
+        let cb = Fmi2CallbackFunctions {
+            logger: None,
+            allocate_memory: None,
+            free_memory: None,
+            step_finished: None,
+            component_environment: std::ptr::null_mut(),
+        };
+        let mut inst = Instance::new(CString::new("t").unwrap(), cb, true);
+        inst.ensure_initialized().unwrap();
+        inst.phase = Phase::StepComplete;
+        assert_eq!(inst.do_step(0.0, 0.01), Status::Ok);
+        inst
+    }
+
+    #[test]
+    fn not_converged_is_a_discard_at_the_last_good_time() {
+        let mut inst = ready();
+        let before = inst.snapshot();
+        let s = inst.finish_step(0.01, 0.01, Err(ModelError::NotConverged("test".into())));
+        assert_eq!(s, Status::Discard);
+        assert_eq!(inst.phase, Phase::StepFailed);
+        assert!(inst.terminated);
+        assert_eq!(inst.time, 0.01);
+        // A state taken after the discard continues as a completed step.
+        let after = inst.snapshot();
+        assert_eq!(after.muscle, before.muscle);
+        inst.restore(&after).unwrap();
+        assert_eq!(inst.phase, Phase::StepComplete);
+        assert!(!inst.terminated);
+        assert_eq!(inst.do_step(0.01, 0.01), Status::Ok);
+    }
+
+    #[test]
+    fn other_model_errors_are_errors_recoverable_from_a_state() {
+        let mut inst = ready();
+        let good = inst.snapshot();
+        let s = inst.finish_step(0.01, 0.01, Err(ModelError::InvalidInput("x".into())));
+        assert_eq!(s, Status::Error);
+        assert_eq!(inst.phase, Phase::Error);
+        inst.restore(&good).unwrap();
+        assert_eq!(inst.phase, Phase::StepComplete);
+        assert_eq!(inst.do_step(0.01, 0.01), Status::Ok);
+    }
+
+    #[test]
+    fn poisoned_instance_rebuilds_its_muscle_from_a_state() {
+        let mut inst = ready();
+        let good = inst.snapshot();
+        inst.poison("test", "boom");
+        assert!(inst.muscle.is_none());
+        inst.restore(&good).unwrap();
+        assert_eq!(inst.do_step(0.01, 0.01), Status::Ok);
     }
 }

@@ -1,0 +1,709 @@
+//! Drives the exported `fmi2*` functions directly, as a C host would. Assertions are about
+//! the FMI contract (statuses, state handling, logging), not about muscle numbers.
+
+use std::ffi::{c_char, c_void, CStr, CString};
+use std::ptr::{null, null_mut};
+use std::sync::Mutex;
+
+use myofem::fmi::exports::*;
+use myofem::fmi::types::*;
+use myofem::fmi::variables::{vr, GUID, VARIABLES};
+
+const OK: i32 = Status::Ok as i32;
+const DISCARD: i32 = Status::Discard as i32;
+const ERROR: i32 = Status::Error as i32;
+
+#[derive(Default)]
+struct Log(Mutex<Vec<(i32, String, String)>>);
+
+impl Log {
+    fn take(&self) -> Vec<(i32, String, String)> {
+        std::mem::take(&mut *self.0.lock().unwrap())
+    }
+    fn has(&self, needle: &str) -> bool {
+        self.0
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|(_, _, m)| m.contains(needle))
+    }
+    fn dump(&self) -> String {
+        format!("{:#?}", self.0.lock().unwrap())
+    }
+}
+
+/// The logger is variadic in C; this one reads no variadic arguments, so a fixed-argument
+/// function is ABI compatible for calls without extra arguments (all calls from this FMU).
+unsafe extern "C" fn collect(
+    env: *mut c_void,
+    _name: *const c_char,
+    status: i32,
+    category: *const c_char,
+    message: *const c_char,
+) {
+    let log = &*(env as *const Log);
+    let cat = CStr::from_ptr(category).to_string_lossy().into_owned();
+    let raw = CStr::from_ptr(message).to_string_lossy().into_owned();
+    log.0.lock().unwrap().push((status, cat, raw));
+}
+
+fn callbacks(log: *const Log) -> Fmi2CallbackFunctions {
+    type Fixed =
+        unsafe extern "C" fn(*mut c_void, *const c_char, i32, *const c_char, *const c_char);
+    // SAFETY: see `collect`.
+    let logger: Fmi2CallbackLogger = unsafe { std::mem::transmute(collect as Fixed) };
+    Fmi2CallbackFunctions {
+        logger: Some(logger),
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: log as *mut c_void,
+    }
+}
+
+struct Fmu {
+    c: Fmi2Component,
+    log: Box<Log>,
+}
+
+impl Fmu {
+    fn with(
+        guid: &str,
+        kind: Fmi2Type,
+        resources: Option<&str>,
+        logging: bool,
+    ) -> (Option<Fmu>, Box<Log>) {
+        let log = Box::<Log>::default();
+        let cb = callbacks(&*log);
+        let name = CString::new("muscle").unwrap();
+        let guid = CString::new(guid).unwrap();
+        let res = resources.map(|r| CString::new(r).unwrap());
+        let c = unsafe {
+            fmi2Instantiate(
+                name.as_ptr(),
+                kind,
+                guid.as_ptr(),
+                res.as_ref().map_or(null(), |r| r.as_ptr()),
+                &cb,
+                FMI2_FALSE,
+                logging as i32,
+            )
+        };
+        if c.is_null() {
+            (None, log)
+        } else {
+            (Some(Fmu { c, log }), Box::default())
+        }
+    }
+
+    fn new() -> Fmu {
+        Fmu::with(GUID, FMI2_CO_SIMULATION, None, true)
+            .0
+            .expect("instantiate")
+    }
+
+    /// Instantiated → initialised at t = 0 with stop time 10 s.
+    fn ready() -> Fmu {
+        let f = Fmu::new();
+        f.init();
+        f
+    }
+
+    fn init(&self) {
+        unsafe {
+            assert_eq!(fmi2SetupExperiment(self.c, 0, 0.0, 0.0, 1, 10.0), OK);
+            assert_eq!(fmi2EnterInitializationMode(self.c), OK);
+            assert_eq!(
+                fmi2ExitInitializationMode(self.c),
+                OK,
+                "{}",
+                self.log.dump()
+            );
+        }
+    }
+
+    fn set_real(&self, r: u32, v: f64) -> i32 {
+        unsafe { fmi2SetReal(self.c, &r, 1, &v) }
+    }
+    fn set_int(&self, r: u32, v: i32) -> i32 {
+        unsafe { fmi2SetInteger(self.c, &r, 1, &v) }
+    }
+    fn real(&self, r: u32) -> f64 {
+        let mut v = f64::NAN;
+        assert_eq!(
+            unsafe { fmi2GetReal(self.c, &r, 1, &mut v) },
+            OK,
+            "{}",
+            self.log.dump()
+        );
+        v
+    }
+    fn int(&self, r: u32) -> i32 {
+        let mut v = -1;
+        assert_eq!(unsafe { fmi2GetInteger(self.c, &r, 1, &mut v) }, OK);
+        v
+    }
+    fn step(&self, t: f64, h: f64) -> i32 {
+        unsafe { fmi2DoStep(self.c, t, h, FMI2_FALSE) }
+    }
+
+    /// All Real and Integer outputs as bit patterns.
+    fn outputs(&self) -> Vec<u64> {
+        VARIABLES
+            .iter()
+            .filter(|v| v.causality == myofem::fmi::variables::Causality::Output)
+            .map(|v| match v.kind {
+                myofem::fmi::variables::Kind::Real => self.real(v.vr).to_bits(),
+                _ => self.int(v.vr) as u64,
+            })
+            .collect()
+    }
+
+    /// A short scenario with changing inputs; returns outputs after every step.
+    fn run(&self, t0: f64, n: usize) -> Vec<Vec<u64>> {
+        let h = 0.01;
+        (0..n)
+            .map(|i| {
+                let t = t0 + i as f64 * h;
+                let a = 0.5 + 0.5 * (7.0 * t).sin();
+                assert_eq!(self.set_real(vr::ACTIVATION, a), OK);
+                assert_eq!(
+                    self.set_real(vr::MTU_LENGTH, 0.29 + 0.01 * (3.0 * t).sin()),
+                    OK
+                );
+                assert_eq!(self.set_real(vr::MTU_VELOCITY, 0.03 * (3.0 * t).cos()), OK);
+                assert_eq!(self.step(t, h), OK, "{}", self.log.dump());
+                self.outputs()
+            })
+            .collect()
+    }
+
+    fn get_state(&self) -> Fmi2FMUstate {
+        let mut s: Fmi2FMUstate = null_mut();
+        assert_eq!(unsafe { fmi2GetFMUstate(self.c, &mut s) }, OK);
+        assert!(!s.is_null());
+        s
+    }
+
+    fn serialize(&self, s: Fmi2FMUstate) -> Vec<u8> {
+        let mut n = 0usize;
+        unsafe {
+            assert_eq!(fmi2SerializedFMUstateSize(self.c, s, &mut n), OK);
+            let mut b = vec![0u8; n];
+            assert_eq!(
+                fmi2SerializeFMUstate(self.c, s, b.as_mut_ptr() as *mut c_char, n),
+                OK
+            );
+            b
+        }
+    }
+
+    fn deserialize(&self, b: &[u8]) -> (i32, Fmi2FMUstate) {
+        let mut s: Fmi2FMUstate = null_mut();
+        let st = unsafe {
+            fmi2DeSerializeFMUstate(self.c, b.as_ptr() as *const c_char, b.len(), &mut s)
+        };
+        (st, s)
+    }
+
+    fn free_state(&self, mut s: Fmi2FMUstate) {
+        assert_eq!(unsafe { fmi2FreeFMUstate(self.c, &mut s) }, OK);
+        assert!(s.is_null());
+    }
+}
+
+impl Drop for Fmu {
+    fn drop(&mut self) {
+        unsafe { fmi2FreeInstance(self.c) };
+    }
+}
+
+fn finite(v: &[u64]) -> bool {
+    v.iter().all(|&b| f64::from_bits(b).is_finite())
+}
+
+#[test]
+fn version_and_platform() {
+    unsafe {
+        assert_eq!(CStr::from_ptr(fmi2GetVersion()).to_str().unwrap(), "2.0");
+        assert_eq!(
+            CStr::from_ptr(fmi2GetTypesPlatform()).to_str().unwrap(),
+            "default"
+        );
+    }
+}
+
+#[test]
+fn a_simulation_gives_finite_outputs() {
+    let f = Fmu::ready();
+    let y0 = f.outputs();
+    let ys = f.run(0.0, 20);
+    assert!(ys.iter().take(19).all(|y| y.len() == y0.len()));
+    for v in VARIABLES
+        .iter()
+        .filter(|v| v.causality == myofem::fmi::variables::Causality::Output)
+    {
+        if v.kind == myofem::fmi::variables::Kind::Real {
+            assert!(f.real(v.vr).is_finite(), "{}", v.name);
+        } else {
+            assert!(f.int(v.vr) >= 0, "{}", v.name);
+        }
+    }
+    let mut t = 0.0;
+    unsafe {
+        assert_eq!(
+            fmi2GetRealStatus(f.c, FMI2_LAST_SUCCESSFUL_TIME, &mut t),
+            OK
+        );
+        assert!((t - 0.2).abs() < 1e-12);
+        assert_eq!(fmi2Terminate(f.c), OK);
+    }
+    assert_eq!(f.real(vr::TENDON_FORCE).to_bits(), ys[19][0]);
+}
+
+#[test]
+fn instantiate_rejects_wrong_guid_type_and_arguments() {
+    let (f, log) = Fmu::with("{not-the-guid}", FMI2_CO_SIMULATION, None, false);
+    assert!(f.is_none());
+    assert!(log.has("GUID"), "{}", log.dump());
+    let (f, log) = Fmu::with(GUID, FMI2_MODEL_EXCHANGE, None, false);
+    assert!(f.is_none());
+    assert!(log.has("fmi2ModelExchange"), "{}", log.dump());
+    unsafe {
+        let log = Log::default();
+        let cb = callbacks(&log);
+        let guid = CString::new(GUID).unwrap();
+        let c = fmi2Instantiate(null(), FMI2_CO_SIMULATION, guid.as_ptr(), null(), &cb, 0, 0);
+        assert!(c.is_null());
+        assert!(log.has("instanceName"));
+        let name = CString::new("x").unwrap();
+        let c = fmi2Instantiate(
+            name.as_ptr(),
+            FMI2_CO_SIMULATION,
+            guid.as_ptr(),
+            null(),
+            null(),
+            0,
+            0,
+        );
+        assert!(c.is_null());
+        let c = fmi2Instantiate(name.as_ptr(), FMI2_CO_SIMULATION, null(), null(), &cb, 0, 0);
+        assert!(c.is_null());
+    }
+    // Messages are printf formats: a literal % arrives as %%.
+    let (_, log) = Fmu::with("50%", FMI2_CO_SIMULATION, None, false);
+    assert!(log.has("\"50%%\""), "{}", log.dump());
+}
+
+#[test]
+fn a_null_logger_is_fine() {
+    unsafe {
+        let cb = Fmi2CallbackFunctions {
+            logger: None,
+            allocate_memory: None,
+            free_memory: None,
+            step_finished: None,
+            component_environment: null_mut(),
+        };
+        let name = CString::new("quiet").unwrap();
+        let guid = CString::new(GUID).unwrap();
+        let c = fmi2Instantiate(
+            name.as_ptr(),
+            FMI2_CO_SIMULATION,
+            guid.as_ptr(),
+            null(),
+            &cb,
+            0,
+            1,
+        );
+        assert!(!c.is_null());
+        let bad = 2.0;
+        let r = vr::ACTIVATION;
+        assert_eq!(fmi2SetReal(c, &r, 1, &bad), ERROR);
+        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), ERROR);
+        fmi2FreeInstance(c);
+    }
+}
+
+#[test]
+fn null_pointers_are_errors() {
+    let f = Fmu::ready();
+    unsafe {
+        let mut v = 0.0;
+        let r = vr::TENDON_FORCE;
+        assert_eq!(fmi2GetReal(f.c, null(), 1, &mut v), ERROR);
+        assert_eq!(fmi2GetReal(f.c, &r, 1, null_mut()), ERROR);
+        assert_eq!(fmi2SetReal(f.c, &r, 1, null()), ERROR);
+        assert_eq!(fmi2GetReal(f.c, null(), 0, null_mut()), OK);
+        assert_eq!(fmi2GetFMUstate(f.c, null_mut()), ERROR);
+        assert_eq!(fmi2SetFMUstate(f.c, null_mut()), ERROR);
+        assert_eq!(fmi2FreeFMUstate(f.c, null_mut()), ERROR);
+        assert_eq!(fmi2DeSerializeFMUstate(f.c, null(), 10, null_mut()), ERROR);
+        assert_eq!(
+            fmi2GetRealStatus(f.c, FMI2_LAST_SUCCESSFUL_TIME, null_mut()),
+            ERROR
+        );
+        assert_eq!(fmi2DoStep(null_mut(), 0.0, 0.1, 0), ERROR);
+        assert_eq!(fmi2GetReal(null_mut(), &r, 1, &mut v), ERROR);
+        fmi2FreeInstance(null_mut());
+    }
+    assert_eq!(f.step(0.0, 0.01), OK);
+}
+
+#[test]
+fn illegal_call_sequences_are_errors_that_change_nothing() {
+    let f = Fmu::new();
+    unsafe {
+        assert_eq!(f.step(0.0, 0.01), ERROR);
+        assert!(
+            f.log.has("fmi2DoStep: illegal call sequence"),
+            "{}",
+            f.log.dump()
+        );
+        assert_eq!(fmi2ExitInitializationMode(f.c), ERROR);
+        assert_eq!(fmi2Terminate(f.c), ERROR);
+        let mut v = 0.0;
+        let r = vr::TENDON_FORCE;
+        assert_eq!(fmi2GetReal(f.c, &r, 1, &mut v), ERROR);
+        f.init();
+        assert_eq!(fmi2SetupExperiment(f.c, 0, 0.0, 0.0, 0, 0.0), ERROR);
+        assert_eq!(fmi2EnterInitializationMode(f.c), ERROR);
+        assert_eq!(fmi2CancelStep(f.c), ERROR);
+        let mut s = 0;
+        assert_eq!(fmi2GetStatus(f.c, FMI2_DO_STEP_STATUS, &mut s), ERROR);
+        let mut p: Fmi2String = null();
+        assert_eq!(fmi2GetStringStatus(f.c, FMI2_PENDING_STATUS, &mut p), ERROR);
+        let mut b = FMI2_TRUE;
+        assert_eq!(fmi2GetBooleanStatus(f.c, FMI2_TERMINATED, &mut b), OK);
+        assert_eq!(b, FMI2_FALSE);
+        let mut d = 0.0;
+        assert_eq!(
+            fmi2GetDirectionalDerivative(f.c, &r, 1, &r, 1, &d, &mut d),
+            ERROR
+        );
+        assert!(f.log.has("providesDirectionalDerivative=false"));
+    }
+    // still fine
+    f.run(0.0, 3);
+    unsafe {
+        assert_eq!(fmi2Terminate(f.c), OK);
+        assert_eq!(f.step(0.03, 0.01), ERROR);
+    }
+}
+
+#[test]
+fn do_step_checks_time_step_size_and_stop_time() {
+    let f = Fmu::ready();
+    assert_eq!(f.step(0.0, 0.0), ERROR);
+    assert_eq!(f.step(0.0, -0.1), ERROR);
+    assert_eq!(f.step(0.0, f64::NAN), ERROR);
+    assert_eq!(f.step(0.5, 0.01), ERROR);
+    assert!(
+        f.log.has("does not match the instance time"),
+        "{}",
+        f.log.dump()
+    );
+    assert_eq!(f.step(0.0, 10.5), ERROR);
+    assert!(f.log.has("stop time"));
+    // variable communication step sizes
+    assert_eq!(f.step(0.0, 0.01), OK);
+    assert_eq!(f.step(0.01, 0.033), OK);
+    assert_eq!(f.step(0.043, 0.001), OK);
+}
+
+#[test]
+fn bad_values_are_rejected_with_a_message_and_nothing_changes() {
+    let f = Fmu::ready();
+    f.run(0.0, 3);
+    let before = f.outputs();
+    let act = f.real(vr::ACTIVATION);
+    let len = f.real(vr::MTU_LENGTH);
+    for (r, v, needle) in [
+        (vr::ACTIVATION, 1.5, "activation = 1.5"),
+        (vr::ACTIVATION, f64::NAN, "activation = NaN"),
+        (vr::MTU_LENGTH, f64::NAN, "mtu.length = NaN"),
+        (vr::MTU_LENGTH, f64::INFINITY, "mtu.length = inf"),
+        (vr::MTU_LENGTH, 1.0, "[0.25, 0.36] m"),
+        (vr::COMPARTMENT_DEEP_DRIVE, -0.1, "compartment.deep.drive"),
+        (vr::TENDON_FORCE, 1.0, "is an output"),
+        (vr::MATERIAL_MU_MUSCLE, 0.02, "fixed parameter"),
+        (9999, 1.0, "unknown Real value reference 9999"),
+    ] {
+        f.log.take();
+        assert_eq!(f.set_real(r, v), ERROR, "{needle}");
+        assert!(f.log.has(needle), "{needle}: {}", f.log.dump());
+    }
+    assert_eq!(f.set_int(vr::MESH_LEVEL, 1), ERROR);
+    // A batch with one bad value stores none of them.
+    unsafe {
+        let rs = [vr::ACTIVATION, vr::MTU_LENGTH];
+        let vs = [0.3, f64::NAN];
+        assert_eq!(fmi2SetReal(f.c, rs.as_ptr(), 2, vs.as_ptr()), ERROR);
+    }
+    assert_eq!(f.real(vr::ACTIVATION).to_bits(), act.to_bits());
+    assert_eq!(f.real(vr::MTU_LENGTH).to_bits(), len.to_bits());
+    assert_eq!(f.outputs(), before);
+    // and the simulation goes on
+    let ys = f.run(0.03, 3);
+    assert!(finite(&ys[2]));
+}
+
+#[test]
+fn parameters_are_range_checked_and_fixed_after_initialization() {
+    let f = Fmu::new();
+    for (r, v, needle) in [
+        (vr::MESH_LEVEL, 4, "mesh.level = 4"),
+        (vr::MESH_LEVEL, -1, "[0, 3]"),
+        (vr::SOLVER_METHOD, 3, "solver.method = 3"),
+        (vr::INTEGRATOR, 0, "integrator = 0"),
+        (vr::SOLVER_ITERATIONS, 1, "is an output"),
+    ] {
+        assert_eq!(f.set_int(r, v), ERROR);
+        assert!(f.log.has(needle), "{needle}: {}", f.log.dump());
+    }
+    for (r, v, needle) in [
+        (vr::MATERIAL_MU_MUSCLE, 0.0, "material.mu_muscle = 0"),
+        (vr::MATERIAL_MU_MUSCLE, -1.0, "(0, inf) MPa"),
+        (vr::MATERIAL_TENDON_ALPHA, 1.0, "[0, 1)"),
+        (vr::TIME_MAX_STEP, f64::NAN, "time.max_step = NaN"),
+    ] {
+        assert_eq!(f.set_real(r, v), ERROR);
+        assert!(f.log.has(needle), "{needle}: {}", f.log.dump());
+    }
+    assert_eq!(f.set_int(vr::MESH_LEVEL, 0), OK);
+    assert_eq!(f.set_int(vr::SOLVER_METHOD, 2), OK);
+    assert_eq!(f.set_int(vr::INTEGRATOR, 2), OK);
+    assert_eq!(f.set_real(vr::MATERIAL_MU_MUSCLE, 0.02), OK);
+    unsafe { assert_eq!(fmi2EnterInitializationMode(f.c), OK) };
+    assert_eq!(f.set_real(vr::SOLVER_REL_TOL, 1e-9), OK);
+    assert_eq!(f.int(vr::MESH_LEVEL), 0);
+    assert_eq!(f.int(vr::SOLVER_METHOD), 2);
+    assert_eq!(f.real(vr::MATERIAL_MU_MUSCLE), 0.02);
+    assert!(f.real(vr::TENDON_FORCE).is_finite());
+    unsafe { assert_eq!(fmi2ExitInitializationMode(f.c), OK) };
+    assert_eq!(f.set_int(vr::MESH_LEVEL, 1), ERROR);
+    assert!(f.log.has("mesh.level is a fixed parameter"));
+    assert_eq!(f.int(vr::MESH_LEVEL), 0);
+}
+
+#[test]
+fn fmu_state_round_trips_are_bit_exact() {
+    let f = Fmu::ready();
+    f.run(0.0, 5);
+    let s = f.get_state();
+    let reference = f.run(0.05, 5);
+    unsafe { assert_eq!(fmi2SetFMUstate(f.c, s), OK) };
+    assert_eq!(f.run(0.05, 5), reference);
+
+    // serialise, deserialise in another instance, continue there
+    let bytes = f.serialize(s);
+    let g = Fmu::new();
+    let (st, s2) = g.deserialize(&bytes);
+    assert_eq!(st, OK, "{}", g.log.dump());
+    assert_eq!(g.serialize(s2), bytes);
+    unsafe { assert_eq!(fmi2SetFMUstate(g.c, s2), OK, "{}", g.log.dump()) };
+    assert_eq!(g.run(0.05, 5), reference);
+
+    // overwrite an existing state in place
+    let mut s3 = s2;
+    unsafe { assert_eq!(fmi2GetFMUstate(g.c, &mut s3), OK) };
+    assert_eq!(s3, s2);
+    assert_ne!(g.serialize(s3), bytes);
+
+    f.free_state(s);
+    g.free_state(s2);
+}
+
+#[test]
+fn corrupted_or_truncated_states_are_errors_never_crashes() {
+    let f = Fmu::ready();
+    f.run(0.0, 3);
+    let s = f.get_state();
+    let bytes = f.serialize(s);
+    let after = f.run(0.03, 2);
+    for i in (0..bytes.len()).step_by(3) {
+        let mut b = bytes.clone();
+        b[i] ^= 0xA5;
+        f.log.take();
+        let (st, p) = f.deserialize(&b);
+        assert_eq!(st, ERROR, "flip at {i}");
+        assert!(p.is_null());
+        assert!(f.log.has("fmi2DeSerializeFMUstate"), "{}", f.log.dump());
+    }
+    for n in [0, 1, 7, 20, 27, bytes.len() / 2, bytes.len() - 1] {
+        let (st, p) = f.deserialize(&bytes[..n]);
+        assert_eq!(st, ERROR, "truncated to {n}");
+        assert!(p.is_null());
+    }
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert_eq!(f.deserialize(&longer).0, ERROR);
+    assert!(f.log.has("truncated or padded") || f.log.has("checksum"));
+    // a failed deserialisation into an existing state leaves that state alone
+    let mut kept = s;
+    let bad = &bytes[..bytes.len() - 3];
+    unsafe {
+        assert_eq!(
+            fmi2DeSerializeFMUstate(f.c, bad.as_ptr() as *const c_char, bad.len(), &mut kept),
+            ERROR
+        );
+        assert_eq!(kept, s);
+        assert_eq!(fmi2SetFMUstate(f.c, s), OK);
+    }
+    assert_eq!(f.run(0.03, 2), after);
+    f.free_state(s);
+}
+
+#[test]
+fn after_an_error_an_earlier_state_continues_the_simulation() {
+    let f = Fmu::ready();
+    f.run(0.0, 3);
+    let s = f.get_state();
+    let reference = f.run(0.03, 3);
+    unsafe { assert_eq!(fmi2SetFMUstate(f.c, s), OK) };
+    assert_eq!(f.set_real(vr::ACTIVATION, 1.5), ERROR);
+    assert_eq!(f.step(0.7, 0.01), ERROR);
+    unsafe { assert_eq!(fmi2SetFMUstate(f.c, s), OK) };
+    assert_eq!(f.run(0.03, 3), reference);
+    f.free_state(s);
+}
+
+#[test]
+fn reset_returns_to_defaults_and_the_instance_is_reused() {
+    let fresh = Fmu::ready();
+    let reference = fresh.run(0.0, 5);
+
+    let f = Fmu::new();
+    assert_eq!(f.set_real(vr::MATERIAL_MU_MUSCLE, 0.03), OK);
+    assert_eq!(f.set_int(vr::MESH_LEVEL, 0), OK);
+    f.init();
+    f.run(0.0, 5);
+    for _ in 0..3 {
+        unsafe { assert_eq!(fmi2Reset(f.c), OK) };
+        unsafe { assert_eq!(fmi2EnterInitializationMode(f.c), OK) };
+        assert_eq!(f.real(vr::MATERIAL_MU_MUSCLE), 0.015);
+        assert_eq!(f.int(vr::MESH_LEVEL), 1);
+        assert_eq!(f.real(vr::ACTIVATION), 0.0);
+        unsafe {
+            fmi2Reset(f.c);
+        }
+        f.init();
+        assert_eq!(f.run(0.0, 5), reference);
+    }
+}
+
+#[test]
+fn parallel_instances_give_identical_results() {
+    let results: Vec<Vec<Vec<u64>>> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..4)
+            .map(|_| {
+                s.spawn(|| {
+                    let f = Fmu::ready();
+                    let ys = f.run(0.0, 50);
+                    let st = f.get_state();
+                    let b = f.serialize(st);
+                    f.free_state(st);
+                    let mut all = ys;
+                    all.push(b.iter().map(|&x| x as u64).collect());
+                    all
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for r in &results[1..] {
+        assert_eq!(r, &results[0]);
+    }
+}
+
+#[test]
+fn many_instantiate_free_cycles() {
+    for i in 0..2000 {
+        let f = Fmu::new();
+        if i % 100 == 0 {
+            f.init();
+            assert_eq!(f.step(0.0, 0.01), OK);
+            let s = f.get_state();
+            f.free_state(s);
+        }
+    }
+}
+
+#[test]
+fn logging_honours_categories() {
+    let (f, _) = Fmu::with(GUID, FMI2_CO_SIMULATION, None, false);
+    let f = f.unwrap();
+    f.init();
+    assert_eq!(f.step(0.0, 0.01), OK);
+    assert!(f.log.take().is_empty(), "logging off: nothing but errors");
+    assert_eq!(f.set_real(vr::ACTIVATION, 7.0), ERROR);
+    let l = f.log.take();
+    assert_eq!(l.len(), 1);
+    assert_eq!((l[0].0, l[0].1.as_str()), (ERROR, "logStatusError"));
+
+    let cats = [CString::new("logSolver").unwrap()];
+    let ptrs: Vec<*const c_char> = cats.iter().map(|c| c.as_ptr()).collect();
+    unsafe { assert_eq!(fmi2SetDebugLogging(f.c, 1, 1, ptrs.as_ptr()), OK) };
+    assert_eq!(f.step(0.01, 0.01), OK);
+    let l = f.log.take();
+    assert!(
+        !l.is_empty() && l.iter().all(|(_, c, _)| c == "logSolver"),
+        "{l:?}"
+    );
+    let unknown = [CString::new("logNope").unwrap()];
+    let ptrs: Vec<*const c_char> = unknown.iter().map(|c| c.as_ptr()).collect();
+    unsafe { assert_eq!(fmi2SetDebugLogging(f.c, 1, 1, ptrs.as_ptr()), ERROR) };
+    assert!(f.log.has("logNope"));
+    unsafe { assert_eq!(fmi2SetDebugLogging(f.c, 1, 0, null()), OK) };
+    let s = f.get_state();
+    assert!(f.log.has("FMU state taken"));
+    f.free_state(s);
+    assert_eq!(f.step(0.02, 0.01), OK);
+    assert!(f.log.has("step to t ="));
+    assert_eq!(DISCARD, 2);
+}
+
+#[test]
+fn resource_location_is_parsed_and_percent_decoded() {
+    let dir = std::env::temp_dir().join(format!("myofem abi {}", std::process::id()));
+    let res = dir.join("resources");
+    std::fs::create_dir_all(&res).unwrap();
+    let uri = format!("file://{}", res.display().to_string().replace(' ', "%20"));
+    for u in [
+        uri.clone(),
+        uri.replacen("file://", "file:", 1),
+        uri.replacen("file://", "file://localhost", 1),
+    ] {
+        let (f, log) = Fmu::with(GUID, FMI2_CO_SIMULATION, Some(&u), true);
+        let f = f.unwrap_or_else(|| panic!("{u}: {}", log.dump()));
+        assert!(
+            f.log.has(&format!("resource location: {}", res.display())),
+            "{u}: {}",
+            f.log.dump()
+        );
+    }
+    let (f, _) = Fmu::with(GUID, FMI2_CO_SIMULATION, Some("http://example.org/x"), true);
+    let f = f.unwrap();
+    assert!(f.log.has("ignoring fmuResourceLocation"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn write_fmu_packs_the_library_and_description() {
+    let dir = std::env::temp_dir().join(format!("myofem-fmu-{}", std::process::id()));
+    let path = myofem::fmi::package::write_fmu(&dir).expect("write_fmu");
+    let bytes = std::fs::read(&path).unwrap();
+    for name in [
+        "modelDescription.xml",
+        "binaries/linux64/MyoFEM.so",
+        "resources/README.txt",
+        "resources/default_config.json",
+    ] {
+        assert!(
+            bytes.windows(name.len()).any(|w| w == name.as_bytes()),
+            "{name}"
+        );
+    }
+    assert!(myofem::fmi::MODEL_DESCRIPTION_XML.contains(GUID));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
