@@ -1,0 +1,380 @@
+"""Host-side tests of target/fmu/MyoFEM.fmu with fmpy and fmu-manipulation-toolbox.
+
+Build first: cargo build --release && target/release/myofem fmu (or `cargo run --release -- fmu`).
+The assertions concern the FMI contract (statuses, states, logging, resources), not the
+muscle's numbers, which are tested with the model itself.
+"""
+
+import math
+import shutil
+import subprocess
+import sys
+import threading
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2LastSuccessfulTime,
+    fmi2Terminated,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+FMU = ROOT / "target" / "fmu" / "MyoFEM.fmu"
+BIN = Path(sys.executable).parent
+
+DISCARD, ERROR = 2, 3
+
+
+@pytest.fixture(scope="session")
+def md():
+    assert FMU.is_file(), f"{FMU} missing: run `target/release/myofem fmu` first"
+    return read_model_description(str(FMU))
+
+
+@pytest.fixture(scope="session")
+def vr(md):
+    return {v.name: v.valueReference for v in md.modelVariables}
+
+
+@pytest.fixture(scope="session")
+def unzipped(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fmu") / "MyoFEM unzipped"
+    with zipfile.ZipFile(FMU) as z:
+        z.extractall(d)
+    return d
+
+
+class Messages:
+    """A logger callback that keeps what the FMU says (one per instance)."""
+
+    def __init__(self):
+        self.items = []
+        self._fn = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._fn
+
+    def _log(self, env, name, status, category, message):
+        self.items.append((status, category.decode(), message.decode().replace("%%", "%")))
+
+    def text(self):
+        return "\n".join(m for _, _, m in self.items)
+
+    def clear(self):
+        self.items.clear()
+
+
+def slave(md, unzip_dir, name="ta", logging=True):
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=str(unzip_dir),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=name,
+    )
+    log = Messages()
+    fmu.instantiate(callbacks=log.callbacks, loggingOn=logging)
+    fmu.log = log
+    return fmu
+
+
+def start(fmu, stop=10.0):
+    fmu.setupExperiment(startTime=0.0, stopTime=stop)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+
+
+def outputs(fmu, md):
+    reals = [u.variable.valueReference for u in md.outputs if u.variable.type == "Real"]
+    ints = [u.variable.valueReference for u in md.outputs if u.variable.type == "Integer"]
+    return fmu.getReal(reals) + fmu.getInteger(ints)
+
+
+def drive(fmu, vr, t0, n, h=0.01):
+    """A few steps with moving inputs; returns outputs after each step."""
+    ys = []
+    t = t0
+    for _ in range(n):
+        fmu.setReal(
+            [vr["activation"], vr["mtu.length"], vr["mtu.velocity"]],
+            [0.5 + 0.5 * math.sin(7 * t), 0.29 + 0.01 * math.sin(3 * t), 0.03 * math.cos(3 * t)],
+        )
+        fmu.doStep(t, h)
+        t += h
+        ys.append(outputs(fmu, fmu.md))
+    return ys, t
+
+
+def test_fmpy_validate_finds_no_problems():
+    r = subprocess.run([str(BIN / "fmpy"), "validate", str(FMU)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_fmutool_check_passes():
+    r = subprocess.run(
+        [str(BIN / "fmutool"), "-input", str(FMU), "-check"], capture_output=True, text=True
+    )
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out
+    assert "compliant with FMI-2.0" in out, out
+    assert "ERROR" not in out, out
+
+
+def test_model_description(md):
+    cs = md.coSimulation
+    assert md.fmiVersion == "2.0" and md.modelName == "MyoFEM"
+    assert cs.modelIdentifier == "MyoFEM"
+    assert cs.canHandleVariableCommunicationStepSize
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert not cs.canBeInstantiatedOnlyOncePerProcess
+    names = {v.name for v in md.modelVariables}
+    for n in [
+        "mtu.length", "mtu.velocity", "activation", "compartment.superficial.drive",
+        "compartment.deep.drive", "tendon.force", "fascicle.superficial.length",
+        "fascicle.deep.length", "fascicle.superficial.pennation", "fascicle.deep.pennation",
+        "tendon.stiffness", "solver.iterations", "solver.factorizations", "volume.error",
+        "mesh.level", "solver.method", "integrator", "material.mu_muscle", "time.max_step",
+    ]:
+        assert n in names, n
+    pen = next(v for v in md.modelVariables if v.name == "fascicle.deep.pennation")
+    assert pen.unit == "rad" and pen.displayUnit == "deg"
+    with zipfile.ZipFile(FMU) as z:
+        listing = z.namelist()
+    assert "binaries/linux64/MyoFEM.so" in listing
+    assert "resources/default_config.json" in listing
+
+
+def test_simulate_fmu_with_an_input_signal(md):
+    t = np.linspace(0.0, 0.5, 51)
+    signal = np.array(
+        list(zip(t, 0.29 + 0.005 * np.sin(6 * t), 0.03 * np.cos(6 * t), np.clip(2 * t, 0, 1))),
+        dtype=[("time", float), ("mtu.length", float), ("mtu.velocity", float), ("activation", float)],
+    )
+    res = simulate_fmu(
+        str(FMU),
+        stop_time=0.5,
+        output_interval=0.01,
+        input=signal,
+        start_values={"mesh.level": 1, "solver.method": 1},
+        output=[v.variable.name for v in md.outputs],
+    )
+    assert len(res) >= 50
+    for name in res.dtype.names:
+        assert np.all(np.isfinite(res[name])), name
+    assert np.all(res["solver.iterations"][1:] >= 0)
+
+
+def test_fmu_state_round_trip_is_exact(md, vr, unzipped):
+    fmu = slave(md, unzipped)
+    fmu.md = md
+    start(fmu)
+    _, t = drive(fmu, vr, 0.0, 5)
+    state = fmu.getFMUstate()
+    reference, _ = drive(fmu, vr, t, 5)
+    fmu.setFMUstate(state)
+    assert drive(fmu, vr, t, 5)[0] == reference
+
+    blob = fmu.serializeFMUstate(state)
+    fmu.freeFMUstate(state)
+    other = slave(md, unzipped, "other")
+    other.md = md
+    restored = other.deSerializeFMUstate(blob)
+    assert other.serializeFMUstate(restored) == blob
+    other.setFMUstate(restored)
+    assert drive(other, vr, t, 5)[0] == reference
+
+    bad = bytearray(blob)
+    bad[len(bad) // 2] ^= 0xFF
+    with pytest.raises(FMICallException) as e:
+        other.deSerializeFMUstate(bytes(bad))
+    assert e.value.status == ERROR
+    assert "checksum" in other.log.text()
+    with pytest.raises(FMICallException):
+        other.deSerializeFMUstate(blob[:-9])
+    other.freeFMUstate(restored)
+    for f in (fmu, other):
+        f.terminate()
+        f.freeInstance()
+
+
+@pytest.mark.parametrize(
+    "name,value",
+    [
+        ("activation", 1.5),
+        ("activation", -0.1),
+        ("activation", float("nan")),
+        ("mtu.length", float("nan")),
+        ("mtu.length", float("inf")),
+        ("mtu.length", 10.0),
+        ("mtu.velocity", float("nan")),
+        ("compartment.superficial.drive", 2.0),
+    ],
+)
+def test_bad_input_is_an_error_and_the_instance_continues(md, vr, unzipped, name, value):
+    fmu = slave(md, unzipped, logging=False)
+    fmu.md = md
+    start(fmu)
+    _, t = drive(fmu, vr, 0.0, 3)
+    state = fmu.getFMUstate()
+    before = fmu.getReal([vr[name]])
+    fmu.log.clear()
+    with pytest.raises(FMICallException) as e:
+        fmu.setReal([vr[name]], [value])
+    assert e.value.status == ERROR
+    assert name in fmu.log.text(), fmu.log.text()
+    assert fmu.getReal([vr[name]]) == before
+    fmu.setFMUstate(state)
+    ys, _ = drive(fmu, vr, t, 3)
+    assert all(math.isfinite(y) for y in ys[-1])
+    fmu.freeFMUstate(state)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_discarded_step_keeps_the_state_and_reports_the_last_good_time(md, vr, unzipped):
+    """Provokes non-convergence (one iteration, no cut-backs, a big jump in one long step)."""
+    fmu = slave(md, unzipped)
+    fmu.md = md
+    fmu.setInteger([vr["solver.max_iterations"], vr["solver.max_cutbacks"]], [1, 0])
+    fmu.setReal([vr["solver.rel_tol"], vr["solver.abs_tol"]], [1e-300, 1e-300])
+    start(fmu, stop=100.0)
+    _, t = drive(fmu, vr, 0.0, 2)
+    good = fmu.getFMUstate()
+    before = outputs(fmu, md)
+    fmu.setReal([vr["mtu.length"], vr["mtu.velocity"], vr["activation"]], [0.36, 5.0, 1.0])
+    try:
+        fmu.doStep(t, 50.0)
+    except FMICallException as e:
+        assert e.status == DISCARD
+        assert fmu.getBooleanStatus(fmi2Terminated) is True
+        assert fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(t)
+        assert outputs(fmu, md) == before
+        assert "did not converge" in fmu.log.text()
+        fmu.setFMUstate(good)
+        assert fmu.getBooleanStatus(fmi2Terminated) is False
+        fmu.freeFMUstate(good)
+        fmu.terminate()
+        fmu.freeInstance()
+        return
+    fmu.freeFMUstate(good)
+    fmu.terminate()
+    fmu.freeInstance()
+    pytest.skip("the model converged on the provocation, so no discard could be observed")
+
+
+def test_illegal_call_sequence_is_an_error(md, vr, unzipped):
+    fmu = slave(md, unzipped)
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, 0.01)
+    assert "illegal call sequence" in fmu.log.text()
+    start(fmu)
+    with pytest.raises(FMICallException):
+        fmu.setInteger([vr["mesh.level"]], [2])
+    assert "fixed parameter" in fmu.log.text()
+    fmu.doStep(0.0, 0.01)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_percent_encoded_resource_path_with_a_space(md, unzipped):
+    assert " " in str(unzipped)
+    fmu = slave(md, unzipped)
+    expected = f"resource location: {unzipped / 'resources'}"
+    assert expected in fmu.log.text(), fmu.log.text()
+    assert "not a directory" not in fmu.log.text()
+    start(fmu)
+    fmu.doStep(0.0, 0.01)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_simulate_from_a_folder_with_a_space(md, tmp_path):
+    d = tmp_path / "my models"
+    d.mkdir()
+    copy = d / "MyoFEM copy.fmu"
+    shutil.copy(FMU, copy)
+    res = simulate_fmu(str(copy), stop_time=0.05, output_interval=0.01)
+    assert np.all(np.isfinite(res["tendon.force"]))
+
+
+def test_reset_reuses_the_instance(md, vr, unzipped):
+    fmu = slave(md, unzipped)
+    fmu.md = md
+    runs = []
+    for mu in [0.015, 0.03, 0.015]:
+        fmu.reset()
+        fmu.setReal([vr["material.mu_muscle"]], [mu])
+        start(fmu)
+        runs.append(drive(fmu, vr, 0.0, 5)[0])
+        fmu.terminate()
+    assert runs[0] == runs[2]
+    fmu.reset()
+    fmu.enterInitializationMode()
+    assert fmu.getReal([vr["material.mu_muscle"]]) == [0.015]
+    fmu.freeInstance()
+
+
+def test_instances_in_parallel_threads_agree(md, vr, unzipped):
+    results = [None] * 4
+    errors = []
+
+    def work(i):
+        try:
+            fmu = slave(md, unzipped, f"ta{i}", logging=False)
+            fmu.md = md
+            start(fmu)
+            results[i] = drive(fmu, vr, 0.0, 100)[0]
+            fmu.terminate()
+            fmu.fmi2FreeInstance(fmu.component)
+        except Exception as e:  # reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors, errors
+    assert all(r == results[0] for r in results[1:])
+
+
+def rss_kb():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return 0
+
+
+def test_instantiate_free_cycles_do_not_leak(md, unzipped):
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=str(unzipped),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="cycle",
+    )
+    log = Messages()
+
+    def cycle(n):
+        for i in range(n):
+            fmu.instantiate(callbacks=log.callbacks)
+            if i % 50 == 0:
+                start(fmu)
+                fmu.doStep(0.0, 0.01)
+                s = fmu.getFMUstate()
+                fmu.serializeFMUstate(s)
+                fmu.freeFMUstate(s)
+            fmu.fmi2FreeInstance(fmu.component)
+
+    cycle(200)
+    before = rss_kb()
+    cycle(2000)
+    grown = rss_kb() - before
+    assert grown < 4096, f"RSS grew by {grown} kB"
+    fmu.freeLibrary()
+
