@@ -283,15 +283,30 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
                 "fmi2SetupExperiment: stopTime = {stop_time} must be finite and >= startTime = {start_time}"
             ));
         }
+        let mut status = Status::Ok;
         inst.start_time = start_time;
         inst.time = start_time;
         inst.stop_time = (stop_time_defined != FMI2_FALSE).then_some(stop_time);
         inst.tolerance = (tolerance_defined != FMI2_FALSE).then_some(tolerance);
         inst.event(&format!(
-            "fmi2SetupExperiment: start {start_time} s, stop {:?}, tolerance {:?} (the solver uses solver.rel_tol)",
-            inst.stop_time, inst.tolerance
+            "fmi2SetupExperiment: start {start_time} s, stop {:?}",
+            inst.stop_time
         ));
-        Status::Ok
+        if let Some(tol) = inst.tolerance {
+            if tol != inst.config.solver.rel_tol {
+                inst.log(
+                    Status::Warning,
+                    "logStatusWarning",
+                    &format!(
+                        "fmi2SetupExperiment: tolerance {tol} is not used; the solver uses the \
+                         parameter solver.rel_tol = {}",
+                        inst.config.solver.rel_tol
+                    ),
+                );
+                escalate(&mut status, Status::Warning);
+            }
+        }
+        status
     })
 }
 

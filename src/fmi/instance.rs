@@ -5,7 +5,7 @@ use std::ffi::CString;
 use std::path::PathBuf;
 
 use super::snapshot::{Phase, Snapshot};
-use super::types::{Fmi2CallbackFunctions, Status};
+use super::types::{escalate, Fmi2CallbackFunctions, Status};
 use super::variables::{self, Causality, Kind, Variable, GUID, LOG_CATEGORIES, VARIABLES};
 use crate::model::{Inputs, ModelConfig, ModelError, Muscle, Outputs};
 
@@ -115,16 +115,19 @@ impl Instance {
             self.categories = if on { all_categories() } else { 0 };
             return Status::Ok;
         }
+        // Known categories are applied even if some are unknown; those make it an error.
+        let mut status = Status::Ok;
         let mut bits = 0;
         for c in cats {
             match category_bit(c) {
                 Some(b) => bits |= b,
-                None => {
-                    return self.error(&format!(
+                None => escalate(
+                    &mut status,
+                    self.error(&format!(
                         "fmi2SetDebugLogging: unknown log category '{c}' (known: {})",
                         LOG_CATEGORIES.join(", ")
-                    ))
-                }
+                    )),
+                ),
             }
         }
         if on {
@@ -133,7 +136,7 @@ impl Instance {
         } else {
             self.categories &= !bits;
         }
-        Status::Ok
+        status
     }
 
     /// A panic inside an entry point: the muscle may be half updated, so it is dropped.
