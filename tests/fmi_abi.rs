@@ -707,3 +707,34 @@ fn write_fmu_packs_the_library_and_description() {
     assert!(myofem::fmi::MODEL_DESCRIPTION_XML.contains(GUID));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn states_carry_phase_and_configuration() {
+    // A state taken before initialisation brings an initialised instance back there.
+    let f = Fmu::new();
+    assert_eq!(f.set_int(vr::MESH_LEVEL, 0), OK);
+    let early = f.get_state();
+    f.init();
+    f.run(0.0, 2);
+    unsafe { assert_eq!(fmi2SetFMUstate(f.c, early), OK) };
+    assert_eq!(f.step(0.02, 0.01), ERROR);
+    assert!(f.log.has("illegal call sequence"));
+    f.init();
+    assert_eq!(f.int(vr::MESH_LEVEL), 0);
+    let ys = f.run(0.0, 2);
+
+    // A state of an instance with another configuration takes that configuration along.
+    let s = f.get_state();
+    let blob = f.serialize(s);
+    let g = Fmu::ready();
+    assert_eq!(g.int(vr::MESH_LEVEL), 1);
+    let (st, s2) = g.deserialize(&blob);
+    assert_eq!(st, OK);
+    unsafe { assert_eq!(fmi2SetFMUstate(g.c, s2), OK, "{}", g.log.dump()) };
+    assert_eq!(g.int(vr::MESH_LEVEL), 0);
+    assert_eq!(g.outputs(), *ys.last().unwrap());
+    assert_eq!(g.run(0.02, 3), f.run(0.02, 3));
+    f.free_state(early);
+    f.free_state(s);
+    g.free_state(s2);
+}
