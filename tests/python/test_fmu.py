@@ -32,10 +32,16 @@ BIN = Path(sys.executable).parent
 DISCARD, ERROR = 2, 3
 
 
+@pytest.fixture(scope="session", autouse=True)
+def fmu_file():
+    if not FMU.is_file():
+        pytest.fail(f"{FMU} missing: run `cargo build --release && target/release/myofem fmu`")
+    return FMU
+
+
 @pytest.fixture(scope="session")
-def md():
-    assert FMU.is_file(), f"{FMU} missing: run `target/release/myofem fmu` first"
-    return read_model_description(str(FMU))
+def md(fmu_file):
+    return read_model_description(str(fmu_file))
 
 
 @pytest.fixture(scope="session")
