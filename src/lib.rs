@@ -7,6 +7,7 @@
 
 pub mod assembly;
 pub mod element;
+pub mod fmi;
 pub mod integrator;
 pub mod io;
 pub mod material;
