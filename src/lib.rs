@@ -17,3 +17,4 @@ pub mod params;
 pub mod simulation;
 pub mod solver;
 pub mod ta;
+pub mod experiments;

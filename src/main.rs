@@ -3,7 +3,98 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-const USAGE: &str = "usage: myofem <command>\n\ncommands:\n  fmu [--out DIR]   write MyoFEM.fmu (default DIR: target/fmu)";
+const USAGE: &str = "usage: myofem <command>
+
+commands:
+  fmu [--out DIR]      write MyoFEM.fmu (default DIR: target/fmu)
+  paper [OPTIONS]      run the paper's three TA experiments natively and print the
+                       results next to the targets
+      --level N        mesh level 0..3 (default 1, about 390 hex8)
+      --solver S       newton | broyden (default newton)
+      --integrator I   houbolt | quasistatic (default houbolt)
+      --json FILE      also write the results as JSON
+      --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)";
+
+/// Model configuration from the common command-line options.
+fn config_from(args: &[String]) -> Result<(myofem::model::ModelConfig, Vec<(String, String)>), String> {
+    use myofem::params::{IntegratorKind, SolverKind};
+    let mut cfg = myofem::model::ModelConfig::default();
+    let mut rest = Vec::new();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut val = || it.next().cloned().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--config" => {
+                let path = val()?;
+                let text = std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?;
+                cfg = serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
+            }
+            "--level" => cfg.mesh_level = val()?.parse().map_err(|e| format!("--level: {e}"))?,
+            "--solver" => {
+                cfg.solver.kind = match val()?.as_str() {
+                    "newton" => SolverKind::Newton,
+                    "broyden" => SolverKind::Broyden,
+                    o => return Err(format!("--solver: unknown '{o}' (newton | broyden)")),
+                }
+            }
+            "--integrator" => {
+                cfg.time.integrator = match val()?.as_str() {
+                    "houbolt" => IntegratorKind::Houbolt,
+                    "quasistatic" => IntegratorKind::QuasiStatic,
+                    o => return Err(format!("--integrator: unknown '{o}' (houbolt | quasistatic)")),
+                }
+            }
+            other if other.starts_with("--") => rest.push((other.to_string(), val()?)),
+            other => return Err(format!("unexpected argument '{other}'\n{USAGE}")),
+        }
+    }
+    cfg.validate().map_err(|e| e.to_string())?;
+    Ok((cfg, rest))
+}
+
+/// A one-line progress bar on stderr.
+fn progress_bar(label: &'static str) -> impl FnMut(usize, usize, &str) {
+    let t0 = std::time::Instant::now();
+    move |done, total, what| {
+        let w = 30;
+        let fill = if total > 0 { w * done / total } else { w };
+        eprint!(
+            "\r{label} [{}{}] {done}/{total} {:>6.1} s  {what:<28}",
+            "#".repeat(fill),
+            ".".repeat(w - fill),
+            t0.elapsed().as_secs_f64()
+        );
+        if done == total {
+            eprintln!();
+        }
+    }
+}
+
+fn paper(args: &[String]) -> Result<(), String> {
+    let (cfg, rest) = config_from(args)?;
+    let mut json = None;
+    for (k, v) in rest {
+        match k.as_str() {
+            "--json" => json = Some(PathBuf::from(v)),
+            o => return Err(format!("paper: unknown option '{o}'\n{USAGE}")),
+        }
+    }
+    let res = myofem::experiments::run_paper(&cfg, &mut progress_bar("paper")).map_err(|e| e.to_string())?;
+    print!("{}", myofem::experiments::render_table(&res));
+    println!(
+        "wall time {:.2} s ({} steps, {} Newton iterations, {} factorisations); the paper needed 11 h (Newton) / 5 h (secant)",
+        res.wall_time_s, res.work.steps, res.work.iterations, res.work.factorizations
+    );
+    if let Some(p) = json {
+        if let Some(d) = p.parent() {
+            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        }
+        let text = serde_json::to_string_pretty(&res).map_err(|e| e.to_string())?;
+        std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
+        println!("results written to {}", p.display());
+    }
+    Ok(())
+}
 
 fn fmu(args: &[String]) -> Result<(), String> {
     let mut out = PathBuf::from("target/fmu");
@@ -23,6 +114,7 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let r = match args.first().map(String::as_str) {
         Some("fmu") => fmu(&args[1..]),
+        Some("paper") => paper(&args[1..]),
         _ => Err(USAGE.to_string()),
     };
     match r {

@@ -254,6 +254,13 @@ impl Muscle {
         &self.sim
     }
 
+    /// Mutable access to the body, for benchmarks and diagnostics (changing the state
+    /// here bypasses the model's bookkeeping of time and boundary conditions).
+    pub fn simulation_mut(&mut self) -> &mut Simulation {
+        self.cache = None;
+        &mut self.sim
+    }
+
     /// Reference (stress-free) muscle–tendon length (m).
     pub fn reference_length(&self) -> f64 {
         self.l_mt_ref_mm * 1e-3

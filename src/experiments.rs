@@ -1,0 +1,297 @@
+//! The paper's three experiments (Lemos et al. 2005; SPEC §3) run natively through the
+//! same [`Muscle`] API the FMU wraps, with the protocol the FMU-driven script
+//! (`examples/paper_fmu.py`) uses too:
+//!
+//! * passive: a fresh passive initialisation at each of θ = −10, 0, 10, 20, 30°;
+//! * isometric at +30°: initialise, then communication steps of 10 ms to 0.6 s with the
+//!   activation held over each step at `a·min(1, t_k/0.1 s)` (a ramp over 100 ms);
+//! * compartments at +30°, a = 1: both halves, deep only, superficial only.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::{Inputs, ModelConfig, ModelError, Muscle, Outputs};
+use crate::params::{IntegratorKind, SolverKind};
+
+/// Ankle angles of the passive experiment and their table lengths (mm, SPEC §2).
+pub const PASSIVE_ANGLES: [(f64, f64); 5] = [
+    (-10.0, 296.3),
+    (0.0, 303.8),
+    (10.0, 311.0),
+    (20.0, 317.7),
+    (30.0, 324.0),
+];
+pub const ACTIVATIONS: [f64; 5] = [0.2, 0.4, 0.6, 0.8, 1.0];
+pub const STEP: f64 = 0.01;
+pub const RAMP: f64 = 0.1;
+pub const T_END: f64 = 0.6;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    pub tendon_force_n: f64,
+    pub fascicle_superficial_length_m: f64,
+    pub fascicle_deep_length_m: f64,
+    pub fascicle_superficial_pennation_rad: f64,
+    pub fascicle_deep_pennation_rad: f64,
+    pub volume_error: f64,
+}
+
+impl From<&Outputs> for Sample {
+    fn from(o: &Outputs) -> Self {
+        Sample {
+            tendon_force_n: o.tendon_force,
+            fascicle_superficial_length_m: o.fascicle_superficial_length,
+            fascicle_deep_length_m: o.fascicle_deep_length,
+            fascicle_superficial_pennation_rad: o.fascicle_superficial_pennation,
+            fascicle_deep_pennation_rad: o.fascicle_deep_pennation,
+            volume_error: o.volume_error,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PassivePoint {
+    pub theta_deg: f64,
+    pub mtu_length_m: f64,
+    #[serde(flatten)]
+    pub out: Sample,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct IsometricPoint {
+    pub activation: f64,
+    #[serde(flatten)]
+    pub out: Sample,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Compartments {
+    pub both: Sample,
+    pub deep_only: Sample,
+    pub superficial_only: Sample,
+    pub passive_force_n: f64,
+    pub f_nl_total_n: f64,
+    pub f_nl_active_n: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ConfigSummary {
+    pub mesh_level: u32,
+    pub solver: String,
+    pub integrator: String,
+}
+
+/// Work counters of a protocol run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Work {
+    pub steps: u64,
+    pub iterations: u64,
+    pub factorizations: u64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PaperResults {
+    pub source: String,
+    pub config: ConfigSummary,
+    pub passive: Vec<PassivePoint>,
+    pub isometric: Vec<IsometricPoint>,
+    pub compartments: Compartments,
+    pub wall_time_s: f64,
+    pub work: Work,
+}
+
+fn inputs(l_mm: f64, a: f64, drives: &[f64]) -> Inputs {
+    Inputs {
+        mtu_length: l_mm * 1e-3,
+        mtu_velocity: 0.0,
+        activation: a,
+        drives: drives.to_vec(),
+    }
+}
+
+/// Isometric contraction at `l_mm` with the protocol's ramp to `a`; returns the outputs at T_END.
+pub fn isometric(m: &mut Muscle, l_mm: f64, a: f64, drives: &[f64], work: &mut Work) -> Result<Outputs, ModelError> {
+    m.initialize(&inputs(l_mm, 0.0, drives))?;
+    let n = (T_END / STEP).round() as usize;
+    for k in 0..n {
+        let t = k as f64 * STEP;
+        m.step(t, STEP, &inputs(l_mm, a * (t / RAMP).min(1.0), drives))?;
+        let r = m.last_report();
+        work.steps += 1;
+        work.iterations += r.iterations as u64;
+        work.factorizations += r.factorizations as u64;
+    }
+    Ok(m.outputs())
+}
+
+/// Runs all three experiments; `progress(done, total, label)` is called before each run.
+pub fn run_paper(cfg: &ModelConfig, progress: &mut dyn FnMut(usize, usize, &str)) -> Result<PaperResults, ModelError> {
+    let t0 = std::time::Instant::now();
+    let mut m = Muscle::new(cfg)?;
+    let two = vec![1.0; m.compartment_names().len()];
+    if two.len() != 2 {
+        return Err(ModelError::InvalidParameter("the paper protocol needs the two-halves compartments".into()));
+    }
+    let total = PASSIVE_ANGLES.len() + ACTIVATIONS.len() + 2;
+    let mut done = 0;
+    let mut res = PaperResults {
+        source: "native".into(),
+        config: ConfigSummary {
+            mesh_level: cfg.mesh_level,
+            solver: match cfg.solver.kind {
+                SolverKind::Newton => "newton",
+                SolverKind::Broyden => "broyden",
+            }
+            .into(),
+            integrator: match cfg.time.integrator {
+                IntegratorKind::Houbolt => "houbolt",
+                IntegratorKind::QuasiStatic => "quasistatic",
+            }
+            .into(),
+        },
+        ..PaperResults::default()
+    };
+    for (theta, l) in PASSIVE_ANGLES {
+        progress(done, total, &format!("passive {theta:+.0}°"));
+        m.initialize(&inputs(l, 0.0, &two))?;
+        res.passive.push(PassivePoint {
+            theta_deg: theta,
+            mtu_length_m: l * 1e-3,
+            out: Sample::from(&m.outputs()),
+        });
+        done += 1;
+    }
+    let l30 = PASSIVE_ANGLES[4].1;
+    for a in ACTIVATIONS {
+        progress(done, total, &format!("isometric a = {a:.1}"));
+        let o = isometric(&mut m, l30, a, &two, &mut res.work)?;
+        res.isometric.push(IsometricPoint {
+            activation: a,
+            out: Sample::from(&o),
+        });
+        done += 1;
+    }
+    let both = res.isometric.last().map(|p| p.out.clone()).unwrap_or_default();
+    // Compartment order is [superficial, deep]; F_A = deep only, F_B = superficial only.
+    progress(done, total, "deep half only");
+    let deep = Sample::from(&isometric(&mut m, l30, 1.0, &[0.0, 1.0], &mut res.work)?);
+    done += 1;
+    progress(done, total, "superficial half only");
+    let sup = Sample::from(&isometric(&mut m, l30, 1.0, &[1.0, 0.0], &mut res.work)?);
+    done += 1;
+    progress(done, total, "done");
+    let p = res.passive[4].out.tendon_force_n;
+    res.compartments = Compartments {
+        f_nl_total_n: both.tendon_force_n - deep.tendon_force_n - sup.tendon_force_n,
+        f_nl_active_n: (both.tendon_force_n - p) - (deep.tendon_force_n - p) - (sup.tendon_force_n - p),
+        passive_force_n: p,
+        both,
+        deep_only: deep,
+        superficial_only: sup,
+    };
+    res.wall_time_s = t0.elapsed().as_secs_f64();
+    Ok(res)
+}
+
+/// One row of the results table: quantity, value, target text, paper value, pass.
+pub struct Row {
+    pub quantity: String,
+    pub value: String,
+    pub target: String,
+    pub paper: String,
+    pub pass: Option<bool>,
+}
+
+/// The results next to the targets of SPEC §3.
+pub fn table(r: &PaperResults) -> Vec<Row> {
+    let mut rows = Vec::new();
+    let mut row = |q: &str, v: String, t: &str, p: &str, pass: Option<bool>| {
+        rows.push(Row {
+            quantity: q.into(),
+            value: v,
+            target: t.into(),
+            paper: p.into(),
+            pass,
+        })
+    };
+    let f = r.compartments.both.tendon_force_n;
+    row("tendon force +30°, a = 1 (N)", format!("{f:.2}"), "281.42 ± 10 % (in vivo)", "270.16", Some((f - 281.42).abs() <= 28.142));
+    let fa = r.compartments.deep_only.tendon_force_n;
+    let fb = r.compartments.superficial_only.tendon_force_n;
+    row("F_A deep half only (N)", format!("{fa:.2}"), "175.70 ± 15 %", "175.70", Some((fa - 175.70).abs() <= 0.15 * 175.70));
+    row("F_B superficial half only (N)", format!("{fb:.2}"), "170.98 ± 15 %", "170.98", Some((fb - 170.98).abs() <= 0.15 * 170.98));
+    let c = &r.compartments;
+    row("passive force +30° P (N)", format!("{:.2}", c.passive_force_n), "—", "—", None);
+    row("F_nl on active forces (N)", format!("{:.2}", c.f_nl_active_n), "< 0", "—", Some(c.f_nl_active_n < 0.0));
+    row("F_nl on total forces (N)", format!("{:.2}", c.f_nl_total_n), "(< 0 for any model)", "−76.52", None);
+    if let Some(p20) = r.passive.iter().find(|p| p.theta_deg == 20.0) {
+        let ls = p20.out.fascicle_superficial_length_m * 1e3;
+        let ld = p20.out.fascicle_deep_length_m * 1e3;
+        let ps = p20.out.fascicle_superficial_pennation_rad.to_degrees();
+        let pd = p20.out.fascicle_deep_pennation_rad.to_degrees();
+        row("rest fascicle, superficial, 20° (mm)", format!("{ls:.1}"), "90 ± 7", "—", Some((ls - 90.0).abs() <= 7.0));
+        row("rest fascicle, deep, 20° (mm)", format!("{ld:.1}"), "90 ± 7", "—", Some((ld - 90.0).abs() <= 7.0));
+        row("rest pennation, superficial, 20° (deg)", format!("{ps:.2}"), "10 ± 1", "—", Some((ps - 10.0).abs() <= 1.0));
+        row("rest pennation, deep, 20° (deg)", format!("{pd:.2}"), "10 ± 1", "—", Some((pd - 10.0).abs() <= 1.0));
+    }
+    if let (Some(a), Some(b)) = (r.passive.first(), r.passive.last()) {
+        let stroke = (b.mtu_length_m - a.mtu_length_m) * 1e3;
+        row("passive MTU stroke −10° → +30° (mm)", format!("{stroke:.1}"), "28 ± 2", "—", Some((stroke - 28.0).abs() <= 2.0));
+    }
+    let verr = r
+        .passive
+        .iter()
+        .map(|p| p.out.volume_error)
+        .chain(r.isometric.iter().map(|p| p.out.volume_error))
+        .fold(0.0f64, f64::max);
+    row("max element volume error |J − 1|", format!("{verr:.1e}"), "≤ 1e-3", "—", Some(verr <= 1e-3));
+    for p in &r.isometric {
+        row(
+            &format!("isometric a = {:.1}: force (N) / L_s, L_d (mm) / α_s, α_d (deg)", p.activation),
+            format!(
+                "{:.1} / {:.1}, {:.1} / {:.1}, {:.1}",
+                p.out.tendon_force_n,
+                p.out.fascicle_superficial_length_m * 1e3,
+                p.out.fascicle_deep_length_m * 1e3,
+                p.out.fascicle_superficial_pennation_rad.to_degrees(),
+                p.out.fascicle_deep_pennation_rad.to_degrees()
+            ),
+            "prediction",
+            "Fig. 9",
+            None,
+        );
+    }
+    for p in &r.passive {
+        row(
+            &format!("passive {:+.0}°: force (N) / L_s, L_d (mm) / α_s, α_d (deg)", p.theta_deg),
+            format!(
+                "{:.1} / {:.1}, {:.1} / {:.1}, {:.1}",
+                p.out.tendon_force_n,
+                p.out.fascicle_superficial_length_m * 1e3,
+                p.out.fascicle_deep_length_m * 1e3,
+                p.out.fascicle_superficial_pennation_rad.to_degrees(),
+                p.out.fascicle_deep_pennation_rad.to_degrees()
+            ),
+            "—",
+            "Fig. 8",
+            None,
+        );
+    }
+    rows
+}
+
+/// Plain-text rendering of [`table`].
+pub fn render_table(r: &PaperResults) -> String {
+    let rows = table(r);
+    let w = rows.iter().map(|r| r.quantity.chars().count()).max().unwrap_or(10);
+    let wv = rows.iter().map(|r| r.value.chars().count()).max().unwrap_or(10);
+    let mut s = format!("{:<w$}  {:<wv$}  {:<24}  {:<8}  result\n", "quantity", "value", "target", "paper");
+    for r in rows {
+        let pass = match r.pass {
+            Some(true) => "PASS",
+            Some(false) => "MISS",
+            None => "",
+        };
+        s += &format!("{:<w$}  {:<wv$}  {:<24}  {:<8}  {pass}\n", r.quantity, r.value, r.target, r.paper);
+    }
+    s
+}
