@@ -12,8 +12,8 @@ can be compared key by key:
   activation 0; outputs read right after initialisation (no step);
 - isometric at +30 deg: for a in (0.2 .. 1.0) initialise at L_MT(30), then 60
   communication steps of 0.01 s with activation a·min(1, t_k/0.1) set before step k;
-- compartments at +30 deg, a = 1: both halves, deep only, superficial only, and the
-  non-linear summation F_nl = F_AB - F_A - F_B on total and on active forces.
+- compartments at +30 deg, a = 1: both halves (the a = 1 isometric run), deep only,
+  superficial only, and the non-linear summation F_nl = F_AB - F_A - F_B on total and on active forces.
 
 Writes <out>/paper_fmu.json and PNG plots, prints a table of every reported quantity
 next to its target and the paper's value. The exit code is 0 when the protocol ran,
@@ -191,11 +191,11 @@ def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton
     t0 = time.perf_counter()
     runs = ([("passive", th) for th in PASSIVE_ANGLES]
             + [("isometric", a) for a in ACTIVATIONS]
-            + [("compartment", c) for c in ("both", "deep_only", "superficial_only")])
+            + [("compartment", c) for c in ("deep_only", "superficial_only")])
     bar = Progress(len(runs), enabled=progress)
     result = {"source": "fmu", "config": None, "passive": [], "isometric": [],
               "compartments": {}}
-    drives = {"both": (1.0, 1.0), "deep_only": (0.0, 1.0), "superficial_only": (1.0, 0.0)}
+    drives = {"deep_only": (0.0, 1.0), "superficial_only": (1.0, 0.0)}
     with PaperRunner(fmu_path, level, solver, integrator) as runner:
         result["config"] = runner.config
         for kind, x in runs:
@@ -208,6 +208,9 @@ def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton
                 bar.show(f"isometric +30 deg a={x:.1f}")
                 out = runner.isometric(x)
                 result["isometric"].append({"activation": float(x), **out})
+                if x == 1.0:
+                    # "both halves" is exactly the a = 1 isometric run (drives 1, 1)
+                    result["compartments"]["both"] = dict(out)
             else:
                 bar.show(f"compartments {x}")
                 sup, deep = drives[x]

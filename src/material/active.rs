@@ -16,28 +16,6 @@
 //! that an active fibre never has a negative stiffness (a negative one makes the
 //! equilibrium of fibres in series unstable and the tangent indefinite).
 
-/// Width (in r) of the smooth edges of the force–length window: inside
-/// `[0.4 + δ, 1.6 − δ]` the law is exactly the paper's; over the last δ it tapers to zero
-/// with a C¹ cubic instead of jumping, so that a fibre crossing the window edge does not
-/// make the residual discontinuous (Newton would chatter).
-pub const WINDOW_EDGE: f64 = 0.02;
-
-/// C¹ window χ(r) ∈ [0, 1] and χ′(r).
-pub fn window(r: f64) -> (f64, f64) {
-    let ramp = |t: f64| {
-        if t <= 0.0 {
-            (0.0, 0.0)
-        } else if t >= 1.0 {
-            (1.0, 0.0)
-        } else {
-            (t * t * (3.0 - 2.0 * t), 6.0 * t * (1.0 - t))
-        }
-    };
-    let (a, da) = ramp((r - R_MIN) / WINDOW_EDGE);
-    let (b, db) = ramp((R_MAX - r) / WINDOW_EDGE);
-    (a * b, (da * b - a * db) / WINDOW_EDGE)
-}
-
 /// Parameters of the active law.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ActiveLaw {
@@ -77,11 +55,17 @@ impl ActiveLaw {
     }
 
     /// Nominal active stress (N/mm²) at activation `a`, fibre ratio `r`, memory `r0` and
-    /// force–velocity factor `fv`, with ∂/∂r. Zero outside the window (with the C¹ edges
-    /// of [`window`]) and where the linearised law would go negative.
+    /// force–velocity factor `fv`, with ∂/∂r; clamped at zero where the linearised law
+    /// would go negative.
+    ///
+    /// The window 0.4 ≤ r ≤ 1.6 belongs to the parabola f, which the memory law
+    /// evaluates at r₀: a fibre activated outside the window has f(r₀) = 0. The linear
+    /// term k(r₀)(r − r₀) is not cut at the window edges: cutting it would make a fibre
+    /// that is stretched past r = 1.6 by its neighbours in series lose all force, be
+    /// stretched further and leave its whole fascicle slack (a softening instability
+    /// that the positive k(r₀) is there to prevent).
     pub fn stress(&self, a: f64, r: f64, r0: f64, fv: f64) -> (f64, f64) {
-        let (chi, dchi) = window(r);
-        if a <= 0.0 || chi == 0.0 {
+        if a <= 0.0 {
             return (0.0, 0.0);
         }
         let k = self.stiffness(r0);
@@ -89,7 +73,7 @@ impl ActiveLaw {
         if s <= 0.0 {
             return (0.0, 0.0);
         }
-        (a * fv * s * chi, a * fv * (k * chi + s * dchi))
+        (a * fv * s, a * fv * k)
     }
 }
 
