@@ -41,8 +41,24 @@ def close(a, b, rel=REL_TOL):
 
 
 @pytest.fixture(scope="module")
-def config(fmu_path):
-    md = read_model_description(str(fmu_path))
+def paper_fmu(tmp_path_factory, myofem_bin):
+    """An FMU packed by the same build as the native binary (`myofem fmu --out DIR`).
+
+    target/fmu/MyoFEM.fmu can lag behind target/release after a rebuild; comparing
+    native against FMU only makes sense for one build, so this module packs its own.
+    """
+    d = tmp_path_factory.mktemp("fmu_pack")
+    r = subprocess.run([str(myofem_bin), "fmu", "--out", str(d)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f"myofem fmu failed:\n{r.stdout}\n{r.stderr}"
+    path = d / "MyoFEM.fmu"
+    assert path.is_file(), r.stdout
+    return path
+
+
+@pytest.fixture(scope="module")
+def config(paper_fmu):
+    md = read_model_description(str(paper_fmu))
     level = int(next(v.start for v in md.modelVariables if v.name == "mesh.level"))
     return {"mesh_level": level, "solver": "newton", "integrator": "houbolt"}
 
@@ -53,12 +69,12 @@ def _native_has_paper(myofem_bin):
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, fmu_path, myofem_bin, config):
+def runs(tmp_path_factory, paper_fmu, myofem_bin, config):
     """Runs the FMU protocol script and the native protocol concurrently, once."""
     d = tmp_path_factory.mktemp("paper")
     opts = ["--level", str(config["mesh_level"]), "--solver", config["solver"],
             "--integrator", config["integrator"]]
-    fmu_cmd = [str(PYTHON), str(EXAMPLES / "paper_fmu.py"), "--fmu", str(fmu_path),
+    fmu_cmd = [str(PYTHON), str(EXAMPLES / "paper_fmu.py"), "--fmu", str(paper_fmu),
                "--out", str(d / "fmu"), *opts]
     fmu_proc = subprocess.Popen(fmu_cmd, cwd=ROOT, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
@@ -180,7 +196,7 @@ def test_isometric_and_compartments_match_native(fmu_result, native_result):
 
 
 @pytest.fixture(scope="module")
-def simulated(fmu_path, config):
+def simulated(paper_fmu, config):
     """+30 deg, a = 1 isometric run through fmpy.simulate_fmu.
 
     fmpy 0.3.32 (FMI 2 CS) applies the input array in initialisation mode at t = 0 and then
@@ -198,7 +214,7 @@ def simulated(fmu_path, config):
         dtype=[("time", np.float64), ("mtu.length", np.float64), ("mtu.velocity", np.float64),
                ("activation", np.float64)])
     res = simulate_fmu(
-        str(fmu_path), start_time=0.0, stop_time=paper.N_STEPS * paper.STEP,
+        str(paper_fmu), start_time=0.0, stop_time=paper.N_STEPS * paper.STEP,
         output_interval=paper.STEP, input=signals,
         start_values={"mesh.level": config["mesh_level"],
                       "solver.method": paper.SOLVERS[config["solver"]],
