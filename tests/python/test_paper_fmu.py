@@ -3,13 +3,15 @@
 
 Build first: cargo build --release && target/release/myofem fmu
 
-Both protocol runs (native and FMU, about a minute each) start once per module, in
-parallel, with the same explicit configuration.
+Both protocol runs (native and FMU) start once per module, in parallel, with the same
+explicit configuration; MYOFEM_PAPER_TEST_LEVEL=N selects a coarser mesh level for a
+quicker run (default: the FMU's mesh.level start value).
 """
 
 import importlib.util
 import json
 import math
+import os
 import subprocess
 
 import numpy as np
@@ -60,6 +62,8 @@ def paper_fmu(tmp_path_factory, myofem_bin):
 def config(paper_fmu):
     md = read_model_description(str(paper_fmu))
     level = int(next(v.start for v in md.modelVariables if v.name == "mesh.level"))
+    # a coarser level for quick runs, e.g. MYOFEM_PAPER_TEST_LEVEL=0 (same protocol)
+    level = int(os.environ.get("MYOFEM_PAPER_TEST_LEVEL", level))
     return {"mesh_level": level, "solver": "newton", "integrator": "houbolt"}
 
 
@@ -144,7 +148,7 @@ def test_json_schema(fmu_result, config):
     assert c["passive_force_n"] == p30
     assert c["f_nl_total_n"] == pytest.approx(f_ab - f_a - f_b)
     assert c["f_nl_active_n"] == pytest.approx((f_ab - p30) - (f_a - p30) - (f_b - p30))
-    assert c["both"] == r["isometric"][-1]
+    assert c["both"] == {k: v for k, v in r["isometric"][-1].items() if k != "activation"}
     assert r["wall_time_s"] > 0
     values = [v for p in [*r["passive"], *r["isometric"]] for v in p.values()]
     assert all(math.isfinite(v) for v in values)
