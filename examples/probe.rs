@@ -99,6 +99,11 @@ fn main() {
             }
             t += 0.01;
         }
+        println!(
+            "indefinite {} of {}",
+            m.simulation().chol.indefinite,
+            m.simulation().chol.factorizations
+        );
         let o = m.outputs();
         println!(
             "a={a} F={:8.3} Ls={:6.2} Ld={:6.2} ps={:5.2} pd={:5.2} verr={:.1e} it={it} t={:?}",

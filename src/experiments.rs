@@ -109,7 +109,13 @@ fn inputs(l_mm: f64, a: f64, drives: &[f64]) -> Inputs {
 }
 
 /// Isometric contraction at `l_mm` with the protocol's ramp to `a`; returns the outputs at T_END.
-pub fn isometric(m: &mut Muscle, l_mm: f64, a: f64, drives: &[f64], work: &mut Work) -> Result<Outputs, ModelError> {
+pub fn isometric(
+    m: &mut Muscle,
+    l_mm: f64,
+    a: f64,
+    drives: &[f64],
+    work: &mut Work,
+) -> Result<Outputs, ModelError> {
     m.initialize(&inputs(l_mm, 0.0, drives))?;
     let n = (T_END / STEP).round() as usize;
     for k in 0..n {
@@ -124,12 +130,17 @@ pub fn isometric(m: &mut Muscle, l_mm: f64, a: f64, drives: &[f64], work: &mut W
 }
 
 /// Runs all three experiments; `progress(done, total, label)` is called before each run.
-pub fn run_paper(cfg: &ModelConfig, progress: &mut dyn FnMut(usize, usize, &str)) -> Result<PaperResults, ModelError> {
+pub fn run_paper(
+    cfg: &ModelConfig,
+    progress: &mut dyn FnMut(usize, usize, &str),
+) -> Result<PaperResults, ModelError> {
     let t0 = std::time::Instant::now();
     let mut m = Muscle::new(cfg)?;
     let two = vec![1.0; m.compartment_names().len()];
     if two.len() != 2 {
-        return Err(ModelError::InvalidParameter("the paper protocol needs the two-halves compartments".into()));
+        return Err(ModelError::InvalidParameter(
+            "the paper protocol needs the two-halves compartments".into(),
+        ));
     }
     let total = PASSIVE_ANGLES.len() + ACTIVATIONS.len() + 2;
     let mut done = 0;
@@ -170,7 +181,11 @@ pub fn run_paper(cfg: &ModelConfig, progress: &mut dyn FnMut(usize, usize, &str)
         });
         done += 1;
     }
-    let both = res.isometric.last().map(|p| p.out.clone()).unwrap_or_default();
+    let both = res
+        .isometric
+        .last()
+        .map(|p| p.out.clone())
+        .unwrap_or_default();
     // Compartment order is [superficial, deep]; F_A = deep only, F_B = superficial only.
     progress(done, total, "deep half only");
     let deep = Sample::from(&isometric(&mut m, l30, 1.0, &[0.0, 1.0], &mut res.work)?);
@@ -182,7 +197,9 @@ pub fn run_paper(cfg: &ModelConfig, progress: &mut dyn FnMut(usize, usize, &str)
     let p = res.passive[4].out.tendon_force_n;
     res.compartments = Compartments {
         f_nl_total_n: both.tendon_force_n - deep.tendon_force_n - sup.tendon_force_n,
-        f_nl_active_n: (both.tendon_force_n - p) - (deep.tendon_force_n - p) - (sup.tendon_force_n - p),
+        f_nl_active_n: (both.tendon_force_n - p)
+            - (deep.tendon_force_n - p)
+            - (sup.tendon_force_n - p),
         passive_force_n: p,
         both,
         deep_only: deep,
@@ -214,28 +231,94 @@ pub fn table(r: &PaperResults) -> Vec<Row> {
         })
     };
     let f = r.compartments.both.tendon_force_n;
-    row("tendon force +30°, a = 1 (N)", format!("{f:.2}"), "281.42 ± 10 % (in vivo)", "270.16", Some((f - 281.42).abs() <= 28.142));
+    row(
+        "tendon force +30°, a = 1 (N)",
+        format!("{f:.2}"),
+        "281.42 ± 10 % (in vivo)",
+        "270.16",
+        Some((f - 281.42).abs() <= 28.142),
+    );
     let fa = r.compartments.deep_only.tendon_force_n;
     let fb = r.compartments.superficial_only.tendon_force_n;
-    row("F_A deep half only (N)", format!("{fa:.2}"), "175.70 ± 15 %", "175.70", Some((fa - 175.70).abs() <= 0.15 * 175.70));
-    row("F_B superficial half only (N)", format!("{fb:.2}"), "170.98 ± 15 %", "170.98", Some((fb - 170.98).abs() <= 0.15 * 170.98));
+    row(
+        "F_A deep half only (N)",
+        format!("{fa:.2}"),
+        "175.70 ± 15 %",
+        "175.70",
+        Some((fa - 175.70).abs() <= 0.15 * 175.70),
+    );
+    row(
+        "F_B superficial half only (N)",
+        format!("{fb:.2}"),
+        "170.98 ± 15 %",
+        "170.98",
+        Some((fb - 170.98).abs() <= 0.15 * 170.98),
+    );
     let c = &r.compartments;
-    row("passive force +30° P (N)", format!("{:.2}", c.passive_force_n), "—", "—", None);
-    row("F_nl on active forces (N)", format!("{:.2}", c.f_nl_active_n), "< 0", "—", Some(c.f_nl_active_n < 0.0));
-    row("F_nl on total forces (N)", format!("{:.2}", c.f_nl_total_n), "(< 0 for any model)", "−76.52", None);
+    row(
+        "passive force +30° P (N)",
+        format!("{:.2}", c.passive_force_n),
+        "—",
+        "—",
+        None,
+    );
+    row(
+        "F_nl on active forces (N)",
+        format!("{:.2}", c.f_nl_active_n),
+        "< 0",
+        "—",
+        Some(c.f_nl_active_n < 0.0),
+    );
+    row(
+        "F_nl on total forces (N)",
+        format!("{:.2}", c.f_nl_total_n),
+        "(< 0 for any model)",
+        "−76.52",
+        None,
+    );
     if let Some(p20) = r.passive.iter().find(|p| p.theta_deg == 20.0) {
         let ls = p20.out.fascicle_superficial_length_m * 1e3;
         let ld = p20.out.fascicle_deep_length_m * 1e3;
         let ps = p20.out.fascicle_superficial_pennation_rad.to_degrees();
         let pd = p20.out.fascicle_deep_pennation_rad.to_degrees();
-        row("rest fascicle, superficial, 20° (mm)", format!("{ls:.1}"), "90 ± 7", "—", Some((ls - 90.0).abs() <= 7.0));
-        row("rest fascicle, deep, 20° (mm)", format!("{ld:.1}"), "90 ± 7", "—", Some((ld - 90.0).abs() <= 7.0));
-        row("rest pennation, superficial, 20° (deg)", format!("{ps:.2}"), "10 ± 1", "—", Some((ps - 10.0).abs() <= 1.0));
-        row("rest pennation, deep, 20° (deg)", format!("{pd:.2}"), "10 ± 1", "—", Some((pd - 10.0).abs() <= 1.0));
+        row(
+            "rest fascicle, superficial, 20° (mm)",
+            format!("{ls:.1}"),
+            "90 ± 7",
+            "—",
+            Some((ls - 90.0).abs() <= 7.0),
+        );
+        row(
+            "rest fascicle, deep, 20° (mm)",
+            format!("{ld:.1}"),
+            "90 ± 7",
+            "—",
+            Some((ld - 90.0).abs() <= 7.0),
+        );
+        row(
+            "rest pennation, superficial, 20° (deg)",
+            format!("{ps:.2}"),
+            "10 ± 1",
+            "—",
+            Some((ps - 10.0).abs() <= 1.0),
+        );
+        row(
+            "rest pennation, deep, 20° (deg)",
+            format!("{pd:.2}"),
+            "10 ± 1",
+            "—",
+            Some((pd - 10.0).abs() <= 1.0),
+        );
     }
     if let (Some(a), Some(b)) = (r.passive.first(), r.passive.last()) {
         let stroke = (b.mtu_length_m - a.mtu_length_m) * 1e3;
-        row("passive MTU stroke −10° → +30° (mm)", format!("{stroke:.1}"), "28 ± 2", "—", Some((stroke - 28.0).abs() <= 2.0));
+        row(
+            "passive MTU stroke −10° → +30° (mm)",
+            format!("{stroke:.1}"),
+            "28 ± 2",
+            "—",
+            Some((stroke - 28.0).abs() <= 2.0),
+        );
     }
     let verr = r
         .passive
@@ -243,10 +326,19 @@ pub fn table(r: &PaperResults) -> Vec<Row> {
         .map(|p| p.out.volume_error)
         .chain(r.isometric.iter().map(|p| p.out.volume_error))
         .fold(0.0f64, f64::max);
-    row("max element volume error |J − 1|", format!("{verr:.1e}"), "≤ 1e-3", "—", Some(verr <= 1e-3));
+    row(
+        "max element volume error |J − 1|",
+        format!("{verr:.1e}"),
+        "≤ 1e-3",
+        "—",
+        Some(verr <= 1e-3),
+    );
     for p in &r.isometric {
         row(
-            &format!("isometric a = {:.1}: force (N) / L_s, L_d (mm) / α_s, α_d (deg)", p.activation),
+            &format!(
+                "isometric a = {:.1}: force (N) / L_s, L_d (mm) / α_s, α_d (deg)",
+                p.activation
+            ),
             format!(
                 "{:.1} / {:.1}, {:.1} / {:.1}, {:.1}",
                 p.out.tendon_force_n,
@@ -262,7 +354,10 @@ pub fn table(r: &PaperResults) -> Vec<Row> {
     }
     for p in &r.passive {
         row(
-            &format!("passive {:+.0}°: force (N) / L_s, L_d (mm) / α_s, α_d (deg)", p.theta_deg),
+            &format!(
+                "passive {:+.0}°: force (N) / L_s, L_d (mm) / α_s, α_d (deg)",
+                p.theta_deg
+            ),
             format!(
                 "{:.1} / {:.1}, {:.1} / {:.1}, {:.1}",
                 p.out.tendon_force_n,
@@ -282,16 +377,30 @@ pub fn table(r: &PaperResults) -> Vec<Row> {
 /// Plain-text rendering of [`table`].
 pub fn render_table(r: &PaperResults) -> String {
     let rows = table(r);
-    let w = rows.iter().map(|r| r.quantity.chars().count()).max().unwrap_or(10);
-    let wv = rows.iter().map(|r| r.value.chars().count()).max().unwrap_or(10);
-    let mut s = format!("{:<w$}  {:<wv$}  {:<24}  {:<8}  result\n", "quantity", "value", "target", "paper");
+    let w = rows
+        .iter()
+        .map(|r| r.quantity.chars().count())
+        .max()
+        .unwrap_or(10);
+    let wv = rows
+        .iter()
+        .map(|r| r.value.chars().count())
+        .max()
+        .unwrap_or(10);
+    let mut s = format!(
+        "{:<w$}  {:<wv$}  {:<24}  {:<8}  result\n",
+        "quantity", "value", "target", "paper"
+    );
     for r in rows {
         let pass = match r.pass {
             Some(true) => "PASS",
             Some(false) => "MISS",
             None => "",
         };
-        s += &format!("{:<w$}  {:<wv$}  {:<24}  {:<8}  {pass}\n", r.quantity, r.value, r.target, r.paper);
+        s += &format!(
+            "{:<w$}  {:<wv$}  {:<24}  {:<8}  {pass}\n",
+            r.quantity, r.value, r.target, r.paper
+        );
     }
     s
 }

@@ -7,6 +7,7 @@
 
 pub mod assembly;
 pub mod element;
+pub mod experiments;
 pub mod fmi;
 pub mod integrator;
 pub mod io;
@@ -17,4 +18,3 @@ pub mod params;
 pub mod simulation;
 pub mod solver;
 pub mod ta;
-pub mod experiments;

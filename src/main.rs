@@ -16,7 +16,9 @@ commands:
       --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)";
 
 /// Model configuration from the common command-line options.
-fn config_from(args: &[String]) -> Result<(myofem::model::ModelConfig, Vec<(String, String)>), String> {
+fn config_from(
+    args: &[String],
+) -> Result<(myofem::model::ModelConfig, Vec<(String, String)>), String> {
     use myofem::params::{IntegratorKind, SolverKind};
     let mut cfg = myofem::model::ModelConfig::default();
     let mut rest = Vec::new();
@@ -41,7 +43,11 @@ fn config_from(args: &[String]) -> Result<(myofem::model::ModelConfig, Vec<(Stri
                 cfg.time.integrator = match val()?.as_str() {
                     "houbolt" => IntegratorKind::Houbolt,
                     "quasistatic" => IntegratorKind::QuasiStatic,
-                    o => return Err(format!("--integrator: unknown '{o}' (houbolt | quasistatic)")),
+                    o => {
+                        return Err(format!(
+                            "--integrator: unknown '{o}' (houbolt | quasistatic)"
+                        ))
+                    }
                 }
             }
             other if other.starts_with("--") => rest.push((other.to_string(), val()?)),
@@ -79,7 +85,8 @@ fn paper(args: &[String]) -> Result<(), String> {
             o => return Err(format!("paper: unknown option '{o}'\n{USAGE}")),
         }
     }
-    let res = myofem::experiments::run_paper(&cfg, &mut progress_bar("paper")).map_err(|e| e.to_string())?;
+    let res = myofem::experiments::run_paper(&cfg, &mut progress_bar("paper"))
+        .map_err(|e| e.to_string())?;
     print!("{}", myofem::experiments::render_table(&res));
     println!(
         "wall time {:.2} s ({} steps, {} Newton iterations, {} factorisations); the paper needed 11 h (Newton) / 5 h (secant)",

@@ -322,37 +322,39 @@ impl Simulation {
     ) -> Result<(Vec<f64>, StepReport), StepError> {
         let nf = self.sys.n_free();
         let mut rep = StepReport::default();
-        // Consistent predictor: linearise at the converged state with the prescribed
-        // increment, u_f += −K⁻¹ (R + K_fp Δu_p).
         let mut du_p = vec![0.0; self.u.len()];
         let mut full = self.u.clone();
         for d in 0..self.u.len() {
             if self.sys.dofs.free_index[d] == u32::MAX {
                 du_p[d] = target[d] - self.u[d];
-            }
-        }
-        let mut r = vec![0.0; nf];
-        self.sys
-            .evaluate(&full, load, &mut r, true, Some(&du_p))
-            .map_err(|e| StepError::Solve(SolveError::Eval(eval_err(e))))?;
-        self.chol
-            .factorize(&self.sys.values)
-            .map_err(|e| StepError::Linear(format!("{e:?}")))?;
-        rep.factorizations += 1;
-        let mut d: Vec<f64> = r
-            .iter()
-            .zip(&self.sys.kfp_du)
-            .map(|(a, b)| -(a + b))
-            .collect();
-        self.chol.solve(&mut d);
-        for d_ in 0..self.u.len() {
-            if self.sys.dofs.free_index[d_] == u32::MAX {
-                full[d_] = target[d_];
+                full[d] = target[d];
             }
         }
         let mut u_free: Vec<f64> = self.sys.dofs.free_dofs.iter().map(|&g| self.u[g]).collect();
-        for (i, v) in u_free.iter_mut().enumerate() {
-            *v += d[i];
+        // With a prescribed increment: consistent predictor, the linearisation at the
+        // converged state, u_f += −K⁻¹ (R + K_fp Δu_p). Without one the nonlinear solver
+        // starts from the converged state directly, and returns at once when that is
+        // still in equilibrium (no factorisation at all).
+        let mut factorized = false;
+        if du_p.iter().any(|&v| v != 0.0) {
+            let mut r = vec![0.0; nf];
+            self.sys
+                .evaluate(&self.u, load, &mut r, true, Some(&du_p))
+                .map_err(|e| StepError::Solve(SolveError::Eval(eval_err(e))))?;
+            self.chol
+                .factorize(&self.sys.values)
+                .map_err(|e| StepError::Linear(format!("{e:?}")))?;
+            rep.factorizations += 1;
+            factorized = true;
+            let mut d: Vec<f64> = r
+                .iter()
+                .zip(&self.sys.kfp_du)
+                .map(|(a, b)| -(a + b))
+                .collect();
+            self.chol.solve(&mut d);
+            for (v, dv) in u_free.iter_mut().zip(&d) {
+                *v += dv;
+            }
         }
         let settings = self.settings.clone();
         let solver = self.solver;
@@ -367,7 +369,9 @@ impl Simulation {
         for round in 0..=max_updates {
             let stats = match solver {
                 SolverKind::Newton => nonlinear::newton(&mut prob, &mut u_free, &settings),
-                SolverKind::Broyden => nonlinear::broyden(&mut prob, &mut u_free, &settings),
+                SolverKind::Broyden => {
+                    nonlinear::broyden(&mut prob, &mut u_free, &settings, factorized && round == 0)
+                }
             }
             .map_err(StepError::Solve)?;
             rep.add(&stats);

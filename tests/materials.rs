@@ -150,7 +150,10 @@ fn active_stiffness_is_positive_on_the_descending_limb() {
     assert!(((sp - s) / 1e-7 - ds).abs() < 1e-6);
     // never negative; a fibre activated outside the window has f(r0) = 0 and only the
     // stiffness term, which stays positive when it is stretched past r = 1.6
-    assert_eq!(law.stress(1.0, 1.0, 1.2, 1.0).0.max(0.0), law.stress(1.0, 1.0, 1.2, 1.0).0);
+    assert_eq!(
+        law.stress(1.0, 1.0, 1.2, 1.0).0.max(0.0),
+        law.stress(1.0, 1.0, 1.2, 1.0).0
+    );
     assert_eq!(law.stress(1.0, 1.6, 1.65, 1.0).0, 0.0);
     let (s_out, ds_out) = law.stress(1.0, 1.8, 1.65, 1.0);
     assert!((s_out - law.k_min * 0.15).abs() < 1e-12 && ds_out == law.k_min);

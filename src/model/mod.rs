@@ -226,6 +226,7 @@ impl Muscle {
             du_tol: cfg.solver.du_tol,
             max_iterations: cfg.solver.max_iterations,
             max_updates: cfg.solver.max_broyden_updates,
+            ..Settings::default()
         };
         sim.volume_tol = cfg.solver.volume_tol;
         sim.max_cutbacks = cfg.solver.max_cutbacks;

@@ -62,6 +62,11 @@ pub struct Settings {
     pub max_iterations: usize,
     /// Broyden: updates before a forced refactorisation.
     pub max_updates: usize,
+    /// Take the first Newton step in full whenever it is admissible (no inverted
+    /// element, finite residual). From a converged state it is the linearised response
+    /// to the load increment, typically far better than the residual norm says (the
+    /// force–velocity factor makes ‖R‖ a poor merit far from equilibrium).
+    pub full_first_step: bool,
 }
 
 impl Default for Settings {
@@ -72,6 +77,7 @@ impl Default for Settings {
             du_tol: 1e-6,
             max_iterations: 25,
             max_updates: 12,
+            full_first_step: true,
         }
     }
 }
@@ -94,29 +100,49 @@ fn converged(s: &Settings, rn: f64, r0: f64, du: f64) -> bool {
     rn <= s.abs_tol || (rn <= s.rel_tol * r0 && du <= s.du_tol)
 }
 
-/// Backtracking line search on ‖R‖²: accepts the first α in 1, ½, ¼, … with
-/// ‖R(u + α d)‖² ≤ (1 − 10⁻⁴ α)‖R(u)‖², or the best point seen. Inadmissible points
-/// (inverted elements, NaN) count as infinitely bad. Returns (α, ‖R‖) and leaves `u`
-/// and `r` at the accepted point.
+/// Residual norms the non-monotone line search compares against.
+const NONMONOTONE_MEMORY: usize = 5;
+
+/// Reference for the non-monotone Armijo test: the largest of the last few ‖R‖.
+fn reference(history: &[f64]) -> f64 {
+    history
+        .iter()
+        .rev()
+        .take(NONMONOTONE_MEMORY)
+        .fold(0.0f64, |m, &v| m.max(v))
+}
+
+/// Non-monotone backtracking line search on ‖R‖² (Grippo–Lampariello–Lucidi): accepts
+/// the first α in 1, ½, ¼, … with ‖R(u + α d)‖² ≤ (1 − 10⁻⁴ α) r_ref², where r_ref is
+/// the largest of the last few residual norms, or else the best point seen if it
+/// decreases ‖R‖. Allowing a temporary increase lets full Newton steps through on
+/// strongly nonlinear but well-posed problems (the force–velocity factor), where a
+/// monotone search crawls. Inadmissible points (inverted elements, NaN) count as
+/// infinitely bad. Returns (α, ‖R‖) and leaves `u` and `r` at the accepted point.
+#[allow(clippy::too_many_arguments)]
 fn line_search<P: Problem>(
     p: &mut P,
     u: &mut [f64],
     d: &[f64],
     r: &mut [f64],
     rn: f64,
+    rref: f64,
     trial: &mut [f64],
     rt: &mut [f64],
 ) -> Option<(f64, f64)> {
     let mut alpha = 1.0;
     let mut best: Option<(f64, f64)> = None;
+    let mut last_ok = None;
     for _ in 0..12 {
         for i in 0..u.len() {
             trial[i] = u[i] + alpha * d[i];
         }
+        last_ok = None;
         if p.residual(trial, rt).is_ok() {
             let tn = norm(rt);
             if tn.is_finite() {
-                if tn * tn <= (1.0 - 1e-4 * alpha) * rn * rn {
+                last_ok = Some(alpha);
+                if tn * tn <= (1.0 - 1e-4 * alpha) * rref * rref {
                     best = Some((alpha, tn));
                     break;
                 }
@@ -128,14 +154,18 @@ fn line_search<P: Problem>(
         alpha *= 0.5;
     }
     let (alpha, tn) = best?;
-    if tn >= rn && alpha < 1.0 {
-        // No decrease anywhere: report failure to the caller (which may refactorise).
+    if tn >= rn && tn * tn > (1.0 - 1e-4 * alpha) * rref * rref {
+        // No acceptable point: report failure to the caller (which may refactorise).
         return None;
     }
     for i in 0..u.len() {
         u[i] += alpha * d[i];
     }
-    p.residual(u, r).ok()?;
+    if last_ok == Some(alpha) {
+        r.copy_from_slice(rt);
+    } else {
+        p.residual(u, r).ok()?;
+    }
     Some((alpha, tn))
 }
 
@@ -163,7 +193,12 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         }
         p.solve(&mut d);
         st.iterations += 1;
-        let (alpha, tn) = line_search(p, u, &d, &mut r, rn, &mut trial, &mut rt)
+        let rref = if s.full_first_step && st.iterations == 1 {
+            f64::INFINITY
+        } else {
+            reference(&st.residuals)
+        };
+        let (alpha, tn) = line_search(p, u, &d, &mut r, rn, rref, &mut trial, &mut rt)
             .ok_or(SolveError::LineSearch { residual: rn })?;
         rn = tn;
         st.residuals.push(rn);
@@ -182,7 +217,13 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
 /// `H_{k+1} = H_k + (s − H_k y) sᵀ H_k / (sᵀ H_k y)` kept as a list of rank-one terms.
 /// Falls back to a fresh factorisation at the current point (and drops the updates)
 /// when the line search fails, the denominator degenerates or `max_updates` is reached.
-pub fn broyden<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stats, SolveError> {
+/// With `reuse`, H₀ is the problem's current factorisation (e.g. the predictor's).
+pub fn broyden<P: Problem>(
+    p: &mut P,
+    u: &mut [f64],
+    s: &Settings,
+    reuse: bool,
+) -> Result<Stats, SolveError> {
     let n = p.n();
     let mut r = vec![0.0; n];
     let mut d = vec![0.0; n];
@@ -219,7 +260,7 @@ pub fn broyden<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Sta
             }
         }
     };
-    let mut need_factor = true;
+    let mut need_factor = !reuse;
     while st.iterations < s.max_iterations {
         if need_factor || ups.len() >= s.max_updates {
             p.residual_and_factorize(u, &mut r)
@@ -235,7 +276,14 @@ pub fn broyden<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Sta
         apply(p, &ups, &mut d);
         st.iterations += 1;
         let r_old = r.clone();
-        match line_search(p, u, &d, &mut r, rn, &mut trial, &mut rt) {
+        let rref = if s.full_first_step && st.iterations == 1 {
+            f64::INFINITY
+        } else if fresh {
+            reference(&st.residuals)
+        } else {
+            rn
+        };
+        match line_search(p, u, &d, &mut r, rn, rref, &mut trial, &mut rt) {
             Some((alpha, tn)) => {
                 rn = tn;
                 st.residuals.push(rn);
