@@ -1,0 +1,231 @@
+"""Master algorithm of the closed-loop ankle scene over fmpy.fmi2.FMU2Slave instances.
+
+Components: ``muscle`` (MyoFEM.fmu), ``foot`` (AnkleFoot.fmu), ``pattern`` (GaitPattern.fmu),
+coupled as in build_fmus.CONNECTIONS.  One macro step [t, t+h]:
+
+* ``scheme="gauss-seidel"`` (default): the foot steps first with the muscle's force F(t)
+  (and, with ``use_stiffness``, its stiffness k(t) for the linearised correction
+  F(θ) = F(t) + k(t)·(L(θ) − L(t)) inside the step); the muscle then steps with
+  mtu.length = L(t) and mtu.velocity = (L(t+h) − L(t))/h, so its tendon end follows the
+  foot's length exactly at both ends of the step; the pattern steps independently.
+* ``scheme="jacobi"``: all three step in parallel on the values at t (the muscle gets
+  mtu.velocity = dL/dθ·θ̇ at t, so its length at t+h is extrapolated, not the foot's).
+  This is what fmpy.ssp.simulate_ssp does.
+  In both, activation is the pattern's value at t, held over the step.
+
+Rollback: before each attempt the master takes fmi2GetFMUstate of all three FMUs.
+fmpy 0.3.32's FMU2Slave.doStep raises fmpy.fmi1.FMICallException for any status above
+fmi2Warning, with the status in ``.status`` (2 = fmi2Discard, 3 = fmi2Error).  On
+fmi2Discard from any FMU the master restores all three states (fmi2SetFMUstate), halves
+the step and retries (at most ``max_halvings`` times); the rest of the macro step is then
+covered with the reduced step, the next macro step starts again at ``h``.  fmi2Error is
+not retried (it means bad input, e.g. an mtu.length outside MyoFEM's range after the
+loop diverged) and is raised as CouplingError.
+
+Stiffness option (``use_stiffness``): MyoFEM's tendon.stiffness (dF/dL_MT of its converged
+state) is passed to the foot as k_ta, so the foot integrates the muscle force as a
+function of its own angle over the step instead of a constant (zero-order hold).  This is
+the linearisation of the muscle's response, an implicit treatment of the stiff part of
+the interface: without it the explicit coupling sees the spring k·r² only through a
+one-step delay and goes unstable once h exceeds ~2/ω with ω = sqrt(k r²/I).
+"""
+
+import math
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+sys.path.insert(0, str(HERE))
+import gait_lib as gl  # noqa: E402
+
+OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
+MYOFEM = ROOT / "target" / "fmu" / "MyoFEM.fmu"
+OUT = ROOT / "target" / "gait"
+
+
+class CouplingError(RuntimeError):
+    pass
+
+
+class Component:
+    """One FMU2Slave instance with name-based access."""
+
+    def __init__(self, fmu_path, name, params=None, start_time=0.0, stop_time=None):
+        self.name = name
+        self.md = read_model_description(str(fmu_path), validate=False)
+        self.unzip = extract(str(fmu_path), unzipdir=tempfile.mkdtemp(prefix=f"gait_{name}_"))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=name)
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+        for k, v in (params or {}).items():
+            self.set(k, v)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def set(self, name, value):
+        v = self.vars[name]
+        if v.type == "Real":
+            self.fmu.setReal([v.valueReference], [float(value)])
+        else:
+            self.fmu.setInteger([v.valueReference], [int(value)])
+
+    def get(self, name):
+        v = self.vars[name]
+        if v.type == "Real":
+            return self.fmu.getReal([v.valueReference])[0]
+        return self.fmu.getInteger([v.valueReference])[0]
+
+    def step(self, t, h):
+        """fmi2DoStep; returns the fmi2Status (raises only for fmi2Fatal/Pending)."""
+        try:
+            self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            return OK
+        except FMICallException as e:
+            if e.status in (DISCARD, ERROR):
+                return e.status
+            raise
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()
+        shutil.rmtree(self.unzip, ignore_errors=True)
+
+
+MUSCLE_OUT = ("tendon.force", "tendon.stiffness", "fascicle.superficial.length",
+              "fascicle.deep.length", "fascicle.superficial.pennation",
+              "fascicle.deep.pennation", "solver.iterations")
+FOOT_OUT = ("theta", "omega", "alpha", "mtu_length", "mtu_velocity", "M_ta", "M_grav",
+            "M_joint", "M_ext", "F_used")
+
+
+@dataclass
+class Result:
+    rows: list = field(default_factory=list)  # dicts, one per accepted (sub-)step end
+    rollbacks: list = field(default_factory=list)  # (t, h that was discarded)
+
+    def column(self, key):
+        return [r[key] for r in self.rows]
+
+
+def helper_paths(out=OUT):
+    return Path(out) / "AnkleFoot.fmu", Path(out) / "GaitPattern.fmu"
+
+
+def make_scene(level=0, theta0=0.0, muscle_params=None, out=OUT, stop_time=None):
+    foot_fmu, pattern_fmu = helper_paths(out)
+    for p in (MYOFEM, foot_fmu, pattern_fmu):
+        if not p.is_file():
+            raise FileNotFoundError(f"{p} missing: build MyoFEM (cargo build --release && "
+                                    "target/release/myofem fmu) and run examples/gait/build_fmus.py")
+    params = {"mesh.level": level, "mtu.length": gl.mtu_length(theta0)[0]}
+    params.update(muscle_params or {})
+    return {
+        "muscle": Component(MYOFEM, "muscle", params, stop_time=stop_time),
+        "foot": Component(foot_fmu, "foot", {"theta0": theta0}, stop_time=stop_time),
+        "pattern": Component(pattern_fmu, "pattern", stop_time=stop_time),
+    }
+
+
+def snapshot(c, t):
+    m, f, p = c["muscle"], c["foot"], c["pattern"]
+    row = {"t": t}
+    for k in MUSCLE_OUT:
+        row[k] = m.get(k)
+    for k in FOOT_OUT:
+        row[k] = f.get(k)
+    row["activation"] = p.get("activation")
+    row["phase"] = p.get("phase")
+    return row
+
+
+def run(t_end, h, level=0, scheme="gauss-seidel", use_stiffness=True, theta0=0.0,
+        muscle_params=None, max_halvings=8, out=OUT, components=None):
+    """Runs the scene from 0 to t_end with macro step h; returns a Result."""
+    c = components or make_scene(level, theta0, muscle_params, out, stop_time=t_end)
+    res = Result()
+    try:
+        _loop(c, res, t_end, h, scheme, use_stiffness, max_halvings)
+    finally:
+        if components is None:
+            for comp in c.values():
+                comp.close()
+    return res
+
+
+def _loop(c, res, t_end, h_macro, scheme, use_stiffness, max_halvings):
+    m, f, p = c["muscle"], c["foot"], c["pattern"]
+    t = 0.0
+    res.rows.append(snapshot(c, t))
+    n_macro = int(round(t_end / h_macro))
+    for i in range(n_macro):
+        t_next = (i + 1) * h_macro
+        h = h_macro
+        halvings = 0
+        while t < t_next - 1e-12 * h_macro:
+            h = min(h, t_next - t)
+            states = {k: comp.fmu.getFMUstate() for k, comp in c.items()}
+            status = _attempt(m, f, p, t, h, scheme, use_stiffness)
+            if status == OK:
+                for k, comp in c.items():
+                    comp.fmu.freeFMUstate(states[k])
+                t = t_next if abs(t + h - t_next) < 1e-12 * h_macro else t + h
+                res.rows.append(snapshot(c, t))
+                continue
+            for k, comp in c.items():
+                comp.fmu.setFMUstate(states[k])
+                comp.fmu.freeFMUstate(states[k])
+            if status == ERROR:
+                raise CouplingError(f"fmi2Error at t = {t:.6g} s, h = {h:.3g} s")
+            res.rollbacks.append((t, h))
+            halvings += 1
+            if halvings > max_halvings:
+                raise CouplingError(f"step still discarded after {max_halvings} halvings at t = {t}")
+            h *= 0.5
+
+
+def _attempt(m, f, p, t, h, scheme, use_stiffness):
+    force, stiff = m.get("tendon.force"), m.get("tendon.stiffness")
+    act = p.get("activation")
+    l0, v0 = f.get("mtu_length"), f.get("mtu_velocity")
+    f.set("F_ta", force)
+    f.set("k_ta", stiff if use_stiffness else 0.0)
+    status = f.step(t, h)
+    if status != OK:
+        return status
+    if scheme == "gauss-seidel":
+        v = (f.get("mtu_length") - l0) / h
+    elif scheme == "jacobi":
+        v = v0
+    else:
+        raise ValueError(scheme)
+    for k, val in (("mtu.length", l0), ("mtu.velocity", v), ("activation", act)):
+        m.set(k, val)
+    status = m.step(t, h)
+    if status != OK:
+        return status
+    return p.step(t, h)
+
+
+def angle_error(res, ref):
+    """Largest |θ − θ_ref| (rad) at the result's macro points (ref on a finer grid)."""
+    ref_t, ref_th = ref.column("t"), ref.column("theta")
+    err = 0.0
+    for r in res.rows:
+        j = min(range(len(ref_t)), key=lambda k: abs(ref_t[k] - r["t"]))
+        if abs(ref_t[j] - r["t"]) < 1e-9:
+            err = max(err, abs(r["theta"] - ref_th[j]))
+    return err
