@@ -75,10 +75,13 @@ class Component:
 
     def set(self, name, value):
         v = self.vars[name]
-        if v.type == "Real":
-            self.fmu.setReal([v.valueReference], [float(value)])
-        else:
-            self.fmu.setInteger([v.valueReference], [int(value)])
+        try:
+            if v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(value)])
+            else:
+                self.fmu.setInteger([v.valueReference], [int(value)])
+        except FMICallException as e:  # e.g. mtu.length out of range once the loop diverged
+            raise CouplingError(f"{self.name}: setting {name} = {value} failed ({e})") from e
 
     def get(self, name):
         v = self.vars[name]
@@ -167,22 +170,24 @@ def run(t_end, h, level=0, scheme="gauss-seidel", use_stiffness=True, theta0=0.0
 
 
 def _loop(c, res, t_end, h_macro, scheme, use_stiffness, max_halvings):
+    """Macro steps of exactly h_macro (time accumulated as t += h, like fmpy's simulate_ssp);
+    a discarded step is retried with h/2, h/4, … and the rest of the macro step covered
+    with that reduced step."""
     m, f, p = c["muscle"], c["foot"], c["pattern"]
     t = 0.0
     res.rows.append(snapshot(c, t))
-    n_macro = int(round(t_end / h_macro))
-    for i in range(n_macro):
-        t_next = (i + 1) * h_macro
-        h = h_macro
-        halvings = 0
-        while t < t_next - 1e-12 * h_macro:
-            h = min(h, t_next - t)
+    for _ in range(int(round(t_end / h_macro))):
+        remaining, h, halvings = h_macro, h_macro, 0
+        while remaining > 0.0:
+            if h >= remaining * (1.0 - 1e-9):
+                h = remaining
             states = {k: comp.fmu.getFMUstate() for k, comp in c.items()}
             status = _attempt(m, f, p, t, h, scheme, use_stiffness)
             if status == OK:
                 for k, comp in c.items():
                     comp.fmu.freeFMUstate(states[k])
-                t = t_next if abs(t + h - t_next) < 1e-12 * h_macro else t + h
+                t += h
+                remaining = 0.0 if h == remaining else remaining - h
                 res.rows.append(snapshot(c, t))
                 continue
             for k, comp in c.items():

@@ -2,15 +2,19 @@
 
 fmpy 0.3.32's simulate_ssp starts every connector at 0.0 and sets the inputs from the
 connectors before the first step, so MyoFEM would get mtu.length = 0 m (outside its
-range: fmi2Error).  ``seeded_inputs`` wraps fmpy.ssp.simulation.instantiate_fmu so that,
-right after each FMU is initialised, its input connectors take the FMU's own current
-input values (for MyoFEM: mtu.length from the .ssv parameter file).  Nothing else of
-simulate_ssp is changed.
+range: fmi2Error) and the foot a zero force.  ``initial_exchange`` wraps
+fmpy.ssp.simulation.instantiate_fmu (to know the components) and do_step: before the
+very first step of any component, every input connector takes the initial value of the
+output it is connected to in SystemStructure.ssd (unconnected inputs: the FMU's own
+start value).  This is the usual initial exchange of a co-simulation master; nothing
+else of simulate_ssp is changed (fixed step, Jacobi: all components step on the values
+of the previous communication point).
 """
 
 import contextlib
 import sys
 import zipfile
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import fmpy.ssp.simulation as sspsim
@@ -21,21 +25,47 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 
+def connections(ssp):
+    """{(end element, end connector): (start element, start connector)} of the SSD."""
+    with zipfile.ZipFile(ssp) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    ns = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+    return {(c.get("endElement"), c.get("endConnector")):
+            (c.get("startElement"), c.get("startConnector"))
+            for c in root.iter(ns + "Connection")}
+
+
 @contextlib.contextmanager
-def seeded_inputs():
-    original = sspsim.instantiate_fmu
+def initial_exchange(ssp):
+    sources = connections(ssp)
+    comps = {}
+    orig_inst, orig_step = sspsim.instantiate_fmu, sspsim.do_step
+    seeded = []
 
     def instantiate(component, *args, **kwargs):
-        original(component, *args, **kwargs)
-        for connector in component.connectors:
-            if connector.kind == "input":
-                connector.value = sspsim.get_value(component, connector.name)
+        orig_inst(component, *args, **kwargs)
+        comps[component.name] = component
 
-    sspsim.instantiate_fmu = instantiate
+    def do_step(component, time, step_size):
+        if not seeded:
+            seeds = []
+            for comp in comps.values():
+                for con in comp.connectors:
+                    if con.kind == "input":
+                        src = sources.get((comp.name, con.name))
+                        value = (sspsim.get_value(comps[src[0]], src[1]) if src
+                                 else sspsim.get_value(comp, con.name))
+                        seeds.append((con, value))
+            for con, value in seeds:
+                con.value = value
+            seeded.append(True)
+        orig_step(component, time, step_size)
+
+    sspsim.instantiate_fmu, sspsim.do_step = instantiate, do_step
     try:
         yield
     finally:
-        sspsim.instantiate_fmu = original
+        sspsim.instantiate_fmu, sspsim.do_step = orig_inst, orig_step
 
 
 def parameter_set(ssp):
@@ -45,6 +75,6 @@ def parameter_set(ssp):
 
 
 def run_ssp(ssp, t_end, h):
-    with seeded_inputs():
+    with initial_exchange(ssp):
         return simulate_ssp(str(ssp), stop_time=t_end, step_size=h,
                             parameter_set=parameter_set(ssp))
