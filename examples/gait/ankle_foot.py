@@ -3,6 +3,8 @@
 Inputs   F_ta [N]    TA tendon force (from MyoFEM tendon.force)
          k_ta [N/m]  tendon stiffness dF/dL_MT (from MyoFEM tendon.stiffness; 0 disables
                      the linearised coupling, see below)
+         dF_ta [N/s] predicted rate of the force at fixed length (default 0: no
+                     extrapolation in time; set by the master, see cosim.py)
 Outputs  theta [rad] ankle angle, plantarflexion positive (SPEC §2)
          omega [rad/s], alpha [rad/s²] its rate and acceleration at the end of the step
          mtu_length [m], mtu_velocity [m/s]: L_MT(θ) from the SPEC §2 table and
@@ -13,10 +15,10 @@ Parameters theta0 [rad], omega0 [rad/s], h_int [s] (largest RK4 sub-step)
 
 Equation of motion (gait_lib.moments): I·θ̈ = −r(θ)·F + m g d cos θ − k_j(θ−θ_j) − c_j θ̇ + M_ext(t).
 Over one communication step [t, t+h] the force is
-    F(θ) = max(0, F_ta + k_ta·(L_MT(θ) − L_MT(θ(t))))
+    F(τ, θ) = max(0, F_ta + dF_ta·(τ − t) + k_ta·(L_MT(θ) − L_MT(θ(t))))
 i.e. the muscle's force at the start of the step corrected by its tangent stiffness for
-the length change the foot makes during the step (k_ta = 0 gives the usual zero-order
-hold).  Integration: classical RK4 with ceil(h/h_int) equal sub-steps.
+the length change the foot makes during the step and optionally extrapolated in time
+(k_ta = dF_ta = 0 gives the usual zero-order hold).  Integration: classical RK4 with ceil(h/h_int) equal sub-steps.
 """
 
 import math
@@ -25,7 +27,7 @@ from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Re
 
 import gait_lib as gl
 
-_STATE = ("time", "theta", "omega", "F_ta", "k_ta", "alpha", "mtu_length", "mtu_velocity",
+_STATE = ("time", "theta", "omega", "F_ta", "k_ta", "dF_ta", "alpha", "mtu_length", "mtu_velocity",
           "M_ta", "M_grav", "M_joint", "M_ext", "F_used", "theta0", "omega0", "h_int")
 
 
@@ -40,6 +42,7 @@ class AnkleFoot(Fmi2Slave):
         self.h_int = 5e-4
         self.F_ta = 0.0
         self.k_ta = 0.0
+        self.dF_ta = 0.0
         self.time = 0.0
         self.theta = 0.0
         self.omega = 0.0
@@ -48,17 +51,17 @@ class AnkleFoot(Fmi2Slave):
         fixed = Fmi2Variability.fixed
         for name in ("theta0", "omega0", "h_int"):
             self.register_variable(Real(name, causality=par, variability=fixed))
-        for name in ("F_ta", "k_ta"):
+        for name in ("F_ta", "k_ta", "dF_ta"):
             self.register_variable(Real(name, causality=inp))
         for name in ("theta", "omega", "alpha", "mtu_length", "mtu_velocity",
                      "M_ta", "M_grav", "M_joint", "M_ext", "F_used"):
             self.register_variable(Real(name, causality=out, initial=Fmi2Initial.exact))
 
-    def _outputs(self, l_start, force_at_start):
+    def _outputs(self, l_start, force_at_start, elapsed=0.0):
         th, om = self.theta, self.omega
         l, dl = gl.mtu_length(th)
         f = (force_at_start if l_start is None
-             else max(0.0, force_at_start + self.k_ta * (l - l_start)))
+             else max(0.0, force_at_start + self.dF_ta * elapsed + self.k_ta * (l - l_start)))
         self.mtu_length, self.mtu_velocity = l, dl * om
         self.M_ta, self.M_grav, self.M_joint, self.M_ext = gl.moments(self.time, th, om, f)
         self.F_used = f
@@ -72,16 +75,16 @@ class AnkleFoot(Fmi2Slave):
     def do_step(self, current_time, step_size):
         self.time = current_time
         l0 = gl.mtu_length(self.theta)[0]
-        f0, k = self.F_ta, self.k_ta
+        f0, k, rate = self.F_ta, self.k_ta, self.dF_ta
 
-        def force(theta):
-            return max(0.0, f0 + k * (gl.mtu_length(theta)[0] - l0))
+        def force(t, theta):
+            return max(0.0, f0 + rate * (t - current_time) + k * (gl.mtu_length(theta)[0] - l0))
 
         n = max(1, math.ceil(step_size / self.h_int - 1e-9))
         self.theta, self.omega = gl.rk4_step(current_time, self.theta, self.omega, step_size,
                                              force, n)
         self.time = current_time + step_size
-        self._outputs(l0, f0)
+        self._outputs(l0, f0, step_size)
         return all(map(math.isfinite, (self.theta, self.omega)))
 
     # FMU state: everything the step depends on (pythonfmu's default keeps only variables

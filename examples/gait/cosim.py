@@ -28,6 +28,11 @@ function of its own angle over the step instead of a constant (zero-order hold).
 the linearisation of the muscle's response, an implicit treatment of the stiff part of
 the interface: without it the explicit coupling sees the spring k·r² only through a
 one-step delay and goes unstable once h exceeds ~2/ω with ω = sqrt(k r²/I).
+
+Extrapolation option (``extrapolate``, needs ``use_stiffness``): the part of the force
+change over the last accepted step that the length change does not explain,
+Ḟ = (F_n − F_{n−1} − k_{n−1}(L_n − L_{n−1}))/h, mostly activation-driven, is passed as
+dF_ta and the foot uses F(τ, θ) = F_n + Ḟ·(τ − t_n) + k_n·(L(θ) − L_n) over the step.
 """
 
 import math
@@ -156,12 +161,12 @@ def snapshot(c, t):
 
 
 def run(t_end, h, level=0, scheme="gauss-seidel", use_stiffness=True, theta0=0.0,
-        muscle_params=None, max_halvings=8, out=OUT, components=None):
+        muscle_params=None, max_halvings=8, out=OUT, components=None, extrapolate=False):
     """Runs the scene from 0 to t_end with macro step h; returns a Result."""
     c = components or make_scene(level, theta0, muscle_params, out, stop_time=t_end)
     res = Result()
     try:
-        _loop(c, res, t_end, h, scheme, use_stiffness, max_halvings)
+        _loop(c, res, t_end, h, scheme, use_stiffness, max_halvings, extrapolate)
     finally:
         if components is None:
             for comp in c.values():
@@ -169,7 +174,7 @@ def run(t_end, h, level=0, scheme="gauss-seidel", use_stiffness=True, theta0=0.0
     return res
 
 
-def _loop(c, res, t_end, h_macro, scheme, use_stiffness, max_halvings):
+def _loop(c, res, t_end, h_macro, scheme, use_stiffness, max_halvings, extrapolate=False):
     """Macro steps of exactly h_macro (time accumulated as t += h, like fmpy's simulate_ssp);
     a discarded step is retried with h/2, h/4, … and the rest of the macro step covered
     with that reduced step."""
@@ -182,7 +187,8 @@ def _loop(c, res, t_end, h_macro, scheme, use_stiffness, max_halvings):
             if h >= remaining * (1.0 - 1e-9):
                 h = remaining
             states = {k: comp.fmu.getFMUstate() for k, comp in c.items()}
-            status = _attempt(m, f, p, t, h, scheme, use_stiffness)
+            rate = _force_rate(res.rows) if extrapolate else 0.0
+            status = _attempt(m, f, p, t, h, scheme, use_stiffness, rate)
             if status == OK:
                 for k, comp in c.items():
                     comp.fmu.freeFMUstate(states[k])
@@ -202,12 +208,23 @@ def _loop(c, res, t_end, h_macro, scheme, use_stiffness, max_halvings):
             h *= 0.5
 
 
-def _attempt(m, f, p, t, h, scheme, use_stiffness):
+def _force_rate(rows):
+    """Rate of the muscle force not explained by its length change over the last accepted
+    step: (F_n − F_{n−1} − k_{n−1}(L_n − L_{n−1}))/h (0 before the second point)."""
+    if len(rows) < 2:
+        return 0.0
+    a, b = rows[-2], rows[-1]
+    return ((b["tendon.force"] - a["tendon.force"]
+             - a["tendon.stiffness"] * (b["mtu_length"] - a["mtu_length"])) / (b["t"] - a["t"]))
+
+
+def _attempt(m, f, p, t, h, scheme, use_stiffness, rate=0.0):
     force, stiff = m.get("tendon.force"), m.get("tendon.stiffness")
     act = p.get("activation")
     l0, v0 = f.get("mtu_length"), f.get("mtu_velocity")
     f.set("F_ta", force)
     f.set("k_ta", stiff if use_stiffness else 0.0)
+    f.set("dF_ta", rate)
     status = f.step(t, h)
     if status != OK:
         return status

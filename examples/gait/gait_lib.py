@@ -156,8 +156,8 @@ def moments(t, theta, omega, force):
 
 
 def foot_rhs(t, theta, omega, force_fn):
-    """dθ/dt, dω/dt with the TA force given as a function of θ."""
-    f = force_fn(theta)
+    """dθ/dt, dω/dt with the TA force given as a function force_fn(t, θ)."""
+    f = force_fn(t, theta)
     return omega, sum(moments(t, theta, omega, f)) / FOOT_INERTIA
 
 

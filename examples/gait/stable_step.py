@@ -2,11 +2,19 @@
 
     .venv/bin/python examples/gait/stable_step.py [--level 0] [--t-end 1.0] [--scheme gauss-seidel]
 
-Reference: the same scene with h_ref = 1 ms (stiffness correction on).  A run with macro
-step h is called *stable* when it (i) completes the cycle (no fmi2Error: a diverging loop
-drives mtu.length out of MyoFEM's range) and (ii) its ankle angle stays within
-TOL_DEG = 2° of the reference at every macro point.  Prints a table and writes
-results/gait/stable_step_L<level>.csv.
+For each macro step h (list STEPS_MS) the scene runs one gait cycle with the zero-order
+hold of the muscle force ("zoh", tendon.stiffness unused), with the stiffness-linearised
+force ("stiffness") and with that plus the extrapolation in time ("stiffness+rate"); see
+cosim.py.  Two criteria:
+
+* **stable**: the cycle completes and stays bounded: every mtu.length the foot sends is
+  accepted by MyoFEM (its range 0.28–0.345 m, i.e. about −25°…+45°; a diverging loop leaves
+  it and gets fmi2Error) and |θ| < 45° at every communication point;
+* **accurate**: in addition max |θ − θ_ref| < 2° at every communication point, θ_ref from
+  the same scene at h_ref = 1 ms with the stiffness correction.
+
+The largest stable / accurate h is the largest h of the list such that it and every smaller
+h of the list meet the criterion.  Prints a table, writes results/gait/stable_step_*.csv.
 """
 
 import argparse
@@ -20,39 +28,49 @@ sys.path.insert(0, str(HERE))
 import cosim  # noqa: E402
 
 TOL_DEG = 2.0
-STEPS_MS = (2, 4, 5, 8, 10, 12.5, 20, 25, 40, 50, 100)
+BOUND_DEG = 45.0
+# zoh: force held over the step (tendon.stiffness unused); stiffness: linearised in the
+# foot's length with tendon.stiffness; stiffness+rate: also extrapolated in time
+MODES = ("zoh", "stiffness", "stiffness+rate")
+STEPS_MS = (2, 5, 10, 20, 25, 40, 50, 62.5, 80, 100, 125, 200, 250)
+
+
+def largest(rows, mode, col):
+    lim = None
+    for r in rows:
+        if r["coupling"] != mode:
+            continue
+        if not r[col]:
+            break
+        lim = r["h_ms"]
+    return lim
 
 
 def measure(level, t_end, scheme, steps_ms=STEPS_MS, h_ref=0.001, log=print):
     ref = cosim.run(t_end, h_ref, level=level, scheme=scheme, use_stiffness=True)
     rows = []
-    for use_k in (False, True):
+    for use_k in MODES:
         for h_ms in steps_ms:
             t0 = time.perf_counter()
             try:
-                res = cosim.run(t_end, h_ms * 1e-3, level=level, scheme=scheme, use_stiffness=use_k)
+                res = cosim.run(t_end, h_ms * 1e-3, level=level, scheme=scheme,
+                                use_stiffness=use_k != "zoh", extrapolate=use_k == "stiffness+rate")
                 err = math.degrees(cosim.angle_error(res, ref))
+                peak = math.degrees(max(abs(x) for x in res.column("theta")))
                 done = True
             except cosim.CouplingError as e:
-                err, done = math.inf, False
-                log(f"  h = {h_ms} ms, stiffness {use_k}: {e}")
-            stable = done and err < TOL_DEG
-            rows.append((use_k, h_ms, done, err, stable, time.perf_counter() - t0))
-            log(f"stiffness={use_k!s:5} h={h_ms:6g} ms completed={done!s:5} "
-                f"max|Δθ|={err:8.3f}° stable={stable}")
-    largest = {}
-    for use_k in (False, True):
-        ok = [h for k, h, _, _, s, _ in rows if k == use_k and s]
-        # largest h such that it and every smaller tested h are stable
-        lim = None
-        for k, h, _, _, s, _ in rows:
-            if k != use_k:
-                continue
-            if not s:
-                break
-            lim = h
-        largest[use_k] = (lim, max(ok) if ok else None)
-    return rows, largest
+                err = peak = math.inf
+                done = False
+                log(f"  h = {h_ms} ms, coupling {use_k}: {e}")
+            stable = done and peak < BOUND_DEG
+            r = {"coupling": use_k, "h_ms": h_ms, "completed": done, "max_abs_theta_deg": peak,
+                 "max_angle_error_deg": err, "stable": stable,
+                 "accurate": stable and err < TOL_DEG, "wall_s": time.perf_counter() - t0}
+            rows.append(r)
+            log(f"coupling={use_k:14} h={h_ms:6g} ms completed={done!s:5} "
+                f"max|θ|={peak:7.2f}° max|θ-θref|={err:8.3f}° stable={stable!s:5} "
+                f"accurate={r['accurate']}")
+    return rows
 
 
 def main(argv=None):
@@ -61,16 +79,17 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=1.0)
     ap.add_argument("--scheme", default="gauss-seidel", choices=("gauss-seidel", "jacobi"))
     args = ap.parse_args(argv)
-    rows, largest = measure(args.level, args.t_end, args.scheme)
+    rows = measure(args.level, args.t_end, args.scheme)
     out = cosim.ROOT / "results" / "gait"
     out.mkdir(parents=True, exist_ok=True)
     with open(out / f"stable_step_L{args.level}_{args.scheme}.csv", "w") as fh:
-        fh.write("stiffness,h_ms,completed,max_angle_error_deg,stable,wall_s\n")
+        fh.write(",".join(rows[0]) + "\n")
         for r in rows:
-            fh.write(",".join(str(x) for x in r) + "\n")
-    for use_k, (lim, mx) in largest.items():
-        print(f"largest stable step ({args.scheme}, level {args.level}, "
-              f"{'with' if use_k else 'without'} tendon.stiffness): {lim} ms")
+            fh.write(",".join(str(x) for x in r.values()) + "\n")
+    for use_k in MODES:
+        print(f"{args.scheme}, level {args.level}, coupling {use_k}: largest stable step "
+              f"{largest(rows, use_k, 'stable')} ms, largest accurate (< {TOL_DEG}°) step "
+              f"{largest(rows, use_k, 'accurate')} ms")
 
 
 if __name__ == "__main__":
