@@ -181,11 +181,12 @@ def test_master_rolls_back_and_retries_with_halved_steps(out):
     assert np.max(np.abs(lhs - rhs)) < 0.1 * np.max(np.abs(m_end)) * 0.02
 
 
-def test_stiffness_coupling_is_more_accurate_at_a_large_step(out):
-    """At h = 10 ms the zero-order-hold coupling is off the 2.5 ms reference by more than
-    twice the stiffness-corrected coupling (see examples/gait/stable_step.py)."""
-    t_end = 0.2
-    ref = cosim.run(t_end, 0.0025, level=0, out=out)
-    with_k = cosim.angle_error(cosim.run(t_end, 0.01, level=0, use_stiffness=True, out=out), ref)
-    without = cosim.angle_error(cosim.run(t_end, 0.01, level=0, use_stiffness=False, out=out), ref)
-    assert with_k < 0.5 * without, (with_k, without)
+def test_stiffness_coupling_keeps_the_loop_bounded_at_a_large_step(out):
+    """At h = 100 ms the zero-order hold of the force lets the loop diverge (the foot drives
+    mtu.length out of MyoFEM's range: fmi2Error on fmi2SetReal), the stiffness-linearised
+    coupling completes the cycle with a bounded angle (examples/gait/stable_step.py)."""
+    with pytest.raises(cosim.CouplingError, match="mtu.length"):
+        cosim.run(1.0, 0.1, level=0, use_stiffness=False, out=out)
+    res = cosim.run(1.0, 0.1, level=0, use_stiffness=True, out=out)
+    assert len(res.rows) == 11 and not res.rollbacks
+    assert max(abs(x) for x in res.column("theta")) < math.radians(45.0)
