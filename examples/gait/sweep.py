@@ -4,6 +4,7 @@
     .venv/bin/python examples/gait/sweep.py --scheduler tcp://host:8786
     options: --level 1 --activations 0.25,0.5,0.75,1 --angles -10,0,10,20,30 --workers 2
              --no-serial (skip the single-process run: no bit-for-bit check, no speed-up)
+             --fmu-threads 1 (RAYON_NUM_THREADS of MyoFEM's assembly pool per process)
 
 Each point (a, θ): MyoFEM initialised at mtu.length = L_MT(θ) (SPEC §2 table, monotone
 cubic), mtu.velocity = 0, activation ramped linearly from 0 to a over 0.1 s and held to
@@ -99,11 +100,14 @@ def identical(r1, r2):
         for x, y in zip(r1, r2))
 
 
-def local_cluster(workers=2):
+def local_cluster(workers=2, fmu_threads=None):
+    """LocalCluster of worker processes with one task thread each; ``fmu_threads`` sets
+    RAYON_NUM_THREADS (MyoFEM's element-assembly pool) in the workers."""
     from distributed import LocalCluster
 
+    env = {"RAYON_NUM_THREADS": str(fmu_threads)} if fmu_threads else {}
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        dashboard_address=None)
+                        dashboard_address=None, env=env)
 
 
 def main(argv=None):
@@ -117,7 +121,12 @@ def main(argv=None):
     ap.add_argument("--activations", default="0.25,0.5,0.75,1.0")
     ap.add_argument("--angles", default="-10,0,10,20,30")
     ap.add_argument("--no-serial", action="store_true")
+    ap.add_argument("--fmu-threads", type=int, default=1,
+                    help="RAYON_NUM_THREADS for MyoFEM's assembly in each process (default 1: "
+                         "one core per FMU instance, so the speed-up compares like with like; "
+                         "results do not depend on it)")
     args = ap.parse_args(argv)
+    os.environ["RAYON_NUM_THREADS"] = str(args.fmu_threads)  # before MyoFEM is loaded here
     points = grid([float(x) for x in args.activations.split(",")],
                   [float(x) for x in args.angles.split(",")])
 
@@ -128,7 +137,7 @@ def main(argv=None):
         t_serial = time.perf_counter() - t0
         print(f"single process: {len(points)} points in {t_serial:.1f} s")
 
-    cluster = None if args.scheduler else local_cluster(args.workers)
+    cluster = None if args.scheduler else local_cluster(args.workers, args.fmu_threads)
     with Client(args.scheduler or cluster) as client:
         n_workers = len(client.scheduler_info()["workers"])
         client.run(lambda: None)  # workers up before timing

@@ -167,7 +167,7 @@ def test_master_rolls_back_and_retries_with_halved_steps(out):
     assert res.rollbacks, "no discard was provoked"
     assert res.rollbacks[0] == (0.0, 0.02)
     hs = [h for _, h in res.rollbacks]
-    assert all(h2 in (h1 / 2, 0.02, 0.01) for h1, h2 in zip(hs, hs[1:]))
+    assert all(h2 == h1 / 2 or h2 == 0.02 for h1, h2 in zip(hs, hs[1:]))  # halving, or a new macro step
     t = np.array(res.column("t"))
     assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.1, abs=1e-12)
     assert np.min(np.diff(t)) < 0.02 / 2  # reduced steps were taken
