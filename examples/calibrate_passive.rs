@@ -7,8 +7,10 @@ use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::ta::ankle::mtu_length_mm;
 
 fn rest_architecture(level: u32, l0: f64, a0: f64) -> (f64, f64) {
-    let mut cfg = ModelConfig::default();
-    cfg.mesh_level = level;
+    let mut cfg = ModelConfig {
+        mesh_level: level,
+        ..ModelConfig::default()
+    };
     cfg.geometry.l0_mm = l0;
     cfg.geometry.alpha0_deg = a0;
     let mut m = Muscle::new(&cfg).expect("model");

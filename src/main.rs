@@ -63,7 +63,7 @@ fn progress_bar(label: &'static str) -> impl FnMut(usize, usize, &str) {
     let t0 = std::time::Instant::now();
     move |done, total, what| {
         let w = 30;
-        let fill = if total > 0 { w * done / total } else { w };
+        let fill = (w * done).checked_div(total).unwrap_or(w);
         eprint!(
             "\r{label} [{}{}] {done}/{total} {:>6.1} s  {what:<28}",
             "#".repeat(fill),

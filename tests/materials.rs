@@ -98,8 +98,8 @@ fn tendon_toe_law_matches_formula_and_is_c1_at_zero() {
         alpha: 0.015,
         w: 0.15,
     };
-    for eps in [0.0, 0.01, 0.03, 0.08] {
-        let s = 2000.0 * (eps - 0.15 * (1.0 - (-(0.985 / 0.15) * eps as f64).exp()));
+    for eps in [0.0f64, 0.01, 0.03, 0.08] {
+        let s = 2000.0 * (eps - 0.15 * (1.0 - (-(0.985 / 0.15) * eps).exp()));
         assert!((t.stress(eps) - s).abs() < 1e-12);
     }
     assert!((t.stress(-0.01) - 0.015 * 2000.0 * -0.01).abs() < 1e-12);

@@ -47,7 +47,7 @@ fn patch_test_homogeneous_isochoric_deformation_is_reproduced_on_a_distorted_mes
             target[3 * n + i] = u[i];
         }
     }
-    sim.step(&target, &vec![0.0; 0], Mode::Static).unwrap();
+    sim.step(&target, &[], Mode::Static).unwrap();
     for i in 0..3 {
         assert!((sim.u[3 * centre + i] - target[3 * centre + i]).abs() < 1e-9);
     }

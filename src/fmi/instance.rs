@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use super::snapshot::{Phase, Snapshot};
 use super::types::{escalate, Fmi2CallbackFunctions, Status};
 use super::variables::{self, Causality, Kind, Variable, GUID, LOG_CATEGORIES, VARIABLES};
-use crate::model::{Inputs, ModelConfig, ModelError, Muscle, Outputs};
+use crate::model::{Inputs, ModelConfig, ModelError, Muscle, OutputSet, Outputs};
 
 pub const INSTANCE_MAGIC: u64 = 0x4d79_6f46_454d_4931; // "MyoFEMI1"
 
@@ -196,7 +196,7 @@ impl Instance {
             ));
         }
         m.initialize(&self.inputs).map_err(|e| e.to_string())?;
-        self.outputs = m.outputs();
+        self.outputs = m.outputs_selected(OutputSet::default());
         self.live = true;
         Ok(())
     }
@@ -234,11 +234,36 @@ impl Instance {
         }
     }
 
+    /// Makes the requested outputs current. Derived outputs are evaluated only when an
+    /// importer asks for them: fascicle geometry for `fascicle.*`, the stiffness (one
+    /// extra assembly and factorisation) for `tendon.stiffness`.
     fn outputs_ready(&mut self, vars: &[&Variable]) -> Result<(), String> {
-        if self.phase == Phase::InitializationMode
-            && vars.iter().any(|v| v.causality == Causality::Output)
-        {
+        if !vars.iter().any(|v| v.causality == Causality::Output) {
+            return Ok(());
+        }
+        if self.phase == Phase::InitializationMode {
             self.ensure_initialized()?;
+        }
+        if let (true, Some(m)) = (self.live, self.muscle.as_mut()) {
+            let sel = OutputSet {
+                geometry: vars.iter().any(|v| v.name.starts_with("fascicle.")),
+                stiffness: vars.iter().any(|v| v.name == "tendon.stiffness"),
+            };
+            let o = m.outputs_selected(sel);
+            let y = &mut self.outputs;
+            y.tendon_force = o.tendon_force;
+            y.volume_error = o.volume_error;
+            y.iterations = o.iterations;
+            y.factorizations = o.factorizations;
+            if sel.geometry {
+                y.fascicle_superficial_length = o.fascicle_superficial_length;
+                y.fascicle_deep_length = o.fascicle_deep_length;
+                y.fascicle_superficial_pennation = o.fascicle_superficial_pennation;
+                y.fascicle_deep_pennation = o.fascicle_deep_pennation;
+            }
+            if sel.stiffness {
+                y.tendon_stiffness = o.tendon_stiffness;
+            }
         }
         Ok(())
     }
@@ -340,7 +365,7 @@ impl Instance {
         };
         let r = m.step(self.time, h, &self.inputs);
         if r.is_ok() {
-            self.outputs = m.outputs();
+            self.outputs = m.outputs_selected(OutputSet::default());
         }
         self.finish_step(t, h, r)
     }

@@ -153,6 +153,20 @@ impl std::fmt::Display for ModelError {
 
 impl std::error::Error for ModelError {}
 
+/// Which derived outputs to evaluate (see [`Muscle::outputs_selected`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OutputSet {
+    pub geometry: bool,
+    pub stiffness: bool,
+}
+
+impl OutputSet {
+    pub const ALL: OutputSet = OutputSet {
+        geometry: true,
+        stiffness: true,
+    };
+}
+
 /// Shortest and longest accepted muscle–tendon length (m): from well inside the slack
 /// range to beyond the longest fibres the force–length window covers.
 pub const MTU_LENGTH_RANGE: (f64, f64) = (0.280, 0.345);
@@ -359,7 +373,8 @@ impl Muscle {
     }
 
     /// Advances from `t` to `t + h`: activation held, the tendon end moved along
-    /// `L_MT(t) + v_MT(t)(τ − t)`. On `Err` the state is exactly that at `t`.
+    /// `L_MT(t) + v_MT(t)(τ − t)` (plus the blend of any mismatch at t, see below), so
+    /// that it ends at `L_MT(t) + v_MT(t) h`. On `Err` the state is exactly that at `t`.
     pub fn step(&mut self, t: f64, h: f64, u: &Inputs) -> Result<(), ModelError> {
         self.check_inputs(u)?;
         if !(h.is_finite() && h > 0.0) {
@@ -374,8 +389,15 @@ impl Muscle {
         }
         let act = self.line_activation(u);
         let (l0, v) = (u.mtu_length * 1e3 - self.l_mt_ref_mm, u.mtu_velocity * 1e3);
+        // A mismatch between the tendon end and the input at t (an importer that sets a
+        // new length, or Jacobi coupling) is blended out linearly over the step rather
+        // than applied as a jump, so that a cut-back sub-step sees a smaller change.
+        let gap = self.bc_mm - l0;
         let ends = &self.tendon_end;
-        let bc = |tau: f64, out: &mut [f64]| set_tendon_end(ends, l0 + v * (tau - t), out);
+        let bc = |tau: f64, out: &mut [f64]| {
+            let s = (tau - t) / h;
+            set_tendon_end(ends, l0 + v * (tau - t) + gap * (1.0 - s), out)
+        };
         let mode = Mode::new(self.cfg.time.integrator, self.cfg.time.max_step);
         match self
             .sim
@@ -396,16 +418,19 @@ impl Muscle {
     }
 
     /// Tendon force (N): the reaction the tendon end needs along the line of action.
-    pub fn tendon_force(&self) -> f64 {
-        self.sim.sys.reaction(&self.tendon_end, [1.0, 0.0, 0.0])
+    pub fn tendon_force(&mut self) -> f64 {
+        self.outputs_selected(OutputSet::default()).tendon_force
     }
 
     /// Tendon stiffness dF/dL_MT of the converged state (N/mm): the elastic tangent
     /// with the tendon end moved by a unit amount and the rest of the body following
     /// linearly (K_ff Δu_f = −K_fp Δu_p), evaluated as a central difference of the
-    /// reaction along that direction.
+    /// reaction along that direction. Rate effects are left out (force–velocity factor
+    /// 1): this is the elastic stiffness of the current state, activation and memory
+    /// included.
     pub fn tendon_stiffness_n_per_mm(&mut self) -> f64 {
         let sim = &mut self.sim;
+        let saved = (sim.sys.f_int.clone(), sim.sys.elem_state.clone());
         let nd = sim.u.len();
         let mut dp = vec![0.0; nd];
         set_tendon_end(&self.tendon_end, 1.0, &mut dp);
@@ -435,37 +460,53 @@ impl Muscle {
             (Some(a), Some(b)) => (a - b) / (2.0 * eps),
             _ => f64::NAN,
         };
-        // restore f_int / element states of the converged point
-        let _ = sim.sys.evaluate(&sim.u, &load, &mut r, false, None);
+        (sim.sys.f_int, sim.sys.elem_state) = saved;
         k
     }
 
-    /// Outputs of the current converged state (computed once per state).
+    /// All outputs of the current converged state (each computed once per state).
     pub fn outputs(&mut self) -> Outputs {
-        if let Some(o) = &self.cache {
-            return o.clone();
-        }
-        let x = self.sim.positions();
-        let mesh = &self.sim.sys.mesh;
-        let geo = |name: &str| {
-            mesh.chains
-                .iter()
-                .position(|c| c.name == name)
-                .map(|c| fascicle_geometry(mesh, &x, c))
-        };
-        let (sup, deep) = (geo("superficial"), geo("deep"));
-        let o = Outputs {
-            tendon_force: self.tendon_force(),
-            fascicle_superficial_length: sup.map_or(f64::NAN, |g| g.length_mm * 1e-3),
-            fascicle_deep_length: deep.map_or(f64::NAN, |g| g.length_mm * 1e-3),
-            fascicle_superficial_pennation: sup.map_or(f64::NAN, |g| g.pennation_rad),
-            fascicle_deep_pennation: deep.map_or(f64::NAN, |g| g.pennation_rad),
-            tendon_stiffness: self.tendon_stiffness_n_per_mm() * 1e3,
+        self.outputs_selected(OutputSet::ALL)
+    }
+
+    /// The outputs with only the selected derived quantities evaluated: the tendon force,
+    /// volume error and solver counters always (they come with the converged state),
+    /// fascicle geometry and tendon stiffness only when asked for (the stiffness costs
+    /// one assembly and factorisation). Unselected, not yet computed fields are NaN.
+    pub fn outputs_selected(&mut self, sel: OutputSet) -> Outputs {
+        let cache = self.cache.get_or_insert_with(|| Outputs {
+            tendon_force: self.sim.sys.reaction(&self.tendon_end, [1.0, 0.0, 0.0]),
+            fascicle_superficial_length: f64::NAN,
+            fascicle_deep_length: f64::NAN,
+            fascicle_superficial_pennation: f64::NAN,
+            fascicle_deep_pennation: f64::NAN,
+            tendon_stiffness: f64::NAN,
             volume_error: self.sim.max_volume_error(),
             iterations: self.last.iterations as u64,
             factorizations: self.last.factorizations as u64,
-        };
-        self.cache = Some(o.clone());
+        });
+        if sel.geometry && cache.fascicle_superficial_length.is_nan() {
+            let x = self.sim.positions();
+            let mesh = &self.sim.sys.mesh;
+            let geo = |name: &str| {
+                mesh.chains
+                    .iter()
+                    .position(|c| c.name == name)
+                    .map(|c| fascicle_geometry(mesh, &x, c))
+            };
+            let (sup, deep) = (geo("superficial"), geo("deep"));
+            cache.fascicle_superficial_length = sup.map_or(f64::NAN, |g| g.length_mm * 1e-3);
+            cache.fascicle_deep_length = deep.map_or(f64::NAN, |g| g.length_mm * 1e-3);
+            cache.fascicle_superficial_pennation = sup.map_or(f64::NAN, |g| g.pennation_rad);
+            cache.fascicle_deep_pennation = deep.map_or(f64::NAN, |g| g.pennation_rad);
+        }
+        let mut o = cache.clone();
+        if sel.stiffness && o.tendon_stiffness.is_nan() {
+            o.tendon_stiffness = self.tendon_stiffness_n_per_mm() * 1e3;
+            if let Some(c) = self.cache.as_mut() {
+                c.tendon_stiffness = o.tendon_stiffness;
+            }
+        }
         o
     }
 
