@@ -82,6 +82,8 @@ pub struct BodyState {
     pub hist: History,
     pub memory: Vec<Option<f64>>,
     pub lambda: Vec<f64>,
+    /// Per-line activation of the converged state.
+    pub activation: Vec<f64>,
 }
 
 pub struct Simulation {
@@ -175,6 +177,7 @@ impl Simulation {
             hist: self.hist.clone(),
             memory: self.memory.iter().map(|m| m.0).collect(),
             lambda: self.sys.lambda.clone(),
+            activation: self.activation.clone(),
         }
     }
 
@@ -184,6 +187,7 @@ impl Simulation {
             || s.hist.levels.iter().any(|l| l.len() != n)
             || s.memory.len() != self.memory.len()
             || s.lambda.len() != self.sys.lambda.len()
+            || s.activation.len() != self.activation.len()
         {
             return Err("state does not match this mesh".into());
         }
@@ -193,6 +197,7 @@ impl Simulation {
             m.0 = *v;
         }
         self.sys.lambda.clone_from(&s.lambda);
+        self.activation.clone_from(&s.activation);
         Ok(())
     }
 

@@ -423,7 +423,7 @@ fn bad_values_are_rejected_with_a_message_and_nothing_changes() {
         (vr::ACTIVATION, f64::NAN, "activation = NaN"),
         (vr::MTU_LENGTH, f64::NAN, "mtu.length = NaN"),
         (vr::MTU_LENGTH, f64::INFINITY, "mtu.length = inf"),
-        (vr::MTU_LENGTH, 1.0, "[0.25, 0.36] m"),
+        (vr::MTU_LENGTH, 1.0, "[0.28, 0.345] m"),
         (vr::COMPARTMENT_DEEP_DRIVE, -0.1, "compartment.deep.drive"),
         (vr::TENDON_FORCE, 1.0, "is an output"),
         (vr::MATERIAL_MU_MUSCLE, 0.02, "fixed parameter"),

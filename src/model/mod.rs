@@ -527,6 +527,20 @@ impl Muscle {
             w.f64(m.unwrap_or(f64::NAN));
         }
         w.vec(&st.lambda);
+        w.vec(&st.activation);
+        // The converged state's reaction and diagnostics (they depend on the load of the
+        // step that produced it, which is not part of the state).
+        let basic = self.cache.clone().unwrap_or_else(|| Outputs {
+            tendon_force: self.sim.sys.reaction(&self.tendon_end, [1.0, 0.0, 0.0]),
+            volume_error: self.sim.max_volume_error(),
+            iterations: self.last.iterations as u64,
+            factorizations: self.last.factorizations as u64,
+            ..Outputs::default()
+        });
+        w.f64(basic.tendon_force);
+        w.f64(basic.volume_error);
+        w.u64(basic.iterations);
+        w.u64(basic.factorizations);
         match &self.inputs {
             Some(i) => {
                 w.u64(1);
@@ -565,6 +579,11 @@ impl Muscle {
             memory.push(if v.is_nan() { None } else { Some(v) });
         }
         let lambda = r.vec().ok_or_else(|| bad("truncated"))?;
+        let activation = r.vec().ok_or_else(|| bad("truncated"))?;
+        let tendon_force = r.f64().ok_or_else(|| bad("truncated"))?;
+        let volume_error = r.f64().ok_or_else(|| bad("truncated"))?;
+        let iterations = r.u64().ok_or_else(|| bad("truncated"))?;
+        let factorizations = r.u64().ok_or_else(|| bad("truncated"))?;
         let inputs = match r.u64().ok_or_else(|| bad("truncated"))? {
             0 => None,
             1 => Some(Inputs {
@@ -593,12 +612,28 @@ impl Muscle {
             },
             memory,
             lambda,
+            activation,
         };
         self.sim.set_state(&st).map_err(ModelError::BadState)?;
         self.time = time;
         self.bc_mm = bc_mm;
         self.inputs = inputs;
-        self.cache = None;
+        self.last = StepReport {
+            iterations: iterations as usize,
+            factorizations: factorizations as usize,
+            ..StepReport::default()
+        };
+        self.cache = Some(Outputs {
+            tendon_force,
+            fascicle_superficial_length: f64::NAN,
+            fascicle_deep_length: f64::NAN,
+            fascicle_superficial_pennation: f64::NAN,
+            fascicle_deep_pennation: f64::NAN,
+            tendon_stiffness: f64::NAN,
+            volume_error,
+            iterations,
+            factorizations,
+        });
         Ok(())
     }
 

@@ -1,0 +1,576 @@
+//! Numerical-stability stress tests of the `Muscle` co-simulation model on the coarse
+//! mesh (level 0): activation jumps, fast stretch and shortening, communication steps
+//! over four decades, the whole accepted length range, random input sequences, and the
+//! discard-and-retry contract (on `Err` the state is exactly that at the start).
+//!
+//! Run with `cargo test --release --test stress -- --nocapture` to see the measured
+//! envelope numbers.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::Instant;
+
+use myofem::model::{Inputs, ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE, MTU_SPEED_MAX};
+use myofem::params::IntegratorKind;
+use myofem::ta::ankle::mtu_length_mm;
+
+fn config() -> ModelConfig {
+    ModelConfig {
+        mesh_level: 0,
+        ..ModelConfig::default()
+    }
+}
+
+fn muscle(cfg: &ModelConfig) -> Muscle {
+    Muscle::new(cfg).expect("level-0 muscle builds")
+}
+
+/// MTU length (m) at ankle angle `theta` (deg).
+fn l_at(theta: f64) -> f64 {
+    mtu_length_mm(theta) * 1e-3
+}
+
+fn inputs(m: &Muscle, length: f64, velocity: f64, activation: f64) -> Inputs {
+    Inputs {
+        mtu_length: length,
+        mtu_velocity: velocity,
+        activation,
+        drives: vec![1.0; m.compartment_names().len()],
+    }
+}
+
+/// Every output field of the current state is finite.
+fn assert_finite_outputs(m: &mut Muscle, what: &str) {
+    let o = m.outputs();
+    let fields = [
+        ("tendon_force", o.tendon_force),
+        ("fascicle_superficial_length", o.fascicle_superficial_length),
+        ("fascicle_deep_length", o.fascicle_deep_length),
+        (
+            "fascicle_superficial_pennation",
+            o.fascicle_superficial_pennation,
+        ),
+        ("fascicle_deep_pennation", o.fascicle_deep_pennation),
+        ("tendon_stiffness", o.tendon_stiffness),
+        ("volume_error", o.volume_error),
+    ];
+    for (name, v) in fields {
+        assert!(v.is_finite(), "{what}: output {name} = {v} is not finite");
+    }
+}
+
+/// Steps over `[t, t + h]` in `2^k` equal sub-steps, the length advanced consistently
+/// with `velocity`. On failure the state is restored to the one at `t`.
+fn step_split(
+    m: &mut Muscle,
+    t: f64,
+    h: f64,
+    length: f64,
+    velocity: f64,
+    activation: f64,
+    k: u32,
+) -> Result<(), ModelError> {
+    let saved = m.save_state();
+    let n = 1usize << k;
+    let hs = h / n as f64;
+    for i in 0..n {
+        let u = inputs(m, length + velocity * hs * i as f64, velocity, activation);
+        if let Err(e) = m.step(t + hs * i as f64, hs, &u) {
+            m.load_state(&saved).expect("own state");
+            return Err(e);
+        }
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------
+// 1. Activation jump 0 → 1 within one communication step.
+// ---------------------------------------------------------------------------------
+
+fn activation_jump(integrator: IntegratorKind) {
+    let mut cfg = config();
+    cfg.time.integrator = integrator;
+    let mut m = muscle(&cfg);
+    let l = l_at(30.0);
+    m.initialize(&inputs(&m, l, 0.0, 0.0))
+        .expect("passive equilibrium at +30°");
+    let passive = m.tendon_force();
+    assert!(passive.is_finite(), "passive force {passive}");
+    let t0 = Instant::now();
+    let r = m.step(0.0, 0.01, &inputs(&m, l, 0.0, 1.0));
+    let dt = t0.elapsed();
+    let rep = m.last_report().clone();
+    assert!(
+        r.is_ok(),
+        "{integrator:?}: 0 → 1 in h = 10 ms at +30° did not converge: {r:?}"
+    );
+    assert_finite_outputs(&mut m, "after the activation jump");
+    let f = m.tendon_force();
+    println!(
+        "{integrator:?}: passive {passive:.2} N → {f:.2} N after a 0→1 jump in 10 ms \
+         ({} sub-steps, {} cut-backs, {} iterations, {:.1} ms)",
+        rep.substeps,
+        rep.cutbacks,
+        rep.iterations,
+        dt.as_secs_f64() * 1e3
+    );
+    // Full activation for 10 ms must add a clearly measurable active force.
+    assert!(
+        f > passive + 5.0 && f > 1.05 * passive,
+        "{integrator:?}: force {f} N did not rise above the passive {passive} N"
+    );
+}
+
+#[test]
+fn activation_jump_0_to_1_in_one_10ms_step_at_plus30_converges_and_raises_force() {
+    activation_jump(IntegratorKind::Houbolt);
+}
+
+#[test]
+fn activation_jump_0_to_1_in_one_10ms_step_converges_with_quasi_static_integrator() {
+    activation_jump(IntegratorKind::QuasiStatic);
+}
+
+// ---------------------------------------------------------------------------------
+// 2. Stretch and shortening at 1 m/s.
+// ---------------------------------------------------------------------------------
+
+#[test]
+fn stretch_and_shortening_at_1_m_per_s_between_minus10_and_plus30_deg_stay_finite() {
+    let mut m = muscle(&config());
+    let (lo, hi) = (l_at(-10.0), l_at(30.0));
+    let act = 0.5;
+    m.initialize(&inputs(&m, lo, 0.0, act))
+        .expect("initial equilibrium");
+    let h: f64 = 1e-3;
+    let speed = 1.0;
+    let mut t = 0.0;
+    let mut l = lo;
+    let (mut retries, mut max_halvings, mut steps) = (0, 0, 0);
+    let (mut f_min, mut f_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    let start = Instant::now();
+    for (v, end) in [(speed, hi), (-speed, lo)] {
+        loop {
+            let remaining = (end - l) / v;
+            if remaining <= 1e-12 {
+                break;
+            }
+            let hh = h.min(remaining);
+            let before = m.save_state();
+            match m.step(t, hh, &inputs(&m, l, v, act)) {
+                Ok(()) => {}
+                Err(ModelError::NotConverged(msg)) => {
+                    assert_eq!(
+                        m.save_state(),
+                        before,
+                        "state changed by a NotConverged step at t = {t}: {msg}"
+                    );
+                    retries += 1;
+                    let k = (1..=6)
+                        .find(|&k| step_split(&mut m, t, hh, l, v, act, k).is_ok())
+                        .unwrap_or_else(|| {
+                            panic!("step t = {t}, v = {v} did not converge even at h/64: {msg}")
+                        });
+                    max_halvings = max_halvings.max(k);
+                }
+                Err(e) => panic!("unexpected error at t = {t}, L = {l}, v = {v}: {e}"),
+            }
+            steps += 1;
+            t += hh;
+            l += v * hh;
+            let f = m.tendon_force();
+            assert!(f.is_finite(), "NaN force at t = {t}, L = {l}");
+            f_min = f_min.min(f);
+            f_max = f_max.max(f);
+        }
+    }
+    assert_finite_outputs(&mut m, "after the stretch–shortening cycle");
+    println!(
+        "±1 m/s between {:.1} and {:.1} mm at a = 0.5: {steps} steps, {retries} retried \
+         (at most {max_halvings} halvings), force {f_min:.1} … {f_max:.1} N, {:.2} s",
+        lo * 1e3,
+        hi * 1e3,
+        start.elapsed().as_secs_f64()
+    );
+}
+
+// ---------------------------------------------------------------------------------
+// 3. Communication steps over four decades.
+// ---------------------------------------------------------------------------------
+
+/// Activation ramp 0 → 0.8 over the first 0.1 s, held afterwards.
+fn ramp(t: f64) -> f64 {
+    0.8 * (t / 0.1).clamp(0.0, 1.0)
+}
+
+/// Runs the ramp to `t_end` with communication step `h`; returns the final force and
+/// the largest number of cut-backs any step needed.
+fn run_ramp(h: f64, t_end: f64) -> (f64, usize) {
+    let mut m = muscle(&config());
+    let l = l_at(10.0);
+    m.initialize(&inputs(&m, l, 0.0, 0.0))
+        .expect("initial equilibrium");
+    let n = (t_end / h).round() as usize;
+    let mut cut = 0;
+    for i in 0..n {
+        let t = i as f64 * h;
+        let r = m.step(t, h, &inputs(&m, l, 0.0, ramp(t)));
+        assert!(r.is_ok(), "h = {h}: step {i} at t = {t} failed: {r:?}");
+        cut = cut.max(m.last_report().cutbacks);
+    }
+    assert_finite_outputs(&mut m, &format!("h = {h}"));
+    (m.tendon_force(), cut)
+}
+
+#[test]
+fn communication_steps_from_1e5_to_0p1_s_converge_and_agree_on_final_force() {
+    // The ramp is sampled at the start of each communication step and held over it, so
+    // with h = 0.1 s the muscle sees activation 0 on [0, 0.1] and 0.8 on [0.1, 0.2]; the
+    // finer steps see the ramp. After a hold of 0.2 s at 0.8 the isometric muscle is back
+    // in (quasi-)equilibrium, so the final force must not depend on h beyond the decay
+    // of the rate effects.
+    let t_end = 0.3;
+    let hs = [1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
+    let mut forces = Vec::new();
+    for &h in &hs {
+        let start = Instant::now();
+        let (f, cut) = run_ramp(h, t_end);
+        println!(
+            "h = {h:e} s: final force {f:.4} N (max cut-backs {cut}, {:.2} s)",
+            start.elapsed().as_secs_f64()
+        );
+        forces.push(f);
+    }
+    let reference = forces[0];
+    let worst = forces
+        .iter()
+        .map(|f| (f - reference).abs() / reference.abs())
+        .fold(0.0, f64::max);
+    println!("largest relative deviation from h = 1e-5: {:.3e}", worst);
+    assert!(
+        worst < 0.02,
+        "final force depends on h by {:.2} %: {forces:?}",
+        worst * 100.0
+    );
+}
+
+// ---------------------------------------------------------------------------------
+// 4. The accepted length range.
+// ---------------------------------------------------------------------------------
+
+#[test]
+fn slack_to_longest_accepted_length_at_full_activation_converges_or_discards_cleanly() {
+    let mut m = muscle(&config());
+    let (l_min, l_max) = (0.285, MTU_LENGTH_RANGE.1);
+    assert!(l_min < mtu_length_mm(-15.0) * 1e-3);
+    m.initialize(&inputs(&m, l_min, 0.0, 1.0))
+        .expect("slack-tendon equilibrium at 0.285 m");
+    // Isometric activation at the slack length.
+    for i in 0..5 {
+        let t = i as f64 * 0.01;
+        m.step(t, 0.01, &inputs(&m, l_min, 0.0, 1.0))
+            .expect("isometric full activation at the slack length");
+    }
+    let f_slack = m.tendon_force();
+    assert!(f_slack.is_finite());
+    // Stretch to the longest accepted length at 0.2 m/s in 10 ms communication steps.
+    let (h, v): (f64, f64) = (0.01, 0.2);
+    let mut t = 0.05;
+    let mut l = l_min;
+    let (mut ok, mut discarded) = (0, 0);
+    let mut longest_ok = l_min;
+    while l < l_max - 1e-12 {
+        let hh = h.min((l_max - l) / v);
+        let before = m.save_state();
+        match m.step(t, hh, &inputs(&m, l, v, 1.0)) {
+            Ok(()) => {
+                ok += 1;
+                assert!(m.tendon_force().is_finite(), "NaN force at L = {l}");
+            }
+            Err(ModelError::NotConverged(msg)) => {
+                discarded += 1;
+                assert_eq!(m.save_state(), before, "state changed on discard: {msg}");
+                let k = (1..=6)
+                    .find(|&k| step_split(&mut m, t, hh, l, v, 1.0, k).is_ok())
+                    .unwrap_or_else(|| panic!("no split of the step at L = {l} converged: {msg}"));
+                println!(
+                    "L = {:.1} mm: discarded, converged with h/{}",
+                    l * 1e3,
+                    1 << k
+                );
+            }
+            Err(e) => panic!("unexpected error at L = {l}: {e}"),
+        }
+        t += hh;
+        l += v * hh;
+        longest_ok = l;
+    }
+    assert_finite_outputs(&mut m, "at the longest accepted length");
+    println!(
+        "a = 1 from {:.1} mm ({f_slack:.1} N) to {:.1} mm ({:.1} N): {ok} steps ok, \
+         {discarded} discarded and retried",
+        l_min * 1e3,
+        longest_ok * 1e3,
+        m.tendon_force()
+    );
+}
+
+fn expect_invalid(m: &mut Muscle, u: &Inputs, h: f64, name: &str) {
+    let before = m.save_state();
+    match m.step(m.time(), h, u) {
+        Err(ModelError::InvalidInput(msg)) => assert!(
+            msg.contains(name),
+            "message {msg:?} does not name the variable {name}"
+        ),
+        other => panic!("{name}: expected InvalidInput, got {other:?}"),
+    }
+    assert_eq!(
+        m.save_state(),
+        before,
+        "{name}: state changed by a rejected step"
+    );
+}
+
+#[test]
+fn length_outside_range_or_nan_input_is_invalid_input_naming_the_variable_state_unchanged() {
+    let mut m = muscle(&config());
+    let l = l_at(0.0);
+    m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
+    m.step(0.0, 0.01, &inputs(&m, l, 0.0, 0.3)).unwrap();
+    let (lo, hi) = MTU_LENGTH_RANGE;
+    for bad in [lo - 1e-4, hi + 1e-4, 0.0, -0.3, f64::NAN, f64::INFINITY] {
+        let u = inputs(&m, bad, 0.0, 0.3);
+        expect_invalid(&mut m, &u, 0.01, "mtu.length");
+    }
+    for bad in [f64::NAN, MTU_SPEED_MAX * 1.01, -MTU_SPEED_MAX * 1.01] {
+        let u = inputs(&m, l, bad, 0.3);
+        expect_invalid(&mut m, &u, 0.01, "mtu.velocity");
+    }
+    for bad in [f64::NAN, -0.1, 2.0] {
+        let u = inputs(&m, l, 0.0, bad);
+        expect_invalid(&mut m, &u, 0.01, "activation");
+    }
+    let mut u = inputs(&m, l, 0.0, 0.3);
+    let name = format!("compartment.{}.drive", m.compartment_names()[0]);
+    u.drives[0] = f64::NAN;
+    expect_invalid(&mut m, &u, 0.01, &name);
+    for bad in [f64::NAN, 0.0, -0.01] {
+        let u = inputs(&m, l, 0.0, 0.3);
+        expect_invalid(&mut m, &u, bad, "h");
+    }
+    // The instance still steps normally afterwards.
+    let t = m.time();
+    m.step(t, 0.01, &inputs(&m, l, 0.0, 0.3)).unwrap();
+    assert_finite_outputs(&mut m, "after the rejected inputs");
+}
+
+#[test]
+fn initialize_outside_length_range_is_invalid_input_naming_mtu_length() {
+    let mut m = muscle(&config());
+    m.initialize(&inputs(&m, l_at(0.0), 0.0, 0.0)).unwrap();
+    let before = m.save_state();
+    for bad in [
+        MTU_LENGTH_RANGE.0 - 1e-3,
+        MTU_LENGTH_RANGE.1 + 1e-3,
+        f64::NAN,
+    ] {
+        match m.initialize(&inputs(&m, bad, 0.0, 0.0)) {
+            Err(ModelError::InvalidInput(msg)) => assert!(msg.contains("mtu.length"), "{msg}"),
+            other => panic!("initialize({bad}): expected InvalidInput, got {other:?}"),
+        }
+        assert_eq!(
+            m.save_state(),
+            before,
+            "initialize({bad}) changed the state"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// 5. Random input sequences.
+// ---------------------------------------------------------------------------------
+
+/// xorshift64* generator (fixed seed, reproducible).
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        let mut x = self.0;
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        self.0 = x;
+        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [0, 1).
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.unit()
+    }
+    fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+}
+
+#[test]
+fn random_input_sequences_never_panic_nor_nan_and_errors_leave_state_unchanged() {
+    let mut m = muscle(&config());
+    let nc = m.compartment_names().len();
+    let (lo, hi) = MTU_LENGTH_RANGE;
+    // Stay a little inside the range so that L + v h never leaves it.
+    let (l_lo, l_hi) = (lo + 0.002, hi - 0.002);
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut l = l_at(0.0);
+    m.initialize(&Inputs {
+        mtu_length: l,
+        mtu_velocity: 0.0,
+        activation: 0.0,
+        drives: vec![1.0; nc],
+    })
+    .unwrap();
+    let mut t = 0.0;
+    let (mut n_ok, mut n_nc, mut n_inv) = (0, 0, 0);
+    let mut largest_ok_h = 0.0f64;
+    let mut fastest_ok_v = 0.0f64;
+    let start = Instant::now();
+    for i in 0..300 {
+        let h = rng.range(1e-4, 0.03);
+        let activation = if rng.chance(0.1) { 0.0 } else { rng.unit() };
+        // Bounded speed, consistent with where the length goes.
+        let mut v = rng.range(-0.5, 0.5);
+        if !(l_lo..=l_hi).contains(&(l + v * h)) {
+            v = -v;
+        }
+        let drives: Vec<f64> = (0..nc).map(|_| rng.unit()).collect();
+        let mut u = Inputs {
+            mtu_length: l,
+            mtu_velocity: v,
+            activation,
+            drives,
+        };
+        let mut expect_invalid = false;
+        if rng.chance(0.08) {
+            expect_invalid = true;
+            let bad = [f64::NAN, -0.1, 2.0][(rng.next_u64() % 3) as usize];
+            match rng.next_u64() % 4 {
+                0 => u.activation = bad,
+                1 => u.drives[(rng.next_u64() % nc as u64) as usize] = bad,
+                2 => u.mtu_length = bad,
+                _ => u.mtu_velocity = if bad.is_nan() { bad } else { bad * 10.0 },
+            }
+        }
+        let before = m.save_state();
+        let r = catch_unwind(AssertUnwindSafe(|| m.step(t, h, &u)));
+        let r = match r {
+            Ok(r) => r,
+            Err(_) => panic!("step {i} panicked: t = {t}, h = {h}, inputs {u:?}"),
+        };
+        match r {
+            Ok(()) => {
+                assert!(!expect_invalid, "step {i}: invalid inputs {u:?} accepted");
+                n_ok += 1;
+                let o = catch_unwind(AssertUnwindSafe(|| m.outputs()))
+                    .unwrap_or_else(|_| panic!("outputs after step {i} panicked"));
+                for (name, x) in [
+                    ("tendon_force", o.tendon_force),
+                    ("fascicle_superficial_length", o.fascicle_superficial_length),
+                    ("fascicle_deep_length", o.fascicle_deep_length),
+                    ("tendon_stiffness", o.tendon_stiffness),
+                    ("volume_error", o.volume_error),
+                ] {
+                    assert!(
+                        x.is_finite(),
+                        "step {i}: {name} = {x} after Ok (t = {t}, h = {h}, {u:?})"
+                    );
+                }
+                largest_ok_h = largest_ok_h.max(h);
+                fastest_ok_v = fastest_ok_v.max(v.abs());
+                t += h;
+                l += v * h;
+            }
+            Err(ModelError::NotConverged(msg)) => {
+                assert!(
+                    !expect_invalid,
+                    "step {i}: invalid inputs gave NotConverged"
+                );
+                n_nc += 1;
+                assert_eq!(
+                    m.save_state(),
+                    before,
+                    "step {i}: NotConverged changed state: {msg}"
+                );
+                // The importer would discard and move on with the inputs reset: keep the
+                // length where the state is.
+            }
+            Err(ModelError::InvalidInput(msg)) => {
+                assert!(
+                    expect_invalid,
+                    "step {i}: valid inputs {u:?} rejected: {msg}"
+                );
+                n_inv += 1;
+                assert_eq!(
+                    m.save_state(),
+                    before,
+                    "step {i}: InvalidInput changed state"
+                );
+            }
+            Err(e) => panic!("step {i}: unexpected error kind {e:?}"),
+        }
+    }
+    println!(
+        "300 random steps: {n_ok} ok, {n_nc} not converged, {n_inv} invalid; largest h ok \
+         {largest_ok_h:.4} s, fastest |v| ok {fastest_ok_v:.3} m/s; {:.2} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert!(n_ok > 200, "too few accepted steps: {n_ok}");
+}
+
+// ---------------------------------------------------------------------------------
+// 6. Non-convergence → discard → retry.
+// ---------------------------------------------------------------------------------
+
+#[test]
+fn starved_solver_reports_not_converged_keeps_state_and_the_interval_succeeds_on_retry() {
+    let mut starved = config();
+    starved.solver.max_iterations = 1;
+    starved.solver.max_cutbacks = 0;
+    let mut m = muscle(&starved);
+    let l0 = l_at(0.0);
+    m.initialize(&inputs(&m, l0, 0.0, 0.0)).unwrap();
+    let before = m.save_state();
+    // Activation 0 → 1 and a 10 mm length jump over one 20 ms step.
+    let (h, v) = (0.02, 0.010 / 0.02);
+    let r = m.step(0.0, h, &inputs(&m, l0, v, 1.0));
+    match &r {
+        Err(ModelError::NotConverged(msg)) => println!("starved solver: {msg}"),
+        other => panic!("expected NotConverged with one iteration and no cut-back, got {other:?}"),
+    }
+    assert_eq!(
+        m.save_state(),
+        before,
+        "NotConverged changed the state bytes"
+    );
+
+    // Retry 1: a second instance with default solver settings restored from the state.
+    let mut fresh = muscle(&config());
+    fresh
+        .load_state(&before)
+        .expect("state of the same mesh loads");
+    fresh
+        .step(0.0, h, &inputs(&fresh, l0, v, 1.0))
+        .expect("default settings converge on the same interval");
+    assert_finite_outputs(&mut fresh, "retry with default settings");
+    let f_default = fresh.tendon_force();
+
+    // Retry 2: the starved instance itself on the same interval in smaller steps.
+    let k = (1..=10)
+        .find(|&k| step_split(&mut m, 0.0, h, l0, v, 1.0, k).is_ok())
+        .expect("the starved solver converges on the interval in small enough steps");
+    assert_finite_outputs(&mut m, "retry in smaller steps");
+    let f_small = m.tendon_force();
+    println!(
+        "retry: default settings {f_default:.2} N; starved solver in {} steps {f_small:.2} N",
+        1 << k
+    );
+    assert!((m.time() - h).abs() < 1e-12 && (fresh.time() - h).abs() < 1e-12);
+}
