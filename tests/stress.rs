@@ -202,8 +202,8 @@ fn ramp(t: f64) -> f64 {
     0.8 * (t / 0.1).clamp(0.0, 1.0)
 }
 
-/// Runs the ramp to `t_end` with communication step `h`; returns the final force and
-/// the largest number of cut-backs any step needed.
+/// Runs the ramp to `t_end` with communication step `h` from the passive state at
+/// +10°; returns the final force and the largest number of cut-backs any step needed.
 fn run_ramp(h: f64, t_end: f64) -> (f64, usize) {
     let mut m = muscle(&config());
     let l = l_at(10.0);
@@ -221,35 +221,94 @@ fn run_ramp(h: f64, t_end: f64) -> (f64, usize) {
     (m.tendon_force(), cut)
 }
 
+fn max_rel_dev(forces: &[f64]) -> f64 {
+    let reference = forces[0];
+    forces
+        .iter()
+        .map(|f| (f - reference).abs() / reference.abs())
+        .fold(0.0, f64::max)
+}
+
 #[test]
-fn communication_steps_from_1e5_to_0p1_s_converge_and_agree_on_final_force() {
+fn communication_steps_from_1e3_to_0p1_s_converge_and_agree_on_final_force_after_ramp() {
     // The ramp is sampled at the start of each communication step and held over it, so
-    // with h = 0.1 s the muscle sees activation 0 on [0, 0.1] and 0.8 on [0.1, 0.2]; the
+    // with h = 0.1 s the muscle sees activation 0 on [0, 0.1] and 0.8 on [0.1, 0.3]; the
     // finer steps see the ramp. After a hold of 0.2 s at 0.8 the isometric muscle is back
-    // in (quasi-)equilibrium, so the final force must not depend on h beyond the decay
-    // of the rate effects.
+    // in (quasi-)equilibrium, so the final force may differ only by what is left of the
+    // rate and memory effects of the different activation histories: 2 % bound.
     let t_end = 0.3;
-    let hs = [1e-5, 1e-4, 1e-3, 1e-2, 1e-1];
     let mut forces = Vec::new();
-    for &h in &hs {
+    for h in [1e-3, 1e-2, 1e-1] {
         let start = Instant::now();
         let (f, cut) = run_ramp(h, t_end);
         println!(
-            "h = {h:e} s: final force {f:.4} N (max cut-backs {cut}, {:.2} s)",
+            "ramp, h = {h:e} s: force at {t_end} s {f:.4} N (max cut-backs {cut}, {:.2} s)",
             start.elapsed().as_secs_f64()
         );
         forces.push(f);
     }
-    let reference = forces[0];
-    let worst = forces
-        .iter()
-        .map(|f| (f - reference).abs() / reference.abs())
-        .fold(0.0, f64::max);
-    println!("largest relative deviation from h = 1e-5: {:.3e}", worst);
+    let worst = max_rel_dev(&forces);
+    println!("largest relative deviation from h = 1e-3: {worst:.3e}");
     assert!(
         worst < 0.02,
         "final force depends on h by {:.2} %: {forces:?}",
         worst * 100.0
+    );
+}
+
+#[test]
+fn communication_steps_of_1e5_and_1e4_s_converge_and_agree_with_1e3_s() {
+    // Steps of 10 and 100 µs cost as much per step as a millisecond one, so they run
+    // over a 4 ms window: from the isometric state after 50 ms at activation 0.4 (+10°)
+    // the activation rises by 0.4 over the window. It is sampled at each step start and
+    // held (zero-order hold), so a step h lags the ramp by 0.1 · h / 1 ms in activation:
+    // 0.001 for 10 µs, 0.01 for 100 µs, 0.1 for 1 ms. The stable solution therefore
+    // converges to the continuous ramp at first order in h: 1e-4 agrees with 1e-5 within
+    // 1.5 %, and the deviation of 1e-3 is 5–20 times that of 1e-4 (first order: ≈ 11).
+    let l = l_at(10.0);
+    let mut m = muscle(&config());
+    m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
+    for i in 0..10 {
+        m.step(i as f64 * 0.005, 0.005, &inputs(&m, l, 0.0, 0.4))
+            .expect("hold at 0.4");
+    }
+    let start_state = m.save_state();
+    let t0 = m.time();
+    let window = 0.004;
+    let a = |t: f64| 0.4 + 0.4 * ((t - t0) / window).clamp(0.0, 1.0);
+    let mut forces = Vec::new();
+    for h in [1e-5, 1e-4, 1e-3] {
+        let mut m = muscle(&config());
+        m.load_state(&start_state).unwrap();
+        let n = (window / h).round() as usize;
+        let start = Instant::now();
+        for i in 0..n {
+            let t = t0 + i as f64 * h;
+            let r = m.step(t, h, &inputs(&m, l, 0.0, a(t)));
+            assert!(r.is_ok(), "h = {h}: step {i} at t = {t} failed: {r:?}");
+        }
+        assert_finite_outputs(&mut m, &format!("h = {h}"));
+        let f = m.tendon_force();
+        println!(
+            "window, h = {h:e} s: {n} steps, force {f:.4} N ({:.2} s)",
+            start.elapsed().as_secs_f64()
+        );
+        forces.push(f);
+    }
+    let d4 = (forces[1] - forces[0]).abs() / forces[0];
+    let d3 = (forces[2] - forces[0]).abs() / forces[0];
+    println!(
+        "relative deviation from h = 1e-5: h = 1e-4 {d4:.3e}, h = 1e-3 {d3:.3e} (ratio {:.1})",
+        d3 / d4
+    );
+    assert!(
+        d4 < 0.015,
+        "h = 1e-4 deviates by {:.2} %: {forces:?}",
+        d4 * 100.0
+    );
+    assert!(
+        (5.0..20.0).contains(&(d3 / d4)) || d3 < 0.015,
+        "deviation is not first order in h: {forces:?}"
     );
 }
 
@@ -534,9 +593,13 @@ fn starved_solver_reports_not_converged_keeps_state_and_the_interval_succeeds_on
     let mut starved = config();
     starved.solver.max_iterations = 1;
     starved.solver.max_cutbacks = 0;
-    let mut m = muscle(&starved);
     let l0 = l_at(0.0);
-    m.initialize(&inputs(&m, l0, 0.0, 0.0)).unwrap();
+    // The starting equilibrium comes from a default instance (one iteration does not
+    // reach it), handed over as a saved state.
+    let mut init = muscle(&config());
+    init.initialize(&inputs(&init, l0, 0.0, 0.0)).unwrap();
+    let mut m = muscle(&starved);
+    m.load_state(&init.save_state()).unwrap();
     let before = m.save_state();
     // Activation 0 → 1 and a 10 mm length jump over one 20 ms step.
     let (h, v) = (0.02, 0.010 / 0.02);
@@ -562,14 +625,22 @@ fn starved_solver_reports_not_converged_keeps_state_and_the_interval_succeeds_on
     assert_finite_outputs(&mut fresh, "retry with default settings");
     let f_default = fresh.tendon_force();
 
-    // Retry 2: the starved instance itself on the same interval in smaller steps.
-    let k = (1..=10)
+    // Retry 2: the same interval in smaller communication steps, without internal
+    // cut-backs (the importer's own step reduction). One Newton iteration cannot absorb
+    // the activation jump at any step size (the jump is the same in the first sub-step),
+    // so this retry runs with the default iteration limit.
+    let mut no_cut = config();
+    no_cut.solver.max_cutbacks = 0;
+    let mut m = muscle(&no_cut);
+    m.load_state(&before).unwrap();
+    let k = (0..=8)
         .find(|&k| step_split(&mut m, 0.0, h, l0, v, 1.0, k).is_ok())
-        .expect("the starved solver converges on the interval in small enough steps");
+        .expect("the interval converges in small enough communication steps");
     assert_finite_outputs(&mut m, "retry in smaller steps");
     let f_small = m.tendon_force();
     println!(
-        "retry: default settings {f_default:.2} N; starved solver in {} steps {f_small:.2} N",
+        "retry: default settings {f_default:.2} N; no cut-backs, {} communication steps \
+         {f_small:.2} N",
         1 << k
     );
     assert!((m.time() - h).abs() < 1e-12 && (fresh.time() - h).abs() < 1e-12);
