@@ -134,15 +134,15 @@ fn activation_jump_0_to_1_in_one_10ms_step_converges_with_quasi_static_integrato
 // 2. Stretch and shortening at 1 m/s.
 // ---------------------------------------------------------------------------------
 
-#[test]
-fn stretch_and_shortening_at_1_m_per_s_between_minus10_and_plus30_deg_stay_finite() {
+/// From L(−10°) lengthen at `speed` up to L(+30°), then shorten back, activation 0.5,
+/// communication step 1 ms; NotConverged steps are retried in up to 6 halvings.
+fn stretch_shorten(speed: f64) {
     let mut m = muscle(&config());
     let (lo, hi) = (l_at(-10.0), l_at(30.0));
     let act = 0.5;
     m.initialize(&inputs(&m, lo, 0.0, act))
         .expect("initial equilibrium");
     let h: f64 = 1e-3;
-    let speed = 1.0;
     let mut t = 0.0;
     let mut l = lo;
     let (mut retries, mut max_halvings, mut steps) = (0, 0, 0);
@@ -185,12 +185,22 @@ fn stretch_and_shortening_at_1_m_per_s_between_minus10_and_plus30_deg_stay_finit
     }
     assert_finite_outputs(&mut m, "after the stretch–shortening cycle");
     println!(
-        "±1 m/s between {:.1} and {:.1} mm at a = 0.5: {steps} steps, {retries} retried \
+        "±{speed} m/s between {:.1} and {:.1} mm at a = 0.5: {steps} steps, {retries} retried \
          (at most {max_halvings} halvings), force {f_min:.1} … {f_max:.1} N, {:.2} s",
         lo * 1e3,
         hi * 1e3,
         start.elapsed().as_secs_f64()
     );
+}
+
+#[test]
+fn stretch_and_shortening_at_1_m_per_s_between_minus10_and_plus30_deg_stay_finite() {
+    stretch_shorten(1.0);
+}
+
+#[test]
+fn stretch_and_shortening_at_the_largest_accepted_speed_stay_finite() {
+    stretch_shorten(MTU_SPEED_MAX);
 }
 
 // ---------------------------------------------------------------------------------
@@ -490,6 +500,7 @@ fn random_input_sequences_never_panic_nor_nan_and_errors_leave_state_unchanged()
     let mut t = 0.0;
     let (mut n_ok, mut n_nc, mut n_inv) = (0, 0, 0);
     let mut largest_ok_h = 0.0f64;
+    let (mut cutbacks, mut max_cutbacks, mut substeps) = (0usize, 0usize, 0usize);
     let mut fastest_ok_v = 0.0f64;
     let start = Instant::now();
     for i in 0..300 {
@@ -543,6 +554,10 @@ fn random_input_sequences_never_panic_nor_nan_and_errors_leave_state_unchanged()
                     );
                 }
                 largest_ok_h = largest_ok_h.max(h);
+                let rep = m.last_report();
+                cutbacks += rep.cutbacks;
+                max_cutbacks = max_cutbacks.max(rep.cutbacks);
+                substeps += rep.substeps;
                 fastest_ok_v = fastest_ok_v.max(v.abs());
                 t += h;
                 l += v * h;
@@ -578,7 +593,8 @@ fn random_input_sequences_never_panic_nor_nan_and_errors_leave_state_unchanged()
     }
     println!(
         "300 random steps: {n_ok} ok, {n_nc} not converged, {n_inv} invalid; largest h ok \
-         {largest_ok_h:.4} s, fastest |v| ok {fastest_ok_v:.3} m/s; {:.2} s",
+         {largest_ok_h:.4} s, fastest |v| ok {fastest_ok_v:.3} m/s; {substeps} sub-steps, \
+         {cutbacks} cut-backs (at most {max_cutbacks} in one step); {:.2} s",
         start.elapsed().as_secs_f64()
     );
     assert!(n_ok > 200, "too few accepted steps: {n_ok}");
