@@ -6,6 +6,7 @@
 //! muscle's geometry) → `model` (inputs → state → outputs) → `fmi` (the C ABI).
 
 pub mod assembly;
+pub mod bench;
 pub mod element;
 pub mod experiments;
 pub mod fmi;

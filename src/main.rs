@@ -13,7 +13,10 @@ commands:
       --solver S       newton | broyden (default newton)
       --integrator I   houbolt | quasistatic (default houbolt)
       --json FILE      also write the results as JSON
-      --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)";
+      --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)
+  bench [--runs N] [--scenes paper,gait,step] [--out DIR]
+                       run time against error over fidelity settings; writes DIR/bench.csv,
+                       DIR/bench.json (default DIR: results/bench)";
 
 /// Model configuration from the common command-line options.
 fn config_from(
@@ -117,11 +120,68 @@ fn fmu(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
+fn bench(args: &[String]) -> Result<(), String> {
+    use myofem::bench::{bench_scene, csv, render, setting, Scene};
+    use myofem::params::{IntegratorKind::*, SolverKind::*};
+    let (mut runs, mut out) = (3usize, PathBuf::from("results/bench"));
+    let mut scenes = vec![Scene::ActivationStep, Scene::Gait, Scene::Paper];
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut val = || it.next().cloned().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--runs" => runs = val()?.parse().map_err(|e| format!("--runs: {e}"))?,
+            "--out" => out = val()?.into(),
+            "--scenes" => {
+                scenes = val()?
+                    .split(',')
+                    .map(|s| match s {
+                        "paper" => Ok(Scene::Paper),
+                        "gait" => Ok(Scene::Gait),
+                        "step" => Ok(Scene::ActivationStep),
+                        o => Err(format!("--scenes: unknown '{o}' (paper, gait, step)")),
+                    })
+                    .collect::<Result<_, _>>()?
+            }
+            o => return Err(format!("bench: unknown argument '{o}'\n{USAGE}")),
+        }
+    }
+    let reference = setting("reference", 2, Newton, Houbolt, 0.0025, 1e-6);
+    let settings = [
+        setting("fast", 0, Broyden, QuasiStatic, 0.01, 1e-3),
+        setting("L0", 0, Newton, Houbolt, 0.005, 1e-5),
+        setting("default", 1, Newton, Houbolt, 0.005, 1e-5),
+        setting("L1 broyden", 1, Broyden, Houbolt, 0.005, 1e-5),
+        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.005, 1e-5),
+        setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-5),
+        setting("L1 tol 1e-3 N", 1, Newton, Houbolt, 0.005, 1e-3),
+        setting("L2", 2, Newton, Houbolt, 0.005, 1e-5),
+    ];
+    let mut rows = Vec::new();
+    for sc in scenes {
+        // The paper protocol is long: one timed run of it.
+        let n = if sc == Scene::Paper { 1 } else { runs };
+        rows.extend(
+            bench_scene(sc, &settings, &reference, n, &mut |what| {
+                eprintln!("bench: {what}")
+            })
+            .map_err(|e| e.to_string())?,
+        );
+        print!("{}", render(&rows));
+    }
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::write(out.join("bench.csv"), csv(&rows)).map_err(|e| e.to_string())?;
+    let json = serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("bench.json"), json).map_err(|e| e.to_string())?;
+    println!("written {}/bench.csv and bench.json", out.display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let r = match args.first().map(String::as_str) {
         Some("fmu") => fmu(&args[1..]),
         Some("paper") => paper(&args[1..]),
+        Some("bench") => bench(&args[1..]),
         _ => Err(USAGE.to_string()),
     };
     match r {

@@ -237,7 +237,8 @@ pub fn hex8(
                             + A[(row, flat(kk, 2))] * db[2];
                     }
                 }
-                for a in 0..8 {
+                // K is symmetric: blocks a ≤ b here, mirrored once at the end.
+                for a in 0..=bn {
                     let da = &r.dNdX[q][a];
                     for i in 0..3 {
                         for kk in 0..3 {
@@ -253,6 +254,9 @@ pub fn hex8(
     }
     let theta = v / r.volume;
     if form == Formulation::Displacement {
+        if let Some(k) = k.as_deref_mut() {
+            mirror_upper_blocks(k);
+        }
         return Ok(add_pointwise_volumetric(
             r, &jw, &bq, vol, lambda, energy, theta, f, k,
         ));
@@ -267,7 +271,7 @@ pub fn hex8(
     if let Some(k) = k {
         let kv = vol.stiffness() / r.volume;
         for a in 0..8 {
-            for bn in 0..8 {
+            for bn in a..8 {
                 for i in 0..3 {
                     for kk in 0..3 {
                         let mut s = kv * g[a][i] * g[bn][kk];
@@ -280,12 +284,26 @@ pub fn hex8(
                 }
             }
         }
+        mirror_upper_blocks(k);
     }
     Ok(Hex8Out {
         energy,
         theta,
         pressure: p,
     })
+}
+
+/// Copies the node blocks above the block diagonal (a < b) to their transposed places.
+fn mirror_upper_blocks(k: &mut Mat24) {
+    for a in 0..8 {
+        for bn in a + 1..8 {
+            for i in 0..3 {
+                for kk in 0..3 {
+                    k[(3 * bn + kk, 3 * a + i)] = k[(3 * a + i, 3 * bn + kk)];
+                }
+            }
+        }
+    }
 }
 
 /// U(J) at each Gauss point: f_a += Σ U′(J) J w b_a,

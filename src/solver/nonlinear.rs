@@ -154,8 +154,10 @@ fn line_search<P: Problem>(
         alpha *= 0.5;
     }
     let (alpha, tn) = best?;
-    if tn >= rn && tn * tn > (1.0 - 1e-4 * alpha) * rref * rref {
-        // No acceptable point: report failure to the caller (which may refactorise).
+    // No acceptable point: report failure to the caller (which may refactorise). A full
+    // step that is the best point seen is taken even if ‖R‖ grew: every shorter step was
+    // worse, so backtracking has nothing better to offer.
+    if tn >= rn && alpha < 1.0 && tn * tn > (1.0 - 1e-4 * alpha) * rref * rref {
         return None;
     }
     for i in 0..u.len() {
@@ -276,20 +278,23 @@ pub fn broyden<P: Problem>(
         apply(p, &ups, &mut d);
         st.iterations += 1;
         let r_old = r.clone();
-        let rref = if s.full_first_step && st.iterations == 1 {
-            f64::INFINITY
-        } else if fresh {
-            reference(&st.residuals)
-        } else {
-            rn
-        };
+        // Secant steps must decrease ‖R‖ (monotone search); steps on a fresh
+        // factorisation are Newton steps and use Newton's non-monotone reference.
+        let rref = if fresh { reference(&st.residuals) } else { rn };
         match line_search(p, u, &d, &mut r, rn, rref, &mut trial, &mut rt) {
             Some((alpha, tn)) => {
+                let contraction = tn / rn;
                 rn = tn;
                 st.residuals.push(rn);
                 let du = alpha * d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 if converged(s, rn, r0, du) {
                     return Ok(st);
+                }
+                // Safeguard: a secant step that reduces ‖R‖ by less than half means the
+                // model has drifted from the Jacobian; refactorise at the new point.
+                if !fresh && contraction > 0.5 {
+                    need_factor = true;
+                    continue;
                 }
                 // Secant update with sₖ = α d, yₖ = R₊ − R.
                 let sv: Vec<f64> = d.iter().map(|v| alpha * v).collect();
@@ -308,7 +313,17 @@ pub fn broyden<P: Problem>(
             }
             None => {
                 if fresh {
-                    return Err(SolveError::LineSearch { residual: rn });
+                    // Safeguard: even a fresh factorisation made no progress; finish
+                    // with full Newton from here.
+                    let left = Settings {
+                        max_iterations: s.max_iterations.saturating_sub(st.iterations).max(1),
+                        ..s.clone()
+                    };
+                    let nt = newton(p, u, &left)?;
+                    st.iterations += nt.iterations;
+                    st.factorizations += nt.factorizations;
+                    st.residuals.extend(nt.residuals.iter().skip(1));
+                    return Ok(st);
                 }
                 need_factor = true;
             }

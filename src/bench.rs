@@ -1,0 +1,296 @@
+//! Run time against error: fixed scenes run at several fidelity settings, each compared
+//! with a reference run (finer mesh, tight tolerance, small step). `myofem bench`
+//! prints the table and writes it as CSV and JSON; `examples/plot_bench.py` draws the
+//! Pareto plot (error against time).
+
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+use crate::experiments::{run_paper, Work};
+use crate::model::{Inputs, ModelConfig, ModelError, Muscle, OutputSet};
+use crate::params::{IntegratorKind, SolverKind};
+use crate::ta::ankle::{mtu_length_mm, mtu_length_slope_mm_per_deg};
+
+/// A named fidelity setting.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Setting {
+    pub name: String,
+    pub config: ModelConfig,
+}
+
+/// Builds a setting from the default configuration.
+pub fn setting(
+    name: &str,
+    level: u32,
+    solver: SolverKind,
+    integrator: IntegratorKind,
+    max_step: f64,
+    abs_tol: f64,
+) -> Setting {
+    let mut c = ModelConfig {
+        mesh_level: level,
+        ..ModelConfig::default()
+    };
+    c.solver.kind = solver;
+    c.time.integrator = integrator;
+    c.time.max_step = max_step;
+    c.solver.abs_tol = abs_tol;
+    Setting {
+        name: name.into(),
+        config: c,
+    }
+}
+
+/// The gait-like cycle: θ(t) = 5° + 15° sin(2πt) (−10° … +20°), activation bursts
+/// a(t) = 0.6 exp(−((t − 0.05)/0.04)²) + 0.4 exp(−((t − 0.75)/0.08)²) at heel strike and
+/// in swing; 1 s at 100 Hz communication.
+pub fn gait_inputs(t: f64) -> Inputs {
+    let w = 2.0 * std::f64::consts::PI;
+    let theta = 5.0 + 15.0 * (w * t).sin();
+    let dtheta = 15.0 * w * (w * t).cos();
+    let a = 0.6 * (-((t - 0.05) / 0.04).powi(2)).exp() + 0.4 * (-((t - 0.75) / 0.08).powi(2)).exp();
+    Inputs {
+        mtu_length: mtu_length_mm(theta) * 1e-3,
+        mtu_velocity: mtu_length_slope_mm_per_deg(theta) * dtheta * 1e-3,
+        activation: a.clamp(0.0, 1.0),
+        drives: vec![1.0, 1.0],
+    }
+}
+
+/// A scene's trace: tendon force (N) and superficial fascicle length (m) per step.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Trace {
+    pub force: Vec<f64>,
+    pub fascicle: Vec<f64>,
+    pub work: Work,
+}
+
+/// Runs `n` communication steps of size `h` with inputs `u(t_k)`.
+pub fn run_trace(
+    cfg: &ModelConfig,
+    h: f64,
+    n: usize,
+    u: &dyn Fn(f64) -> Inputs,
+) -> Result<Trace, ModelError> {
+    let mut m = Muscle::new(cfg)?;
+    m.initialize(&u(0.0))?;
+    let mut tr = Trace::default();
+    for k in 0..n {
+        let t = k as f64 * h;
+        m.step(t, h, &u(t))?;
+        let r = m.last_report();
+        tr.work.steps += 1;
+        tr.work.iterations += r.iterations as u64;
+        tr.work.factorizations += r.factorizations as u64;
+        let o = m.outputs_selected(OutputSet {
+            geometry: true,
+            stiffness: false,
+        });
+        tr.force.push(o.tendon_force);
+        tr.fascicle.push(o.fascicle_superficial_length);
+    }
+    Ok(tr)
+}
+
+/// The scenes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Scene {
+    /// The paper protocol (12 runs, 420 communication steps, 6.0 s simulated).
+    Paper,
+    /// The gait-like cycle, 1 s at 100 Hz.
+    Gait,
+    /// Activation step 0 → 1 at +10°, 0.3 s at 100 Hz.
+    ActivationStep,
+}
+
+impl Scene {
+    pub fn name(self) -> &'static str {
+        match self {
+            Scene::Paper => "paper protocol",
+            Scene::Gait => "gait cycle 1 s",
+            Scene::ActivationStep => "activation step",
+        }
+    }
+    /// Simulated time (s).
+    pub fn duration(self) -> f64 {
+        match self {
+            Scene::Paper => 7.0 * crate::experiments::T_END,
+            Scene::Gait => 1.0,
+            Scene::ActivationStep => 0.3,
+        }
+    }
+    /// Runs the scene: a trace of (force, fascicle) samples to compare.
+    pub fn run(self, cfg: &ModelConfig) -> Result<Trace, ModelError> {
+        match self {
+            Scene::Paper => {
+                let r = run_paper(cfg, &mut |_, _, _| {})?;
+                let mut tr = Trace {
+                    work: r.work.clone(),
+                    ..Trace::default()
+                };
+                let outs = r
+                    .passive
+                    .iter()
+                    .map(|p| &p.out)
+                    .chain(r.isometric.iter().map(|p| &p.out))
+                    .chain([&r.compartments.deep_only, &r.compartments.superficial_only]);
+                for o in outs {
+                    tr.force.push(o.tendon_force_n);
+                    tr.fascicle.push(o.fascicle_superficial_length_m);
+                }
+                Ok(tr)
+            }
+            Scene::Gait => run_trace(cfg, 0.01, 100, &gait_inputs),
+            Scene::ActivationStep => {
+                let l = mtu_length_mm(10.0) * 1e-3;
+                run_trace(cfg, 0.01, 30, &|t| Inputs {
+                    mtu_length: l,
+                    mtu_velocity: 0.0,
+                    activation: if t > 0.0 { 1.0 } else { 0.0 },
+                    drives: vec![1.0, 1.0],
+                })
+            }
+        }
+    }
+}
+
+/// One row of the run-time / error table.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BenchRow {
+    pub scene: String,
+    pub setting: String,
+    pub mesh_level: u32,
+    pub solver: String,
+    pub integrator: String,
+    pub max_step_s: f64,
+    pub abs_tol_n: f64,
+    pub wall_median_s: f64,
+    pub runs: usize,
+    pub realtime_factor: f64,
+    pub iterations: u64,
+    pub factorizations: u64,
+    /// Largest |F − F_ref| over the trace, relative to max |F_ref|.
+    pub force_error: f64,
+    /// Largest |L − L_ref| over the trace, relative to max L_ref.
+    pub fascicle_error: f64,
+}
+
+fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
+    let scale = r.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    a.iter()
+        .zip(r)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
+
+/// Runs `scene` at every setting (median of `runs` wall times) against `reference`.
+pub fn bench_scene(
+    scene: Scene,
+    settings: &[Setting],
+    reference: &Setting,
+    runs: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<BenchRow>, ModelError> {
+    progress(&format!("{}: reference ({})", scene.name(), reference.name));
+    let reference_trace = scene.run(&reference.config)?;
+    let mut rows = Vec::new();
+    for s in settings {
+        let mut times = Vec::new();
+        let mut trace = Trace::default();
+        for i in 0..runs {
+            progress(&format!(
+                "{}: {} run {}/{runs}",
+                scene.name(),
+                s.name,
+                i + 1
+            ));
+            let t0 = Instant::now();
+            trace = scene.run(&s.config)?;
+            times.push(t0.elapsed().as_secs_f64());
+        }
+        times.sort_by(f64::total_cmp);
+        let med = times[times.len() / 2];
+        let c = &s.config;
+        rows.push(BenchRow {
+            scene: scene.name().into(),
+            setting: s.name.clone(),
+            mesh_level: c.mesh_level,
+            solver: format!("{:?}", c.solver.kind).to_lowercase(),
+            integrator: format!("{:?}", c.time.integrator).to_lowercase(),
+            max_step_s: c.time.max_step,
+            abs_tol_n: c.solver.abs_tol,
+            wall_median_s: med,
+            runs,
+            realtime_factor: scene.duration() / med,
+            iterations: trace.work.iterations,
+            factorizations: trace.work.factorizations,
+            force_error: max_rel_err(&trace.force, &reference_trace.force),
+            fascicle_error: max_rel_err(&trace.fascicle, &reference_trace.fascicle),
+        });
+    }
+    Ok(rows)
+}
+
+/// Text table of bench rows.
+pub fn render(rows: &[BenchRow]) -> String {
+    let mut s = format!(
+        "{:<16} {:<22} {:>5} {:>8} {:>12} {:>7} {:>8} {:>9} {:>9} {:>7} {:>7} {:>9} {:>9}\n",
+        "scene",
+        "setting",
+        "level",
+        "solver",
+        "integrator",
+        "dt_ms",
+        "tol_N",
+        "wall_s",
+        "RT_x",
+        "iters",
+        "facts",
+        "F_err",
+        "L_err"
+    );
+    for r in rows {
+        s += &format!(
+            "{:<16} {:<22} {:>5} {:>8} {:>12} {:>7.2} {:>8.0e} {:>9.3} {:>9.2} {:>7} {:>7} {:>9.2e} {:>9.2e}\n",
+            r.scene,
+            r.setting,
+            r.mesh_level,
+            r.solver,
+            r.integrator,
+            r.max_step_s * 1e3,
+            r.abs_tol_n,
+            r.wall_median_s,
+            r.realtime_factor,
+            r.iterations,
+            r.factorizations,
+            r.force_error,
+            r.fascicle_error
+        );
+    }
+    s
+}
+
+/// CSV of bench rows.
+pub fn csv(rows: &[BenchRow]) -> String {
+    let mut s = String::from("scene,setting,mesh_level,solver,integrator,max_step_s,abs_tol_n,wall_median_s,runs,realtime_factor,iterations,factorizations,force_error,fascicle_error\n");
+    for r in rows {
+        s += &format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.scene,
+            r.setting,
+            r.mesh_level,
+            r.solver,
+            r.integrator,
+            r.max_step_s,
+            r.abs_tol_n,
+            r.wall_median_s,
+            r.runs,
+            r.realtime_factor,
+            r.iterations,
+            r.factorizations,
+            r.force_error,
+            r.fascicle_error
+        );
+    }
+    s
+}
