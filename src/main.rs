@@ -148,13 +148,13 @@ fn bench(args: &[String]) -> Result<(), String> {
     let reference = setting("reference", 2, Newton, Houbolt, 0.0025, 1e-6);
     let settings = [
         setting("fast", 0, Broyden, QuasiStatic, 0.01, 1e-3),
-        setting("L0", 0, Newton, Houbolt, 0.005, 1e-5),
-        setting("default", 1, Newton, Houbolt, 0.005, 1e-5),
-        setting("L1 broyden", 1, Broyden, Houbolt, 0.005, 1e-5),
-        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.005, 1e-5),
-        setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-5),
-        setting("L1 tol 1e-3 N", 1, Newton, Houbolt, 0.005, 1e-3),
-        setting("L2", 2, Newton, Houbolt, 0.005, 1e-5),
+        setting("L0", 0, Newton, Houbolt, 0.01, 1e-5),
+        setting("default", 1, Newton, Houbolt, 0.01, 1e-5),
+        setting("L1 broyden", 1, Broyden, Houbolt, 0.01, 1e-5),
+        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.01, 1e-5),
+        setting("L1 dt 5 ms", 1, Newton, Houbolt, 0.005, 1e-5),
+        setting("L1 tol 1e-3 N", 1, Newton, Houbolt, 0.01, 1e-3),
+        setting("L2", 2, Newton, Houbolt, 0.01, 1e-5),
     ];
     let mut rows = Vec::new();
     for sc in scenes {
