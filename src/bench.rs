@@ -294,3 +294,131 @@ pub fn csv(rows: &[BenchRow]) -> String {
     }
     s
 }
+
+/// Cost of the building blocks on one mesh level: assembly of the residual with and
+/// without the tangent, numeric factorisation, solve (ms, median of `n` repetitions),
+/// and Newton iterations per load step of a passive stretch in 2 mm steps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct KernelRow {
+    pub mesh_level: u32,
+    pub hexes: usize,
+    pub free_dofs: usize,
+    pub matrix_nnz: usize,
+    pub factor_nnz: usize,
+    pub assemble_tangent_ms: f64,
+    pub assemble_residual_ms: f64,
+    pub factorize_ms: f64,
+    pub solve_ms: f64,
+    pub newton_iterations_per_load_step: f64,
+}
+
+fn median_ms(n: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..n)
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[n / 2]
+}
+
+pub fn kernel_costs(level: u32, n: usize) -> Result<KernelRow, ModelError> {
+    let cfg = ModelConfig {
+        mesh_level: level,
+        ..ModelConfig::default()
+    };
+    let mut m = Muscle::new(&cfg)?;
+    // A deformed, active state: +20°, then activation for 50 ms.
+    let u = Inputs {
+        mtu_length: mtu_length_mm(20.0) * 1e-3,
+        mtu_velocity: 0.0,
+        activation: 0.0,
+        drives: vec![1.0, 1.0],
+    };
+    m.initialize(&u)?;
+    let steps = m.last_report().substeps.max(1);
+    let iters_per_step = m.last_report().iterations as f64 / steps as f64;
+    for k in 0..5 {
+        m.step(
+            k as f64 * 0.01,
+            0.01,
+            &Inputs {
+                activation: 0.5,
+                ..u.clone()
+            },
+        )?;
+    }
+    let sim = m.simulation_mut();
+    sim.sys.parallel = false;
+    let load = sim.static_load();
+    let nf = sim.sys.n_free();
+    let mut r = vec![0.0; nf];
+    let x = sim.u.clone();
+    let t_k = median_ms(n, || {
+        sim.sys
+            .evaluate(&x, &load, &mut r, true, None)
+            .expect("evaluate");
+    });
+    let t_r = median_ms(n, || {
+        sim.sys
+            .evaluate(&x, &load, &mut r, false, None)
+            .expect("evaluate");
+    });
+    sim.sys
+        .evaluate(&x, &load, &mut r, true, None)
+        .expect("evaluate");
+    let values = sim.sys.values.clone();
+    let t_f = median_ms(n, || {
+        sim.chol.factorize(&values).expect("factorize");
+    });
+    let t_s = median_ms(n, || {
+        let mut b = r.clone();
+        sim.chol.solve(&mut b);
+    });
+    Ok(KernelRow {
+        mesh_level: level,
+        hexes: sim.sys.mesh.hexes.len(),
+        free_dofs: nf,
+        matrix_nnz: sim.sys.pattern.nnz(),
+        factor_nnz: sim.chol.factor_nnz(),
+        assemble_tangent_ms: t_k,
+        assemble_residual_ms: t_r,
+        factorize_ms: t_f,
+        solve_ms: t_s,
+        newton_iterations_per_load_step: iters_per_step,
+    })
+}
+
+pub fn render_kernels(rows: &[KernelRow]) -> String {
+    let mut s = format!(
+        "{:>5} {:>6} {:>7} {:>9} {:>10} {:>12} {:>12} {:>11} {:>9} {:>11}\n",
+        "level",
+        "hex8",
+        "dofs",
+        "nnz(K)",
+        "nnz(L)",
+        "assemble K",
+        "residual",
+        "factorize",
+        "solve",
+        "Newton/step"
+    );
+    for r in rows {
+        s += &format!(
+            "{:>5} {:>6} {:>7} {:>9} {:>10} {:>9.2} ms {:>9.2} ms {:>8.2} ms {:>6.3} ms {:>11.2}\n",
+            r.mesh_level,
+            r.hexes,
+            r.free_dofs,
+            r.matrix_nnz,
+            r.factor_nnz,
+            r.assemble_tangent_ms,
+            r.assemble_residual_ms,
+            r.factorize_ms,
+            r.solve_ms,
+            r.newton_iterations_per_load_step
+        );
+    }
+    s
+}

@@ -8,7 +8,10 @@
 //! * compartments at +30°, a = 1: both halves, deep only, superficial only.
 
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
+use crate::io::vtu::{mesh_frame, write_pvd, write_vtu, Field, VtuFrame};
+use crate::mesh::LineKind;
 use crate::model::{Inputs, ModelConfig, ModelError, Muscle, Outputs};
 use crate::params::{IntegratorKind, SolverKind};
 
@@ -116,6 +119,18 @@ pub fn isometric(
     drives: &[f64],
     work: &mut Work,
 ) -> Result<Outputs, ModelError> {
+    isometric_with(m, l_mm, a, drives, work, &mut |_, _| Ok(()))
+}
+
+/// [`isometric`] calling `on_step(muscle, t)` after every communication step.
+pub fn isometric_with(
+    m: &mut Muscle,
+    l_mm: f64,
+    a: f64,
+    drives: &[f64],
+    work: &mut Work,
+    on_step: &mut dyn FnMut(&mut Muscle, f64) -> Result<(), ModelError>,
+) -> Result<Outputs, ModelError> {
     m.initialize(&inputs(l_mm, 0.0, drives))?;
     let n = (T_END / STEP).round() as usize;
     for k in 0..n {
@@ -125,8 +140,98 @@ pub fn isometric(
         work.steps += 1;
         work.iterations += r.iterations as u64;
         work.factorizations += r.factorizations as u64;
+        on_step(m, t + STEP)?;
     }
     Ok(m.outputs())
+}
+
+/// The deformed mesh of the muscle's current state with the cell fields material,
+/// compartment, fibre direction (deformed, unit), fibre stretch λ = |F̄ n₀| (F̄ the
+/// element-mean deformation gradient), active stress (N/mm²: active fibre force over
+/// the cross-section it carries, force–velocity factor 1), pressure p (MPa) and the
+/// element volume ratio J = Θ, and the point field displacement.
+pub fn vtu_frame(m: &Muscle) -> Result<VtuFrame, String> {
+    let sim = m.simulation();
+    let sys = &sim.sys;
+    let x = sim.positions();
+    let mut frame = mesh_frame(&sys.mesh, &x)?;
+    let ne = sys.mesh.hexes.len();
+    let (mut dir, mut stretch) = (Vec::with_capacity(3 * ne), Vec::with_capacity(ne));
+    for (e, h) in sys.mesh.hexes.iter().enumerate() {
+        let xe = sys.element_x(e, &sim.u);
+        let r = &sys.refs[e];
+        let mut f = nalgebra::Matrix3::zeros();
+        for q in 0..8 {
+            f += r.deformation_gradient(q, &xe) * (r.w[q] / r.volume);
+        }
+        let d = f * nalgebra::Vector3::new(h.fibre[0], h.fibre[1], h.fibre[2]);
+        let l = d.norm();
+        stretch.push(l);
+        dir.extend([d[0] / l, d[1] / l, d[2] / l]);
+    }
+    let load = sim.static_load();
+    let mut active = vec![0.0; ne];
+    for (i, line) in sys.mesh.lines.iter().enumerate() {
+        if let LineKind::Active { area, .. } = line.kind {
+            let l = sys.line_length(i, &sim.u);
+            active[line.host] = sys.line_force(i, l, &load).0 / area;
+        }
+    }
+    frame.cell_fields.retain(|f| f.name != "fibre");
+    frame.cell_fields.extend([
+        Field::new("fibre_direction", 3, dir),
+        Field::new("fibre_stretch", 1, stretch),
+        Field::new("active_stress", 1, active),
+        Field::new(
+            "pressure",
+            1,
+            sys.elem_state.iter().map(|s| s.pressure).collect(),
+        ),
+        Field::new("J", 1, sys.elem_state.iter().map(|s| s.theta).collect()),
+    ]);
+    Ok(frame)
+}
+
+/// Writes the passive states and every step of the a = 1 isometric run as VTU files with
+/// `.pvd` series (`passive.pvd`, `isometric_a1.pvd`) into `dir`.
+pub fn write_vtu_series(cfg: &ModelConfig, dir: &Path) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut m = Muscle::new(cfg).map_err(|e| e.to_string())?;
+    let drives = vec![1.0; m.compartment_names().len()];
+    let mut series = Vec::new();
+    for (theta, l) in PASSIVE_ANGLES {
+        m.initialize(&inputs(l, 0.0, &drives))
+            .map_err(|e| e.to_string())?;
+        let name = format!("passive_{theta:+03.0}.vtu");
+        write_vtu(dir.join(&name), &vtu_frame(&m)?)?;
+        series.push((theta, name));
+    }
+    let passive = dir.join("passive.pvd");
+    write_pvd(&passive, &series)?;
+    let mut steps = Vec::new();
+    let mut err = None;
+    isometric_with(
+        &mut m,
+        PASSIVE_ANGLES[4].1,
+        1.0,
+        &drives,
+        &mut Work::default(),
+        &mut |m, t| {
+            let name = format!("isometric_a1_{:04}.vtu", (t / STEP).round() as usize);
+            if let Err(e) = vtu_frame(m).and_then(|f| write_vtu(dir.join(&name), &f)) {
+                err.get_or_insert(e);
+            }
+            steps.push((t, name));
+            Ok(())
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    if let Some(e) = err {
+        return Err(e);
+    }
+    let iso = dir.join("isometric_a1.pvd");
+    write_pvd(&iso, &steps)?;
+    Ok(vec![passive, iso])
 }
 
 /// Runs all three experiments; `progress(done, total, label)` is called before each run.

@@ -13,10 +13,14 @@ commands:
       --solver S       newton | broyden (default newton)
       --integrator I   houbolt | quasistatic (default houbolt)
       --json FILE      also write the results as JSON
+      --vtu DIR        also write VTU files (passive states, every step of the a = 1
+                       isometric run) with .pvd series into DIR
       --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)
   bench [--runs N] [--scenes paper,gait,step] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
-                       DIR/bench.json (default DIR: results/bench)";
+                       DIR/bench.json (default DIR: results/bench)
+  bench-kernels        time per assembly, factorisation and solve, Newton iterations per
+                       load step, on the default (400 hex8) and finest (3440 hex8) meshes";
 
 /// Model configuration from the common command-line options.
 fn config_from(
@@ -81,10 +85,11 @@ fn progress_bar(label: &'static str) -> impl FnMut(usize, usize, &str) {
 
 fn paper(args: &[String]) -> Result<(), String> {
     let (cfg, rest) = config_from(args)?;
-    let mut json = None;
+    let (mut json, mut vtu) = (None, None);
     for (k, v) in rest {
         match k.as_str() {
             "--json" => json = Some(PathBuf::from(v)),
+            "--vtu" => vtu = Some(PathBuf::from(v)),
             o => return Err(format!("paper: unknown option '{o}'\n{USAGE}")),
         }
     }
@@ -102,6 +107,11 @@ fn paper(args: &[String]) -> Result<(), String> {
         let text = serde_json::to_string_pretty(&res).map_err(|e| e.to_string())?;
         std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
         println!("results written to {}", p.display());
+    }
+    if let Some(d) = vtu {
+        for p in myofem::experiments::write_vtu_series(&cfg, &d)? {
+            println!("VTU series {}", p.display());
+        }
     }
     Ok(())
 }
@@ -176,12 +186,23 @@ fn bench(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
+fn bench_kernels() -> Result<(), String> {
+    let rows = [1, 3]
+        .iter()
+        .map(|&l| myofem::bench::kernel_costs(l, 21))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
+    print!("{}", myofem::bench::render_kernels(&rows));
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let r = match args.first().map(String::as_str) {
         Some("fmu") => fmu(&args[1..]),
         Some("paper") => paper(&args[1..]),
         Some("bench") => bench(&args[1..]),
+        Some("bench-kernels") => bench_kernels(),
         _ => Err(USAGE.to_string()),
     };
     match r {

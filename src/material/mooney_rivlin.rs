@@ -18,6 +18,14 @@
 
 use super::{flat, Mat3, Tangent};
 
+/// (J^{-2/3}, J^{-4/3}) from one cube root (much cheaper than two `powf`).
+#[inline]
+fn j_powers(J: f64) -> (f64, f64) {
+    let c = J.cbrt();
+    let j23 = 1.0 / (c * c);
+    (j23, j23 * j23)
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MooneyRivlin {
     /// Coefficient of (Ī₁ − 3), MPa.
@@ -45,7 +53,8 @@ impl MooneyRivlin {
         let C = F.transpose() * F;
         let I1 = C.trace();
         let I2 = 0.5 * (I1 * I1 - (C * C).trace());
-        self.a * (J.powf(-2.0 / 3.0) * I1 - 3.0) + self.b * (J.powf(-4.0 / 3.0) * I2 - 3.0)
+        let (j23, j43) = j_powers(J);
+        self.a * (j23 * I1 - 3.0) + self.b * (j43 * I2 - 3.0)
     }
 
     /// First Piola–Kirchhoff stress P = ∂ψ_iso/∂F.
@@ -55,8 +64,7 @@ impl MooneyRivlin {
         let C = F.transpose() * F;
         let I1 = C.trace();
         let I2 = 0.5 * (I1 * I1 - (C * C).trace());
-        let j23 = J.powf(-2.0 / 3.0);
-        let j43 = J.powf(-4.0 / 3.0);
+        let (j23, j43) = j_powers(J);
         let pJ = -2.0 / 3.0 * self.a * j23 * I1 / J - 4.0 / 3.0 * self.b * j43 * I2 / J;
         2.0 * self.a * j23 * F + 2.0 * self.b * j43 * (I1 * F - F * C) + pJ * J * FinvT
     }
@@ -74,8 +82,7 @@ impl MooneyRivlin {
         let I1 = C.trace();
         let I2 = 0.5 * (I1 * I1 - (C * C).trace());
         let (a, b) = (self.a, self.b);
-        let j23 = J.powf(-2.0 / 3.0);
-        let j43 = J.powf(-4.0 / 3.0);
+        let (j23, j43) = j_powers(J);
         // ψ = a j23 I1 + b j43 I2 ; derivatives with respect to (I1, I2, J).
         let p1 = a * j23;
         let p2 = b * j43;

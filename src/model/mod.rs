@@ -230,8 +230,12 @@ impl Muscle {
             prescribed[3 * nd..3 * nd + 3].fill(true);
         }
         let compartments = mesh.compartments.clone();
-        let sys = FeSystem::new(mesh, &cfg.materials, &prescribed)
+        let mut sys = FeSystem::new(mesh, &cfg.materials, &prescribed)
             .map_err(ModelError::InvalidParameter)?;
+        // The finer meshes assemble on the rayon pool (bit-identical to serial); the
+        // default and coarse ones stay serial, so that many instances stepping in
+        // parallel threads do not oversubscribe the cores.
+        sys.parallel = cfg.mesh_level >= 2;
         let mut sim = Simulation::new(sys).map_err(ModelError::InvalidParameter)?;
         sim.solver = cfg.solver.kind;
         sim.settings = Settings {
@@ -347,10 +351,19 @@ impl Muscle {
         let n = (target.abs() / 2.0).ceil().max(1.0);
         let ends = &self.tendon_end;
         let bc = |t: f64, out: &mut [f64]| set_tendon_end(ends, t * target, out);
-        match self
+        // The initial equilibrium is solved with at least the default iteration and
+        // cut-back limits: settings meant to make steps cheap (or to provoke discards)
+        // must not make the instance impossible to initialise.
+        let (settings, cutbacks) = (self.sim.settings.clone(), self.sim.max_cutbacks);
+        let d = NonlinearSolver::default();
+        self.sim.settings.max_iterations = settings.max_iterations.max(d.max_iterations);
+        self.sim.max_cutbacks = cutbacks.max(d.max_cutbacks);
+        let res = self
             .sim
-            .advance(0.0, 1.0, &bc, &zero, Mode::Static, 1.0 / n)
-        {
+            .advance(0.0, 1.0, &bc, &zero, Mode::Static, 1.0 / n);
+        self.sim.settings = settings;
+        self.sim.max_cutbacks = cutbacks;
+        match res {
             Ok(rep) => {
                 self.sim.settle();
                 self.last = rep;

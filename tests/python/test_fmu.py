@@ -247,12 +247,11 @@ def test_discarded_step_keeps_the_state_and_reports_the_last_good_time(md, vr, u
     fmu = slave(md, unzipped)
     fmu.md = md
     fmu.setInteger([vr["solver.max_iterations"], vr["solver.max_cutbacks"]], [1, 0])
-    fmu.setReal([vr["solver.rel_tol"], vr["solver.abs_tol"]], [1e-300, 1e-300])
     start(fmu, stop=100.0)
-    _, t = drive(fmu, vr, 0.0, 2)
+    t = 0.0  # (ordinary steps would not converge in one iteration either)
     good = fmu.getFMUstate()
     before = outputs(fmu, md)
-    fmu.setReal([vr["mtu.length"], vr["mtu.velocity"], vr["activation"]], [0.36, 5.0, 1.0])
+    fmu.setReal([vr["mtu.length"], vr["mtu.velocity"], vr["activation"]], [0.34, 4.0, 1.0])
     try:
         fmu.doStep(t, 50.0)
     except FMICallException as e:

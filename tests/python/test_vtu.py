@@ -60,3 +60,39 @@ def test_level0_counts(tmp_path):
     compartment = grid.cell_data["compartment"][0]
     assert set(np.unique(material)) == {0, 1, 2, 3}
     np.testing.assert_array_equal(material == 0, compartment >= 0)
+
+
+def test_model_vtu_series_reads_back_with_the_solution_fields(tmp_path):
+    """`myofem paper --vtu DIR` writes the deformed muscle, one file per step plus .pvd
+    series; meshio reads every field back and the values are physical."""
+    import xml.etree.ElementTree as ET
+
+    exe = ROOT / "target" / "release" / "myofem"
+    out = tmp_path / "vtu"
+    subprocess.run([str(exe), "paper", "--level", "0", "--vtu", str(out)], cwd=ROOT, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    iso = ET.parse(out / "isometric_a1.pvd").getroot()
+    files = [d.get("file") for d in iso.iter("DataSet")]
+    assert len(files) == 60  # 0.6 s at 10 ms
+    passive = [d.get("file") for d in ET.parse(out / "passive.pvd").getroot().iter("DataSet")]
+    assert len(passive) == 5
+    first = meshio.read(out / passive[0])
+    last = meshio.read(out / files[-1])
+    for grid in (first, last):
+        for name in ("material", "compartment", "fibre_direction", "fibre_stretch", "active_stress", "pressure", "J"):
+            assert name in grid.cell_data, name
+        j = grid.cell_data["J"][0]
+        assert np.all(np.abs(j - 1.0) <= 1e-3)
+        d = grid.cell_data["fibre_direction"][0]
+        np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-12)
+    # Passive: no active stress; fully active: muscle cells carry it, passive tissue none.
+    assert np.all(first.cell_data["active_stress"][0] == 0.0)
+    act = last.cell_data["active_stress"][0]
+    muscle = last.cell_data["material"][0] == 0
+    assert np.all(act[muscle] > 0.0) and np.all(act[~muscle] == 0.0)
+    # The tendon end has moved by L_MT(+30°) − L_MT,ref = 324.0 − 292.6 mm along x.
+    ux = last.point_data["displacement"][:, 0]
+    x_ref = last.points[:, 0] - ux
+    end = np.isclose(x_ref, 292.6, atol=1e-6)
+    assert end.sum() > 0
+    np.testing.assert_allclose(ux[end], 324.0 - 292.6, atol=1e-6)
