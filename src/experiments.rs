@@ -438,43 +438,25 @@ pub fn table(r: &PaperResults) -> Vec<Row> {
         "—",
         Some(verr <= 1e-3),
     );
+    // force (N) / L_s, L_d (mm) / α_s, α_d (deg) of one sample
+    let geometry = |o: &Sample| {
+        format!(
+            "{:.1} / {:.1}, {:.1} / {:.1}, {:.1}",
+            o.tendon_force_n,
+            o.fascicle_superficial_length_m * 1e3,
+            o.fascicle_deep_length_m * 1e3,
+            o.fascicle_superficial_pennation_rad.to_degrees(),
+            o.fascicle_deep_pennation_rad.to_degrees()
+        )
+    };
+    const COLUMNS: &str = "force (N) / L_s, L_d (mm) / α_s, α_d (deg)";
     for p in &r.isometric {
-        row(
-            &format!(
-                "isometric a = {:.1}: force (N) / L_s, L_d (mm) / α_s, α_d (deg)",
-                p.activation
-            ),
-            format!(
-                "{:.1} / {:.1}, {:.1} / {:.1}, {:.1}",
-                p.out.tendon_force_n,
-                p.out.fascicle_superficial_length_m * 1e3,
-                p.out.fascicle_deep_length_m * 1e3,
-                p.out.fascicle_superficial_pennation_rad.to_degrees(),
-                p.out.fascicle_deep_pennation_rad.to_degrees()
-            ),
-            "prediction",
-            "Fig. 9",
-            None,
-        );
+        let q = format!("isometric a = {:.1}: {COLUMNS}", p.activation);
+        row(&q, geometry(&p.out), "prediction", "Fig. 9", None);
     }
     for p in &r.passive {
-        row(
-            &format!(
-                "passive {:+.0}°: force (N) / L_s, L_d (mm) / α_s, α_d (deg)",
-                p.theta_deg
-            ),
-            format!(
-                "{:.1} / {:.1}, {:.1} / {:.1}, {:.1}",
-                p.out.tendon_force_n,
-                p.out.fascicle_superficial_length_m * 1e3,
-                p.out.fascicle_deep_length_m * 1e3,
-                p.out.fascicle_superficial_pennation_rad.to_degrees(),
-                p.out.fascicle_deep_pennation_rad.to_degrees()
-            ),
-            "—",
-            "Fig. 8",
-            None,
-        );
+        let q = format!("passive {:+.0}°: {COLUMNS}", p.theta_deg);
+        row(&q, geometry(&p.out), "—", "Fig. 8", None);
     }
     rows
 }

@@ -258,41 +258,10 @@ pub struct TaModel {
     pub alpha0_deg: f64,
 }
 
-/// Trilinear shape functions of the 8-node hexahedron at natural coordinates ξ ∈ [−1, 1]³,
-/// VTK node order.
-pub fn hex8_shape(xi: [f64; 3]) -> [f64; 8] {
-    let mut n = [0.0; 8];
-    for (a, c) in HEX8_CORNERS.iter().enumerate() {
-        n[a] = 0.125 * (1.0 + c[0] * xi[0]) * (1.0 + c[1] * xi[1]) * (1.0 + c[2] * xi[2]);
-    }
-    n
-}
-
-/// Natural coordinates of the hex8 corners in VTK order.
-pub const HEX8_CORNERS: [[f64; 3]; 8] = [
-    [-1.0, -1.0, -1.0],
-    [1.0, -1.0, -1.0],
-    [1.0, 1.0, -1.0],
-    [-1.0, 1.0, -1.0],
-    [-1.0, -1.0, 1.0],
-    [1.0, -1.0, 1.0],
-    [1.0, 1.0, 1.0],
-    [-1.0, 1.0, 1.0],
-];
-
-/// ∂N_a/∂ξ_i of the hex8 shape functions.
-pub fn hex8_grad(xi: [f64; 3]) -> [[f64; 3]; 8] {
-    let mut g = [[0.0; 3]; 8];
-    for (a, c) in HEX8_CORNERS.iter().enumerate() {
-        let f = [1.0 + c[0] * xi[0], 1.0 + c[1] * xi[1], 1.0 + c[2] * xi[2]];
-        g[a] = [
-            0.125 * c[0] * f[1] * f[2],
-            0.125 * f[0] * c[1] * f[2],
-            0.125 * f[0] * f[1] * c[2],
-        ];
-    }
-    g
-}
+// The hex8 shape functions, corner coordinates and Gauss points of the element kernel.
+pub use crate::element::hex8::{
+    gauss_points as gauss8, shape as hex8_shape, shape_grad as hex8_grad, NODE_XI as HEX8_CORNERS,
+};
 
 /// Point of `hex` at natural coordinates `xi`, with nodal positions `x`.
 pub fn hex_point(x: &[[f64; 3]], hex: &Hex, xi: [f64; 3]) -> [f64; 3] {
@@ -321,12 +290,6 @@ pub fn hex_jacobian_det(x: &[[f64; 3]], hex: &Hex, xi: [f64; 3]) -> f64 {
     j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1])
         - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
         + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0])
-}
-
-/// The 2×2×2 Gauss points (weight 1 each).
-pub fn gauss8() -> [[f64; 3]; 8] {
-    let g = 1.0 / 3f64.sqrt();
-    HEX8_CORNERS.map(|c| [c[0] * g, c[1] * g, c[2] * g])
 }
 
 /// Volume of `hex` (2×2×2 Gauss, exact for the trilinear map).
