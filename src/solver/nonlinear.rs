@@ -171,26 +171,41 @@ fn line_search<P: Problem>(
     Some((alpha, tn))
 }
 
-/// Full Newton: a fresh factorisation every iteration, line search on ‖R‖.
-pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stats, SolveError> {
+/// Work vectors (r, d, trial, r_trial), stats and ‖R₀‖ of a solve, or `Err(stats)` when
+/// the starting point already satisfies the absolute tolerance.
+type Workspace = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Stats, f64);
+
+fn start<P: Problem>(
+    p: &mut P,
+    u: &[f64],
+    s: &Settings,
+) -> Result<Result<Workspace, Stats>, SolveError> {
     let n = p.n();
     let mut r = vec![0.0; n];
-    let mut d = vec![0.0; n];
-    let mut trial = vec![0.0; n];
-    let mut rt = vec![0.0; n];
-    let mut st = Stats::default();
     p.residual(u, &mut r).map_err(SolveError::Eval)?;
     let r0 = norm(&r);
-    let mut rn = r0;
-    st.residuals.push(rn);
-    if rn <= s.abs_tol {
-        return Ok(st);
+    let st = Stats {
+        residuals: vec![r0],
+        ..Stats::default()
+    };
+    if r0 <= s.abs_tol {
+        return Ok(Err(st));
     }
+    Ok(Ok((r, vec![0.0; n], vec![0.0; n], vec![0.0; n], st, r0)))
+}
+
+/// Full Newton: a fresh factorisation every iteration, line search on ‖R‖.
+pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stats, SolveError> {
+    let (mut r, mut d, mut trial, mut rt, mut st, r0) = match start(p, u, s)? {
+        Ok(w) => w,
+        Err(done) => return Ok(done),
+    };
+    let mut rn = r0;
     while st.iterations < s.max_iterations {
         p.residual_and_factorize(u, &mut r)
             .map_err(SolveError::Eval)?;
         st.factorizations += 1;
-        for i in 0..n {
+        for i in 0..d.len() {
             d[i] = -r[i];
         }
         p.solve(&mut d);
@@ -226,19 +241,11 @@ pub fn broyden<P: Problem>(
     s: &Settings,
     reuse: bool,
 ) -> Result<Stats, SolveError> {
-    let n = p.n();
-    let mut r = vec![0.0; n];
-    let mut d = vec![0.0; n];
-    let mut trial = vec![0.0; n];
-    let mut rt = vec![0.0; n];
-    let mut st = Stats::default();
-    p.residual(u, &mut r).map_err(SolveError::Eval)?;
-    let r0 = norm(&r);
+    let (mut r, mut d, mut trial, mut rt, mut st, r0) = match start(p, u, s)? {
+        Ok(w) => w,
+        Err(done) => return Ok(done),
+    };
     let mut rn = r0;
-    st.residuals.push(rn);
-    if rn <= s.abs_tol {
-        return Ok(st);
-    }
     // H = H0 + Σ a_j b_jᵀ
     let mut ups: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
     let mut fresh = false;
@@ -272,7 +279,7 @@ pub fn broyden<P: Problem>(
             need_factor = false;
             fresh = true;
         }
-        for i in 0..n {
+        for i in 0..d.len() {
             d[i] = -r[i];
         }
         apply(p, &ups, &mut d);
