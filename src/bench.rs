@@ -173,6 +173,8 @@ pub struct BenchRow {
     pub force_error: f64,
     /// Largest |L − L_ref| over the trace, relative to max L_ref.
     pub fascicle_error: f64,
+    /// Why the setting could not run the scene, if it could not.
+    pub failure: Option<String>,
 }
 
 fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
@@ -197,6 +199,7 @@ pub fn bench_scene(
     for s in settings {
         let mut times = Vec::new();
         let mut trace = Trace::default();
+        let mut failure = None;
         for i in 0..runs {
             progress(&format!(
                 "{}: {} run {}/{runs}",
@@ -205,8 +208,22 @@ pub fn bench_scene(
                 i + 1
             ));
             let t0 = Instant::now();
-            trace = scene.run(&s.config)?;
+            match scene.run(&s.config) {
+                Ok(t) => trace = t,
+                Err(e) => {
+                    // A setting that fails the scene is a result too: it stays in the
+                    // table with infinite error.
+                    progress(&format!("{}: {} failed: {e}", scene.name(), s.name));
+                    failure = Some(e.to_string());
+                    break;
+                }
+            }
             times.push(t0.elapsed().as_secs_f64());
+        }
+        if failure.is_some() {
+            trace.force = vec![f64::INFINITY];
+            trace.fascicle = vec![f64::INFINITY];
+            times = vec![f64::NAN];
         }
         times.sort_by(f64::total_cmp);
         let med = times[times.len() / 2];
@@ -226,6 +243,7 @@ pub fn bench_scene(
             factorizations: trace.work.factorizations,
             force_error: max_rel_err(&trace.force, &reference_trace.force),
             fascicle_error: max_rel_err(&trace.fascicle, &reference_trace.fascicle),
+            failure,
         });
     }
     Ok(rows)

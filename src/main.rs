@@ -159,10 +159,10 @@ fn bench(args: &[String]) -> Result<(), String> {
     let settings = [
         setting("fast", 0, Broyden, QuasiStatic, 0.01, 1e-3),
         setting("L0", 0, Newton, Houbolt, 0.01, 1e-5),
-        setting("default", 1, Newton, Houbolt, 0.01, 1e-5),
+        setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-5),
         setting("L1 broyden", 1, Broyden, Houbolt, 0.01, 1e-5),
         setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.01, 1e-5),
-        setting("L1 dt 5 ms", 1, Newton, Houbolt, 0.005, 1e-5),
+        setting("default", 1, Newton, Houbolt, 0.005, 1e-5),
         setting("L1 tol 1e-3 N", 1, Newton, Houbolt, 0.01, 1e-3),
         setting("L2", 2, Newton, Houbolt, 0.01, 1e-5),
     ];
@@ -177,11 +177,12 @@ fn bench(args: &[String]) -> Result<(), String> {
             .map_err(|e| e.to_string())?,
         );
         print!("{}", render(&rows));
+        // Written after every scene, so that a long run leaves its results as it goes.
+        std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::write(out.join("bench.csv"), csv(&rows)).map_err(|e| e.to_string())?;
+        let json = serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?;
+        std::fs::write(out.join("bench.json"), json).map_err(|e| e.to_string())?;
     }
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
-    std::fs::write(out.join("bench.csv"), csv(&rows)).map_err(|e| e.to_string())?;
-    let json = serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?;
-    std::fs::write(out.join("bench.json"), json).map_err(|e| e.to_string())?;
     println!("written {}/bench.csv and bench.json", out.display());
     Ok(())
 }

@@ -104,7 +104,7 @@ impl Default for Time {
     fn default() -> Self {
         Time {
             integrator: IntegratorKind::Houbolt,
-            max_step: 0.01,
+            max_step: 0.005,
         }
     }
 }
