@@ -87,6 +87,26 @@ pub struct Chain {
     pub apo_nodes: [usize; 2],
 }
 
+/// The 8 nodes (VTK order) of cell (i, j, k) of a structured grid whose node (i, j, k)
+/// has the number `id(i, j, k)`.
+pub fn structured_hex(
+    id: &dyn Fn(usize, usize, usize) -> usize,
+    i: usize,
+    j: usize,
+    k: usize,
+) -> [usize; 8] {
+    [
+        id(i, j, k),
+        id(i + 1, j, k),
+        id(i + 1, j + 1, k),
+        id(i, j + 1, k),
+        id(i, j, k + 1),
+        id(i + 1, j, k + 1),
+        id(i + 1, j + 1, k + 1),
+        id(i, j + 1, k + 1),
+    ]
+}
+
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Mesh {
     /// Reference nodal coordinates (mm).
@@ -127,16 +147,7 @@ impl Mesh {
             for j in 0..ny {
                 for i in 0..nx {
                     m.hexes.push(Hex {
-                        nodes: [
-                            id(i, j, k),
-                            id(i + 1, j, k),
-                            id(i + 1, j + 1, k),
-                            id(i, j + 1, k),
-                            id(i, j, k + 1),
-                            id(i + 1, j, k + 1),
-                            id(i + 1, j + 1, k + 1),
-                            id(i, j + 1, k + 1),
-                        ],
+                        nodes: structured_hex(&id, i, j, k),
                         tissue,
                         fibre: [1.0, 0.0, 0.0],
                         l_opt: 0.0,

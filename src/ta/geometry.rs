@@ -428,18 +428,7 @@ pub fn build_ta(level: u32, three_heads: bool, p: &TaParams) -> Result<TaModel, 
         }
     };
 
-    let hex_of = |f: &dyn Fn(usize, usize, usize) -> usize, i: usize, j: usize, k: usize| {
-        [
-            f(i, j, k),
-            f(i + 1, j, k),
-            f(i + 1, j + 1, k),
-            f(i, j + 1, k),
-            f(i, j, k + 1),
-            f(i + 1, j, k + 1),
-            f(i + 1, j + 1, k + 1),
-            f(i, j + 1, k + 1),
-        ]
-    };
+    let hex_of = crate::mesh::structured_hex;
     let passive = |nodes: [usize; 8], tissue: Tissue| Hex {
         nodes,
         tissue,
