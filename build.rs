@@ -36,6 +36,16 @@ struct DisplayUnit {
     factor: f64,
 }
 
+impl Table {
+    /// The enumeration an Enumeration variable is declared with (checked in `validate`).
+    fn enumeration_of(&self, v: &Variable) -> &Enumeration {
+        self.enumerations
+            .iter()
+            .find(|e| Some(&e.name) == v.declared_type.as_ref())
+            .expect("declared enumeration")
+    }
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Enumeration {
@@ -424,11 +434,7 @@ fn rust_table(t: &Table, guid: &str) -> String {
                 v.vr
             );
         } else {
-            let e = t
-                .enumerations
-                .iter()
-                .find(|e| Some(&e.name) == v.declared_type.as_ref())
-                .unwrap();
+            let e = t.enumeration_of(v);
             let arms: Vec<String> = e
                 .items
                 .iter()
@@ -461,11 +467,7 @@ fn rust_table(t: &Table, guid: &str) -> String {
                 v.vr
             );
         } else {
-            let e = t
-                .enumerations
-                .iter()
-                .find(|e| Some(&e.name) == v.declared_type.as_ref())
-                .unwrap();
+            let e = t.enumeration_of(v);
             let arms: Vec<String> = e
                 .items
                 .iter()
