@@ -265,7 +265,7 @@ impl FeSystem {
             elem_state: vec![ElemState::default(); ne],
             f_int: vec![0.0; 3 * nn],
             kfp_du: vec![0.0; dofs_n_free],
-            local: vec![(Vec24::zeros(), Mat24::zeros()); ne],
+            local: vec![(Vec24::zeros(), Mat24::zeros()); ne.max(1)],
             mesh,
         })
     }
@@ -361,6 +361,61 @@ impl FeSystem {
         ))
     }
 
+    /// Adds one element's force (and matrix, with `tangent`) to the global arrays.
+    #[allow(clippy::too_many_arguments)]
+    fn scatter_element(
+        &mut self,
+        e: usize,
+        res: Result<(f64, ElemState), KernelError>,
+        f: &Vec24,
+        k: &Mat24,
+        tangent: bool,
+        presc_du: Option<&[f64]>,
+        info: &mut EvalInfo,
+        err: &mut Option<AssemblyError>,
+    ) {
+        match res {
+            Ok((en, st)) => {
+                info.energy += en;
+                info.max_volume_error = info.max_volume_error.max((st.theta - 1.0).abs());
+                self.elem_state[e] = st;
+            }
+            Err(_) => {
+                err.get_or_insert(AssemblyError::Inverted { element: e });
+                return;
+            }
+        }
+        let ed = &self.elem_dofs[e];
+        for a in 0..24 {
+            self.f_int[ed[a]] += f[a];
+        }
+        if !tangent {
+            return;
+        }
+        let slots = &self.pattern.slots[576 * e..576 * (e + 1)];
+        for a in 0..24 {
+            for b in 0..24 {
+                let s = slots[24 * a + b];
+                if s != NONE {
+                    self.values[s as usize] += k[(a, b)];
+                }
+            }
+        }
+        if let Some(du) = presc_du {
+            for a in 0..24 {
+                let ia = self.dofs.free_index[ed[a]];
+                if ia == NONE {
+                    continue;
+                }
+                for b in 0..24 {
+                    if self.dofs.free_index[ed[b]] == NONE && du[ed[b]] != 0.0 {
+                        self.kfp_du[ia as usize] += k[(a, b)] * du[ed[b]];
+                    }
+                }
+            }
+        }
+    }
+
     /// Evaluates the residual on the free dofs, `r = f_int + M ü` (restricted), and with
     /// `tangent` the matrix values `K + c_acc M`. `u` holds all dofs (prescribed ones
     /// set to their given values). Also stores `f_int` (reactions) and element states.
@@ -376,26 +431,6 @@ impl FeSystem {
     ) -> Result<EvalInfo, AssemblyError> {
         let ne = self.mesh.hexes.len();
         let mut local = std::mem::take(&mut self.local);
-        let mut results: Vec<Result<(f64, ElemState), KernelError>> = Vec::with_capacity(ne);
-        if self.parallel {
-            local
-                .par_iter_mut()
-                .enumerate()
-                .map(|(e, (f, k))| {
-                    self.element_local(e, u, load, f, if tangent { Some(k) } else { None })
-                })
-                .collect_into_vec(&mut results);
-        } else {
-            for (e, (f, k)) in local.iter_mut().enumerate() {
-                results.push(self.element_local(
-                    e,
-                    u,
-                    load,
-                    f,
-                    if tangent { Some(k) } else { None },
-                ));
-            }
-        }
         self.f_int.iter_mut().for_each(|v| *v = 0.0);
         if tangent {
             self.values.iter_mut().for_each(|v| *v = 0.0);
@@ -403,46 +438,27 @@ impl FeSystem {
         self.kfp_du.iter_mut().for_each(|v| *v = 0.0);
         let mut info = EvalInfo::default();
         let mut err = None;
-        for (e, res) in results.into_iter().enumerate() {
-            match res {
-                Ok((en, st)) => {
-                    info.energy += en;
-                    info.max_volume_error = info.max_volume_error.max((st.theta - 1.0).abs());
-                    self.elem_state[e] = st;
-                }
-                Err(_) => {
-                    err.get_or_insert(AssemblyError::Inverted { element: e });
-                    continue;
-                }
+        if self.parallel {
+            // Kernels on the pool into per-element buffers, then one serial scatter in
+            // element order (bit-identical to the serial path).
+            let mut results: Vec<Result<(f64, ElemState), KernelError>> = Vec::with_capacity(ne);
+            local
+                .par_iter_mut()
+                .enumerate()
+                .map(|(e, (f, k))| {
+                    self.element_local(e, u, load, f, if tangent { Some(k) } else { None })
+                })
+                .collect_into_vec(&mut results);
+            for (e, res) in results.into_iter().enumerate() {
+                let (f, k) = &local[e];
+                self.scatter_element(e, res, f, k, tangent, presc_du, &mut info, &mut err);
             }
-            let (f, k) = &local[e];
-            let ed = &self.elem_dofs[e];
-            for a in 0..24 {
-                self.f_int[ed[a]] += f[a];
-            }
-            if tangent {
-                let slots = &self.pattern.slots[576 * e..576 * (e + 1)];
-                for a in 0..24 {
-                    for b in 0..24 {
-                        let s = slots[24 * a + b];
-                        if s != NONE {
-                            self.values[s as usize] += k[(a, b)];
-                        }
-                    }
-                }
-                if let Some(du) = presc_du {
-                    for a in 0..24 {
-                        let ia = self.dofs.free_index[ed[a]];
-                        if ia == NONE {
-                            continue;
-                        }
-                        for b in 0..24 {
-                            if self.dofs.free_index[ed[b]] == NONE && du[ed[b]] != 0.0 {
-                                self.kfp_du[ia as usize] += k[(a, b)] * du[ed[b]];
-                            }
-                        }
-                    }
-                }
+        } else {
+            // One buffer, scattered right away (stays in cache).
+            let (f, k) = &mut local[0];
+            for e in 0..ne {
+                let res = self.element_local(e, u, load, f, if tangent { Some(k) } else { None });
+                self.scatter_element(e, res, f, k, tangent, presc_du, &mut info, &mut err);
             }
         }
         self.local = local;

@@ -49,7 +49,9 @@ impl Default for Materials {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SolverKind {
+    /// Full Newton: a fresh factorisation every iteration (the paper's reference).
     Newton,
+    /// Broyden's secant method on one factorisation (the paper's alternative).
     Broyden,
 }
 

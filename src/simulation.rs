@@ -62,6 +62,8 @@ pub struct StepReport {
     pub substeps: usize,
     pub cutbacks: usize,
     pub volume_updates: usize,
+    /// Residual evaluations (line-search trials and rejected steps included).
+    pub residual_evaluations: usize,
     pub max_volume_error: f64,
     /// Residual norms of the last nonlinear solve.
     pub residuals: Vec<f64>,
@@ -109,6 +111,8 @@ struct StepProblem<'a> {
     load: &'a Load,
     /// Full displacement; prescribed entries hold their target values.
     full: Vec<f64>,
+    /// Residual evaluations so far.
+    evals: usize,
 }
 
 impl StepProblem<'_> {
@@ -131,6 +135,7 @@ impl Problem for StepProblem<'_> {
         self.sys.n_free()
     }
     fn residual(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+        self.evals += 1;
         self.scatter(u);
         self.sys
             .evaluate(&self.full, self.load, r, false, None)
@@ -138,6 +143,7 @@ impl Problem for StepProblem<'_> {
             .map_err(eval_err)
     }
     fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+        self.evals += 1;
         self.scatter(u);
         self.sys
             .evaluate(&self.full, self.load, r, true, None)
@@ -350,6 +356,7 @@ impl Simulation {
                 .factorize(&self.sys.values)
                 .map_err(|e| StepError::Linear(format!("{e:?}")))?;
             rep.factorizations += 1;
+            rep.residual_evaluations += 1;
             factorized = true;
             let mut d: Vec<f64> = r
                 .iter()
@@ -370,6 +377,7 @@ impl Simulation {
             chol: &mut self.chol,
             load,
             full,
+            evals: 0,
         };
         for round in 0..=max_updates {
             let stats = match solver {
@@ -395,6 +403,7 @@ impl Simulation {
             }
             rep.volume_updates += 1;
         }
+        rep.residual_evaluations += prob.evals + 1;
         prob.scatter(&u_free);
         // Leave f_int and element states consistent with the converged point.
         let mut rr = vec![0.0; nf];
@@ -419,7 +428,8 @@ impl Simulation {
     ) -> Result<StepReport, StepError> {
         let backup = self.state();
         let mut rep = StepReport::default();
-        let n = ((t1 - t0) / max_dt).ceil().max(1.0) as usize;
+        // The tolerance keeps t1 − t0 = k·max_dt (up to rounding) at k sub-steps, not k + 1.
+        let n = ((t1 - t0) / max_dt * (1.0 - 1e-9)).ceil().max(1.0) as usize;
         let dt = (t1 - t0) / n as f64;
         let mut target = vec![0.0; self.u.len()];
         let mut t = t0;
@@ -433,6 +443,7 @@ impl Simulation {
                     rep.iterations += r.iterations;
                     rep.factorizations += r.factorizations;
                     rep.volume_updates += r.volume_updates;
+                    rep.residual_evaluations += r.residual_evaluations;
                     rep.max_volume_error = rep.max_volume_error.max(r.max_volume_error);
                     rep.residuals = r.residuals;
                     rep.substeps += 1;

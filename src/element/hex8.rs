@@ -22,8 +22,8 @@
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
-use crate::material::mooney_rivlin::{MooneyRivlin, Volumetric};
-use crate::material::{flat, Mat3};
+use crate::material::mooney_rivlin::{Kinematics, MooneyRivlin, Volumetric};
+use crate::material::Mat3;
 
 pub type Vec24 = SVector<f64, 24>;
 pub type Mat24 = SMatrix<f64, 24, 24>;
@@ -198,6 +198,8 @@ pub fn hex8(
     // Per Gauss point J·w and spatial gradients, for the volumetric tangent.
     let mut jw = [0.0; 8];
     let mut bq = [[Vector3::zeros(); 8]; 8];
+    // Upper node blocks of the tangent, row-major, before the mirror.
+    let mut kl = [[0.0f64; 24]; 24];
     for q in 0..8 {
         let F = r.deformation_gradient(q, x);
         let J = F.determinant();
@@ -205,47 +207,51 @@ pub fn hex8(
             return Err(KernelError::Inverted);
         }
         let wq = r.w[q];
-        let FinvT = F.try_inverse().ok_or(KernelError::Inverted)?.transpose();
+        let kin = Kinematics::new(&F);
+        let FinvT = kin.G;
         jw[q] = J * wq;
         v += jw[q];
         for a in 0..8 {
             bq[q][a] = FinvT * r.dNdX[q][a];
             g[a] += jw[q] * bq[q][a];
         }
-        energy += mat.energy(&F) * wq;
-        let (P, A) = if k.is_some() {
-            let (P, A) = mat.stress_tangent(&F);
-            (P, Some(A))
-        } else {
-            (mat.stress(&F), None)
-        };
+        let (psi, P, A) = mat.evaluate(&kin, k.is_some());
+        energy += psi * wq;
         for a in 0..8 {
             let fa = P * r.dNdX[q][a] * wq;
             for i in 0..3 {
                 f[3 * a + i] += fa[i];
             }
         }
-        if let (Some(k), Some(A)) = (k.as_deref_mut(), A) {
-            // T_b[(iJ), k] = Σ_L A[iJ, kL] ∂N_b/∂X_L, then K_ab[i,k] = Σ_J ∂N_a/∂X_J T_b[(iJ), k].
+        if let (Some(_), Some(A)) = (k.as_ref(), A) {
+            // T_b[(iJ), k] = Σ_L A[iJ, kL] ∂N_b/∂X_L, then K_ab[i,k] = Σ_J ∂N_a/∂X_J T_b[(iJ), k];
+            // K is symmetric: blocks a ≤ b here, mirrored once at the end.
+            let mut wa = [[0.0; 9]; 9];
+            for (row, w) in wa.iter_mut().enumerate() {
+                for (col, v) in w.iter_mut().enumerate() {
+                    *v = A[(row, col)] * wq;
+                }
+            }
+            let dn: [[f64; 3]; 8] = std::array::from_fn(|a| {
+                let d = &r.dNdX[q][a];
+                [d[0], d[1], d[2]]
+            });
             for bn in 0..8 {
-                let db = &r.dNdX[q][bn];
+                let db = dn[bn];
                 let mut t = [[0.0; 3]; 9];
-                for (row, trow) in t.iter_mut().enumerate() {
+                for (trow, w) in t.iter_mut().zip(&wa) {
                     for (kk, tv) in trow.iter_mut().enumerate() {
-                        *tv = A[(row, flat(kk, 0))] * db[0]
-                            + A[(row, flat(kk, 1))] * db[1]
-                            + A[(row, flat(kk, 2))] * db[2];
+                        *tv = w[3 * kk] * db[0] + w[3 * kk + 1] * db[1] + w[3 * kk + 2] * db[2];
                     }
                 }
-                // K is symmetric: blocks a ≤ b here, mirrored once at the end.
                 for a in 0..=bn {
-                    let da = &r.dNdX[q][a];
+                    let da = dn[a];
                     for i in 0..3 {
+                        let row = &mut kl[3 * a + i];
                         for kk in 0..3 {
-                            let s = da[0] * t[flat(i, 0)][kk]
-                                + da[1] * t[flat(i, 1)][kk]
-                                + da[2] * t[flat(i, 2)][kk];
-                            k[(3 * a + i, 3 * bn + kk)] += s * wq;
+                            row[3 * bn + kk] += da[0] * t[3 * i][kk]
+                                + da[1] * t[3 * i + 1][kk]
+                                + da[2] * t[3 * i + 2][kk];
                         }
                     }
                 }
@@ -255,7 +261,7 @@ pub fn hex8(
     let theta = v / r.volume;
     if form == Formulation::Displacement {
         if let Some(k) = k.as_deref_mut() {
-            mirror_upper_blocks(k);
+            mirror_upper_blocks(&kl, k);
         }
         return Ok(add_pointwise_volumetric(
             r, &jw, &bq, vol, lambda, energy, theta, f, k,
@@ -270,21 +276,30 @@ pub fn hex8(
     }
     if let Some(k) = k {
         let kv = vol.stiffness() / r.volume;
+        let pj: [f64; 8] = std::array::from_fn(|q| p * jw[q]);
         for a in 0..8 {
             for bn in a..8 {
+                // p ∂²v_ab = Σ_q p J w (b_a ⊗ b_b − b_b ⊗ b_a) is antisymmetric in (i, k).
+                let mut anti = [0.0; 3];
+                for q in 0..8 {
+                    let (ba, bb) = (&bq[q][a], &bq[q][bn]);
+                    anti[0] += pj[q] * (ba[0] * bb[1] - bb[0] * ba[1]);
+                    anti[1] += pj[q] * (ba[0] * bb[2] - bb[0] * ba[2]);
+                    anti[2] += pj[q] * (ba[1] * bb[2] - bb[1] * ba[2]);
+                }
+                let m = [
+                    [0.0, anti[0], anti[1]],
+                    [-anti[0], 0.0, anti[2]],
+                    [-anti[1], -anti[2], 0.0],
+                ];
                 for i in 0..3 {
                     for kk in 0..3 {
-                        let mut s = kv * g[a][i] * g[bn][kk];
-                        for q in 0..8 {
-                            let (ba, bb) = (&bq[q][a], &bq[q][bn]);
-                            s += p * jw[q] * (ba[i] * bb[kk] - bb[i] * ba[kk]);
-                        }
-                        k[(3 * a + i, 3 * bn + kk)] += s;
+                        kl[3 * a + i][3 * bn + kk] += kv * g[a][i] * g[bn][kk] + m[i][kk];
                     }
                 }
             }
         }
-        mirror_upper_blocks(k);
+        mirror_upper_blocks(&kl, k);
     }
     Ok(Hex8Out {
         energy,
@@ -293,13 +308,16 @@ pub fn hex8(
     })
 }
 
-/// Copies the node blocks above the block diagonal (a < b) to their transposed places.
-fn mirror_upper_blocks(k: &mut Mat24) {
+/// Writes the node blocks on and above the block diagonal (a ≤ b) of `kl` and their
+/// transposes into `k`.
+fn mirror_upper_blocks(kl: &[[f64; 24]; 24], k: &mut Mat24) {
     for a in 0..8 {
-        for bn in a + 1..8 {
+        for bn in a..8 {
             for i in 0..3 {
                 for kk in 0..3 {
-                    k[(3 * bn + kk, 3 * a + i)] = k[(3 * a + i, 3 * bn + kk)];
+                    let v = kl[3 * a + i][3 * bn + kk];
+                    k[(3 * a + i, 3 * bn + kk)] = v;
+                    k[(3 * bn + kk, 3 * a + i)] = v;
                 }
             }
         }
