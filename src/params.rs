@@ -60,6 +60,101 @@ pub enum IntegratorKind {
     QuasiStatic,
 }
 
+/// One switch for the cost/accuracy trade-off. A preset sets these fields of the model
+/// configuration and no others (geometry, materials and the other solver settings stay):
+///
+/// | preset      | `mesh_level`  | `solver.kind` | `time.integrator` | `time.max_step` | `solver.abs_tol` |
+/// |-------------|---------------|---------------|-------------------|-----------------|------------------|
+/// | `fast`      | 0 (102 hex8)  | Newton        | quasi-static      | 10 ms           | 1e-3 N           |
+/// | `default`   | 1 (400 hex8)  | Newton        | Houbolt           | 5 ms            | 1e-5 N           |
+/// | `reference` | 2 (1116 hex8) | Newton        | Houbolt           | 2.5 ms          | 1e-6 N           |
+///
+/// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fidelity {
+    Fast,
+    #[default]
+    Default,
+    Reference,
+}
+
+/// The configuration fields a [`Fidelity`] preset sets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Preset {
+    pub mesh_level: u32,
+    pub solver: SolverKind,
+    pub integrator: IntegratorKind,
+    /// Largest internal time step (s).
+    pub max_step: f64,
+    /// Absolute residual tolerance (N).
+    pub abs_tol: f64,
+}
+
+impl Fidelity {
+    pub const ALL: [Fidelity; 3] = [Fidelity::Fast, Fidelity::Default, Fidelity::Reference];
+
+    /// The preset values (the one table of them; the defaults of `ModelConfig`,
+    /// `NonlinearSolver` and `Time` read the `Default` row).
+    pub const fn preset(self) -> Preset {
+        match self {
+            Fidelity::Fast => Preset {
+                mesh_level: 0,
+                solver: SolverKind::Newton,
+                integrator: IntegratorKind::QuasiStatic,
+                max_step: 0.01,
+                abs_tol: 1e-3,
+            },
+            Fidelity::Default => Preset {
+                mesh_level: 1,
+                solver: SolverKind::Newton,
+                integrator: IntegratorKind::Houbolt,
+                max_step: 0.005,
+                abs_tol: 1e-5,
+            },
+            Fidelity::Reference => Preset {
+                mesh_level: 2,
+                solver: SolverKind::Newton,
+                integrator: IntegratorKind::Houbolt,
+                max_step: 0.0025,
+                abs_tol: 1e-6,
+            },
+        }
+    }
+
+    /// The lowercase name (`fast`, `default`, `reference`), as in JSON and on the CLI.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Fidelity::Fast => "fast",
+            Fidelity::Default => "default",
+            Fidelity::Reference => "reference",
+        }
+    }
+}
+
+impl Fidelity {
+    /// What the preset sets, in FMU variable names (as in `modelDescription.xml`).
+    pub fn describe(self) -> String {
+        let p = self.preset();
+        let solver = format!("{:?}", p.solver).to_lowercase();
+        let integrator = format!("{:?}", p.integrator).to_lowercase();
+        format!(
+            "mesh.level {}, solver.method {solver}, integrator {integrator}, time.max_step {} s, solver.abs_tol {:e} N",
+            p.mesh_level, p.max_step, p.abs_tol
+        )
+    }
+}
+
+impl std::str::FromStr for Fidelity {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Fidelity, String> {
+        Fidelity::ALL
+            .into_iter()
+            .find(|f| f.name() == s)
+            .ok_or_else(|| format!("unknown fidelity '{s}' (fast | default | reference)"))
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct NonlinearSolver {
@@ -79,10 +174,11 @@ pub struct NonlinearSolver {
 
 impl Default for NonlinearSolver {
     fn default() -> Self {
+        let p = Fidelity::Default.preset();
         NonlinearSolver {
-            kind: SolverKind::Newton,
+            kind: p.solver,
             rel_tol: 1e-9,
-            abs_tol: 1e-5,
+            abs_tol: p.abs_tol,
             du_tol: 1e-6,
             max_iterations: 25,
             max_broyden_updates: 12,
@@ -102,9 +198,44 @@ pub struct Time {
 
 impl Default for Time {
     fn default() -> Self {
+        let p = Fidelity::Default.preset();
         Time {
-            integrator: IntegratorKind::Houbolt,
-            max_step: 0.005,
+            integrator: p.integrator,
+            max_step: p.max_step,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fidelity_names_round_trip_through_serde_and_from_str() {
+        for (f, name) in [
+            (Fidelity::Fast, "fast"),
+            (Fidelity::Default, "default"),
+            (Fidelity::Reference, "reference"),
+        ] {
+            assert_eq!(f.name(), name);
+            assert_eq!(serde_json::to_string(&f).unwrap(), format!("\"{name}\""));
+            assert_eq!(
+                serde_json::from_str::<Fidelity>(&format!("\"{name}\"")).unwrap(),
+                f
+            );
+            assert_eq!(name.parse::<Fidelity>().unwrap(), f);
+        }
+        assert!(serde_json::from_str::<Fidelity>("\"Fast\"").is_err());
+        assert!("medium".parse::<Fidelity>().is_err());
+        assert_eq!(Fidelity::default(), Fidelity::Default);
+    }
+
+    #[test]
+    fn solver_and_time_defaults_are_the_default_preset() {
+        let p = Fidelity::Default.preset();
+        assert_eq!(NonlinearSolver::default().kind, p.solver);
+        assert_eq!(NonlinearSolver::default().abs_tol, p.abs_tol);
+        assert_eq!(Time::default().integrator, p.integrator);
+        assert_eq!(Time::default().max_step, p.max_step);
     }
 }

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::assembly::FeSystem;
 use crate::mesh::LineKind;
-use crate::params::{Materials, NonlinearSolver, Time};
+use crate::params::{Fidelity, Materials, NonlinearSolver, Time};
 use crate::simulation::{BodyState, Mode, Simulation, StepReport};
 use crate::solver::nonlinear::Settings;
 use crate::ta::geometry::fascicle_geometry;
@@ -22,6 +22,9 @@ use crate::ta::{build_ta, TaParams};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ModelConfig {
+    /// The preset this configuration was built from (see [`Fidelity`]); the fields it
+    /// sets may have been changed since.
+    pub fidelity: Fidelity,
     /// Mesh refinement level: 0 coarse, 1 default (≈ 390 hex8), 2, 3 finest.
     pub mesh_level: u32,
     /// Use the paper's three heads A, B, C instead of the two unipennate halves.
@@ -35,7 +38,8 @@ pub struct ModelConfig {
 impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
-            mesh_level: 1,
+            fidelity: Fidelity::Default,
+            mesh_level: Fidelity::Default.preset().mesh_level,
             three_heads: false,
             geometry: TaParams::default(),
             materials: Materials::default(),
@@ -46,6 +50,25 @@ impl Default for ModelConfig {
 }
 
 impl ModelConfig {
+    /// The default configuration with the preset `f` applied.
+    pub fn preset(f: Fidelity) -> ModelConfig {
+        let mut c = ModelConfig::default();
+        c.apply_fidelity(f);
+        c
+    }
+
+    /// Sets the fields of the preset `f` (mesh level, solver, integrator, internal step,
+    /// absolute tolerance) and records `f`; everything else is kept.
+    pub fn apply_fidelity(&mut self, f: Fidelity) {
+        let p = f.preset();
+        self.fidelity = f;
+        self.mesh_level = p.mesh_level;
+        self.solver.kind = p.solver;
+        self.time.integrator = p.integrator;
+        self.time.max_step = p.max_step;
+        self.solver.abs_tol = p.abs_tol;
+    }
+
     /// Checks ranges; the error text names the offending field and its allowed range.
     pub fn validate(&self) -> Result<(), ModelError> {
         let m = &self.materials;
@@ -707,5 +730,76 @@ impl Reader<'_> {
             return None;
         }
         (0..n).map(|_| self.f64()).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{IntegratorKind, SolverKind};
+
+    #[test]
+    fn default_preset_is_the_default_config() {
+        assert_eq!(
+            ModelConfig::preset(Fidelity::Default),
+            ModelConfig::default()
+        );
+        assert_eq!(ModelConfig::default().fidelity, Fidelity::Default);
+        let text = serde_json::to_string(&ModelConfig::default()).unwrap();
+        assert!(text.contains("\"fidelity\":\"default\""), "{text}");
+        // A configuration file without the field is read as the default preset.
+        let mut v = serde_json::to_value(ModelConfig::preset(Fidelity::Fast)).unwrap();
+        v.as_object_mut().unwrap().remove("fidelity");
+        let c: ModelConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(c.fidelity, Fidelity::Default);
+        assert_eq!(c.mesh_level, Fidelity::Fast.preset().mesh_level);
+    }
+
+    #[test]
+    fn a_preset_sets_its_fields_and_no_others() {
+        let mut base = ModelConfig::default();
+        base.three_heads = true;
+        base.materials.mu_muscle = 0.02;
+        base.geometry = TaParams {
+            width_mm: base.geometry.width_mm + 1.0,
+            ..base.geometry.clone()
+        };
+        base.solver.rel_tol = 1e-7;
+        base.solver.max_cutbacks = 3;
+        base.solver.max_iterations = 40;
+        base.solver.volume_tol = 2e-3;
+        for f in Fidelity::ALL {
+            let mut c = base.clone();
+            c.mesh_level = 3;
+            c.solver.kind = SolverKind::Broyden;
+            c.apply_fidelity(f);
+            let p = f.preset();
+            assert_eq!(c.fidelity, f);
+            assert_eq!(c.mesh_level, p.mesh_level, "{f:?}");
+            assert_eq!(c.solver.kind, p.solver, "{f:?}");
+            assert_eq!(c.time.integrator, p.integrator, "{f:?}");
+            assert_eq!(c.time.max_step, p.max_step, "{f:?}");
+            assert_eq!(c.solver.abs_tol, p.abs_tol, "{f:?}");
+            // everything else is that of the configuration it was applied to
+            let mut rest = c.clone();
+            rest.fidelity = base.fidelity;
+            rest.mesh_level = base.mesh_level;
+            rest.solver.kind = base.solver.kind;
+            rest.time = base.time.clone();
+            rest.solver.abs_tol = base.solver.abs_tol;
+            assert_eq!(rest, base, "{f:?}");
+            assert!(c.validate().is_ok(), "{f:?}");
+            assert_eq!(ModelConfig::preset(f).geometry, TaParams::default());
+        }
+    }
+
+    #[test]
+    fn presets_are_ordered_by_cost() {
+        let [fast, default, reference] = Fidelity::ALL.map(Fidelity::preset);
+        assert!(fast.mesh_level < default.mesh_level && default.mesh_level < reference.mesh_level);
+        assert!(fast.max_step >= default.max_step && default.max_step > reference.max_step);
+        assert!(fast.abs_tol > default.abs_tol && default.abs_tol > reference.abs_tol);
+        assert_eq!(fast.integrator, IntegratorKind::QuasiStatic);
+        assert_eq!(reference.integrator, IntegratorKind::Houbolt);
     }
 }
