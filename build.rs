@@ -389,9 +389,18 @@ fn rust_table(t: &Table, guid: &str) -> String {
             "input" => "Causality::Input",
             _ => "Causality::Output",
         };
+        let items: Vec<String> = if v.ty == "Enumeration" {
+            t.enumeration_of(v)
+                .items
+                .iter()
+                .map(|i| format!("({}, {:?})", i.value, i.name))
+                .collect()
+        } else {
+            Vec::new()
+        };
         let _ = writeln!(
             r,
-            "    Variable {{ name: {:?}, vr: {}, kind: {kind}, causality: {caus}, unit: {:?}, start: {}, min: {}, max: {}, min_exclusive: {}, max_exclusive: {}, field: {:?} }},",
+            "    Variable {{ name: {:?}, vr: {}, kind: {kind}, causality: {caus}, unit: {:?}, start: {}, min: {}, max: {}, min_exclusive: {}, max_exclusive: {}, items: &[{}], field: {:?} }},",
             v.name,
             v.vr,
             v.unit.as_deref().unwrap_or(""),
@@ -400,6 +409,7 @@ fn rust_table(t: &Table, guid: &str) -> String {
             opt(v.max),
             v.min_exclusive,
             v.max_exclusive,
+            items.join(", "),
             v.field
         );
     }

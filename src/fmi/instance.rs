@@ -1,15 +1,52 @@
 //! One FMU instance: configuration, inputs, cached outputs, the muscle, the life-cycle phase
 //! and logging. Everything here is per instance; nothing is global.
 
+use std::collections::BTreeMap;
 use std::ffi::CString;
 use std::path::PathBuf;
 
+use serde::{Deserialize, Serialize};
+
 use super::snapshot::{Phase, Snapshot};
 use super::types::{escalate, Fmi2CallbackFunctions, Status};
-use super::variables::{self, Causality, Kind, Variable, GUID, LOG_CATEGORIES, VARIABLES};
+use super::variables::{self, vr, Causality, Kind, Variable, GUID, LOG_CATEGORIES, VARIABLES};
 use crate::model::{Inputs, ModelConfig, ModelError, Muscle, OutputSet, Outputs};
 
 pub const INSTANCE_MAGIC: u64 = 0x4d79_6f46_454d_4931; // "MyoFEMI1"
+
+/// A parameter value set by the importer (range checked when it was set).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ParamValue {
+    Real(f64),
+    Integer(i32),
+}
+
+/// Parameters set by the importer, by value reference; the last value set wins.
+pub type ExplicitParams = BTreeMap<u32, ParamValue>;
+
+/// The effective configuration: the preset of `fidelity` (the default one if it was not
+/// set), then every other parameter the importer set. The order of the calls does not matter.
+pub fn effective_config(explicit: &ExplicitParams) -> ModelConfig {
+    let mut base = ModelConfig::default();
+    if let Some(&ParamValue::Integer(x)) = explicit.get(&vr::FIDELITY) {
+        variables::set_integer(vr::FIDELITY, &mut base, x);
+    }
+    let mut cfg = ModelConfig::preset(base.fidelity);
+    let (mut u, mut y) = (variables::start_inputs(), Outputs::default());
+    for (&r, &x) in explicit {
+        match x {
+            ParamValue::Real(x) => {
+                if let Some(slot) = variables::real_slot(r, &mut cfg, &mut u, &mut y) {
+                    *slot = x;
+                }
+            }
+            ParamValue::Integer(x) => {
+                variables::set_integer(r, &mut cfg, x);
+            }
+        }
+    }
+    cfg
+}
 
 /// Sends one message to the host's logger (if any); `%` is escaped, the logger is printf-like.
 pub fn emit(cb: &Fmi2CallbackFunctions, name: &CString, status: Status, category: &str, msg: &str) {
@@ -45,7 +82,10 @@ pub struct Instance {
     pub tolerance: Option<f64>,
     /// `fmi2Terminated` status: true after a discarded step.
     pub terminated: bool,
+    /// Always `effective_config(&explicit)`.
     pub config: ModelConfig,
+    /// The parameters the importer has set since instantiation or the last reset.
+    pub explicit: ExplicitParams,
     pub inputs: Inputs,
     pub outputs: Outputs,
     /// Kept across `fmi2Reset` so a sweep with an unchanged config skips the mesh set-up.
@@ -81,6 +121,7 @@ impl Instance {
             tolerance: None,
             terminated: false,
             config: ModelConfig::default(),
+            explicit: ExplicitParams::new(),
             inputs: variables::start_inputs(),
             outputs: Outputs::default(),
             muscle: None,
@@ -158,7 +199,8 @@ impl Instance {
         self.stop_time = None;
         self.tolerance = None;
         self.terminated = false;
-        self.config = ModelConfig::default();
+        self.explicit.clear();
+        self.config = effective_config(&self.explicit);
         self.inputs = variables::start_inputs();
         self.outputs = Outputs::default();
         self.live = false;
@@ -227,6 +269,24 @@ impl Instance {
         }
     }
 
+    /// Stores parameter values set by the importer (already checked) and rebuilds the
+    /// configuration from the preset and all explicitly set parameters.
+    fn set_parameters(&mut self, sets: impl IntoIterator<Item = (u32, ParamValue)>) {
+        let before = self.config.fidelity;
+        let mut explicit = self.explicit.clone();
+        explicit.extend(sets);
+        self.config = effective_config(&explicit);
+        self.explicit = explicit;
+        if self.explicit.contains_key(&vr::FIDELITY) && self.config.fidelity != before {
+            let f = self.config.fidelity;
+            self.event(&format!(
+                "fidelity = {}: {}; parameters set individually override it",
+                f.name(),
+                f.describe()
+            ));
+        }
+    }
+
     fn values_changed(&mut self) {
         // Before the first step the muscle must be re-initialised with the new values.
         if matches!(self.phase, Phase::Instantiated | Phase::InitializationMode) {
@@ -289,12 +349,18 @@ impl Instance {
             self.settable(v)?;
             v.check_value(x)?;
         }
+        let mut params = Vec::new();
         for (&vr, &x) in vrs.iter().zip(vals) {
-            if let Some(slot) =
+            if variables::lookup(vr).is_some_and(|v| v.causality == Causality::Parameter) {
+                params.push((vr, ParamValue::Real(x)));
+            } else if let Some(slot) =
                 variables::real_slot(vr, &mut self.config, &mut self.inputs, &mut self.outputs)
             {
                 *slot = x;
             }
+        }
+        if !params.is_empty() {
+            self.set_parameters(params);
         }
         if !vrs.is_empty() {
             self.values_changed();
@@ -329,10 +395,12 @@ impl Instance {
                 ));
             }
         }
-        for (&vr, &x) in vrs.iter().zip(vals) {
-            variables::set_integer(vr, &mut self.config, x);
-        }
         if !vrs.is_empty() {
+            self.set_parameters(
+                vrs.iter()
+                    .zip(vals)
+                    .map(|(&vr, &x)| (vr, ParamValue::Integer(x))),
+            );
             self.values_changed();
         }
         Ok(())
@@ -417,6 +485,7 @@ impl Instance {
             stop_time: self.stop_time,
             terminated: self.terminated,
             config: self.config.clone(),
+            explicit: self.explicit.iter().map(|(&r, &x)| (r, x)).collect(),
             inputs: self.inputs.clone(),
             outputs: self.outputs.clone(),
             muscle,
@@ -428,6 +497,30 @@ impl Instance {
             return Err(format!("state of model {}, this FMU is {GUID}", s.guid));
         }
         s.config.validate().map_err(|e| e.to_string())?;
+        let mut explicit = ExplicitParams::new();
+        for &(r, x) in &s.explicit {
+            let v = variables::lookup(r)
+                .filter(|v| v.causality == Causality::Parameter)
+                .ok_or_else(|| format!("state sets {r}, which is not a parameter"))?;
+            match (v.kind, x) {
+                (Kind::Real, ParamValue::Real(x)) => v.check_value(x)?,
+                (Kind::Integer | Kind::Enumeration, ParamValue::Integer(x)) => {
+                    v.check_value(x as f64)?
+                }
+                _ => {
+                    return Err(format!(
+                        "state sets {} with a value of the wrong type",
+                        v.name
+                    ))
+                }
+            }
+            if explicit.insert(r, x).is_some() {
+                return Err(format!("state sets {} twice", v.name));
+            }
+        }
+        if effective_config(&explicit) != s.config {
+            return Err("state's configuration does not follow from its parameters".into());
+        }
         let stepping = matches!(
             s.phase,
             Phase::StepComplete | Phase::StepFailed | Phase::Terminated
@@ -480,6 +573,7 @@ impl Instance {
         self.start_time = s.start_time;
         self.stop_time = s.stop_time;
         self.config = s.config.clone();
+        self.explicit = s.explicit.iter().copied().collect();
         self.inputs = s.inputs.clone();
         self.outputs = s.outputs.clone();
         Ok(())

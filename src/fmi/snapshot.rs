@@ -7,10 +7,11 @@
 
 use serde_json::{Map, Number, Value};
 
+use super::instance::ParamValue;
 use crate::model::{Inputs, ModelConfig, Outputs};
 
 pub const MAGIC: &[u8; 8] = b"MyoFEMst";
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const MAX_DEPTH: usize = 64;
 
 /// Life-cycle state of an instance (the FMI 2.0 co-simulation state machine).
@@ -51,6 +52,9 @@ pub struct Snapshot {
     pub stop_time: Option<f64>,
     pub terminated: bool,
     pub config: ModelConfig,
+    /// The parameters the importer had set, by value reference (`config` is the preset
+    /// with these applied).
+    pub explicit: Vec<(u32, ParamValue)>,
     pub inputs: Inputs,
     pub outputs: Outputs,
     /// `Muscle::save_state()` once the muscle exists.
@@ -229,6 +233,7 @@ impl Snapshot {
         p.f64(self.stop_time.unwrap_or(0.0));
         p.u8(self.terminated as u8);
         p.serde(&self.config)?;
+        p.serde(&self.explicit)?;
         p.serde(&self.inputs)?;
         p.serde(&self.outputs)?;
         p.u8(self.muscle.is_some() as u8);
@@ -287,6 +292,7 @@ impl Snapshot {
         let stop = r.f64()?;
         let terminated = r.flag()?;
         let config = r.serde("config")?;
+        let explicit = r.serde("explicit parameters")?;
         let inputs = r.serde("inputs")?;
         let outputs = r.serde("outputs")?;
         let has_muscle = r.flag()?;
@@ -302,6 +308,7 @@ impl Snapshot {
             stop_time: has_stop.then_some(stop),
             terminated,
             config,
+            explicit,
             inputs,
             outputs,
             muscle: has_muscle.then_some(muscle),
@@ -324,6 +331,7 @@ mod tests {
             stop_time: Some(1.0),
             terminated: false,
             config,
+            explicit: vec![(100, ParamValue::Integer(0)), (104, ParamValue::Real(1e-4))],
             inputs: Inputs {
                 mtu_length: 0.2926,
                 mtu_velocity: -0.0,

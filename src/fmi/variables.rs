@@ -29,6 +29,8 @@ pub struct Variable {
     pub max: Option<f64>,
     pub min_exclusive: bool,
     pub max_exclusive: bool,
+    /// Enumeration items (value, name); empty for other kinds.
+    pub items: &'static [(i32, &'static str)],
     /// The `ModelConfig` / `Inputs` / `Outputs` field it maps to.
     pub field: &'static str,
 }
@@ -36,6 +38,18 @@ pub struct Variable {
 impl Variable {
     /// `Err(message)` naming the variable and its range if `v` is not allowed.
     pub fn check_value(&self, v: f64) -> Result<(), String> {
+        if !self.items.is_empty() {
+            return if self.items.iter().any(|&(x, _)| x as f64 == v) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{} = {} rejected: allowed {}",
+                    self.name,
+                    v,
+                    self.range_text()
+                ))
+            };
+        }
         let lo_ok = match self.min {
             Some(m) if self.min_exclusive => v > m,
             Some(m) => v >= m,
@@ -58,7 +72,16 @@ impl Variable {
         }
     }
 
+    /// The allowed values: an interval, or the items of an enumeration.
     pub fn range_text(&self) -> String {
+        if !self.items.is_empty() {
+            let items: Vec<String> = self
+                .items
+                .iter()
+                .map(|(x, name)| format!("{x} ({name})"))
+                .collect();
+            return items.join(", ");
+        }
         let lo = match self.min {
             Some(m) => format!("{}{}", if self.min_exclusive { "(" } else { "[" }, m),
             None => "(-inf".into(),
@@ -125,6 +148,43 @@ mod tests {
             };
             assert_eq!(start, actual, "{} ({})", v.name, v.field);
         }
+    }
+
+    /// The preset values written in `variables.json` are those of `Fidelity::preset`.
+    #[test]
+    fn fidelity_descriptions_state_the_preset_values() {
+        use crate::params::Fidelity;
+        let v = lookup(vr::FIDELITY).unwrap();
+        assert_eq!(v.kind, Kind::Enumeration);
+        assert_eq!(v.field, "config.fidelity");
+        for (i, f) in Fidelity::ALL.into_iter().enumerate() {
+            let value = i as i32 + 1;
+            assert_eq!(v.items[i], (value, f.name()));
+            let mut cfg = ModelConfig::default();
+            assert!(set_integer(vr::FIDELITY, &mut cfg, value));
+            assert_eq!(cfg.fidelity, f);
+            assert_eq!(
+                get_integer(vr::FIDELITY, &cfg, &Outputs::default()),
+                Some(value)
+            );
+            let item = format!(
+                "<Item name=\"{}\" value=\"{value}\" description=\"{}\"/>",
+                f.name(),
+                f.describe()
+            );
+            assert!(MODEL_DESCRIPTION_XML.contains(&item), "missing {item}");
+            let in_variable = format!("{} = {}", f.name(), f.describe());
+            assert!(
+                MODEL_DESCRIPTION_XML.contains(&in_variable),
+                "fidelity description lacks '{in_variable}'"
+            );
+        }
+        for bad in [0, 4, -1] {
+            let e = v.check_value(bad as f64).unwrap_err();
+            assert!(e.contains(&format!("fidelity = {bad} rejected")), "{e}");
+            assert!(e.contains("1 (fast), 2 (default), 3 (reference)"), "{e}");
+        }
+        assert!(v.check_value(2.5).is_err());
     }
 
     #[test]
