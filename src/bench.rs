@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use crate::experiments::{run_paper, Work};
 use crate::model::{Inputs, ModelConfig, ModelError, Muscle, OutputSet};
-use crate::params::{IntegratorKind, SolverKind};
+use crate::params::{Fidelity, IntegratorKind, SolverKind};
 use crate::ta::ankle::{mtu_length_mm, mtu_length_slope_mm_per_deg};
 
 /// A named fidelity setting.
@@ -16,6 +16,17 @@ use crate::ta::ankle::{mtu_length_mm, mtu_length_slope_mm_per_deg};
 pub struct Setting {
     pub name: String,
     pub config: ModelConfig,
+}
+
+impl Setting {
+    /// The configuration of a `fidelity` preset, named after it (`fast`, `default`,
+    /// `reference`): exactly what the FMU parameter `fidelity` gives.
+    pub fn preset(f: Fidelity) -> Setting {
+        Setting {
+            name: f.name().into(),
+            config: ModelConfig::preset(f),
+        }
+    }
 }
 
 /// Builds a setting from the default configuration.
@@ -39,6 +50,32 @@ pub fn setting(
         name: name.into(),
         config: c,
     }
+}
+
+/// The settings `myofem bench` runs against `Setting::preset(Fidelity::Reference)`:
+/// the `fast` and `default` presets (exactly what the FMU parameter `fidelity` gives) and
+/// single changes around them.
+pub fn settings() -> Vec<Setting> {
+    use IntegratorKind::*;
+    use SolverKind::*;
+    vec![
+        Setting::preset(Fidelity::Fast),
+        setting(
+            "L0 broyden quasistatic",
+            0,
+            Broyden,
+            QuasiStatic,
+            0.01,
+            1e-3,
+        ),
+        setting("L0", 0, Newton, Houbolt, 0.01, 1e-5),
+        setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-5),
+        setting("L1 broyden", 1, Broyden, Houbolt, 0.01, 1e-5),
+        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.01, 1e-5),
+        Setting::preset(Fidelity::Default),
+        setting("L1 tol 1e-3 N", 1, Newton, Houbolt, 0.01, 1e-3),
+        setting("L2", 2, Newton, Houbolt, 0.01, 1e-5),
+    ]
 }
 
 /// The gait-like cycle: θ(t) = 5° + 15° sin(2πt) (−10° … +20°), activation bursts
@@ -439,4 +476,25 @@ pub fn render_kernels(rows: &[KernelRow]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_settings_named_after_presets_are_the_presets() {
+        let all = settings();
+        for f in [Fidelity::Fast, Fidelity::Default] {
+            let s = all.iter().find(|s| s.name == f.name()).expect(f.name());
+            assert_eq!(s.config, ModelConfig::preset(f));
+        }
+        let r = Setting::preset(Fidelity::Reference);
+        assert_eq!(r.name, "reference");
+        assert_eq!(r.config, ModelConfig::preset(Fidelity::Reference));
+        let mut names: Vec<_> = all.iter().map(|s| s.name.as_str()).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), all.len(), "setting names are unique");
+    }
 }

@@ -9,45 +9,56 @@ commands:
   fmu [--out DIR]      write MyoFEM.fmu (default DIR: target/fmu)
   paper [OPTIONS]      run the paper's three TA experiments natively and print the
                        results next to the targets
-      --level N        mesh level 0..3 (default 1, about 390 hex8)
+      --fidelity F     fast | default | reference: preset of mesh level, solver,
+                       integrator, internal step and tolerance (default: default)
+      --level N        mesh level 0..3 (default 1, 400 hex8)
       --solver S       newton | broyden (default newton)
       --integrator I   houbolt | quasistatic (default houbolt)
       --json FILE      also write the results as JSON
       --vtu DIR        also write VTU files (passive states, every step of the a = 1
                        isometric run) with .pvd series into DIR
       --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)
+                       Whatever the order of the options: --config is the base,
+                       --fidelity replaces the preset's fields of it, and --level,
+                       --solver, --integrator override both.
   bench [--runs N] [--scenes paper,gait,step] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
                        DIR/bench.json (default DIR: results/bench)
   bench-kernels        time per assembly, factorisation and solve, Newton iterations per
                        load step, on the default (400 hex8) and finest (3440 hex8) meshes";
 
-/// Model configuration from the common command-line options.
+/// Model configuration from the common command-line options. The order of the options
+/// does not matter: the `--config` file (or the default configuration) is the base, a
+/// `--fidelity` preset is applied to it, then `--level`, `--solver` and `--integrator`.
 fn config_from(
     args: &[String],
 ) -> Result<(myofem::model::ModelConfig, Vec<(String, String)>), String> {
-    use myofem::params::{IntegratorKind, SolverKind};
-    let mut cfg = myofem::model::ModelConfig::default();
+    use myofem::params::{Fidelity, IntegratorKind, SolverKind};
+    let (mut file, mut fidelity, mut level, mut solver, mut integrator) =
+        (None, None, None, None, None);
     let mut rest = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut val = || it.next().cloned().ok_or(format!("{a} needs a value"));
         match a.as_str() {
-            "--config" => {
-                let path = val()?;
-                let text = std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?;
-                cfg = serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
+            "--config" => file = Some(val()?),
+            "--fidelity" => {
+                fidelity = Some(
+                    val()?
+                        .parse::<Fidelity>()
+                        .map_err(|e| format!("--fidelity: {e}"))?,
+                )
             }
-            "--level" => cfg.mesh_level = val()?.parse().map_err(|e| format!("--level: {e}"))?,
+            "--level" => level = Some(val()?.parse().map_err(|e| format!("--level: {e}"))?),
             "--solver" => {
-                cfg.solver.kind = match val()?.as_str() {
+                solver = Some(match val()?.as_str() {
                     "newton" => SolverKind::Newton,
                     "broyden" => SolverKind::Broyden,
                     o => return Err(format!("--solver: unknown '{o}' (newton | broyden)")),
-                }
+                })
             }
             "--integrator" => {
-                cfg.time.integrator = match val()?.as_str() {
+                integrator = Some(match val()?.as_str() {
                     "houbolt" => IntegratorKind::Houbolt,
                     "quasistatic" => IntegratorKind::QuasiStatic,
                     o => {
@@ -55,11 +66,30 @@ fn config_from(
                             "--integrator: unknown '{o}' (houbolt | quasistatic)"
                         ))
                     }
-                }
+                })
             }
             other if other.starts_with("--") => rest.push((other.to_string(), val()?)),
             other => return Err(format!("unexpected argument '{other}'\n{USAGE}")),
         }
+    }
+    let mut cfg = match file {
+        Some(path) => {
+            let text = std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?;
+            serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?
+        }
+        None => myofem::model::ModelConfig::default(),
+    };
+    if let Some(f) = fidelity {
+        cfg.apply_fidelity(f);
+    }
+    if let Some(l) = level {
+        cfg.mesh_level = l;
+    }
+    if let Some(s) = solver {
+        cfg.solver.kind = s;
+    }
+    if let Some(i) = integrator {
+        cfg.time.integrator = i;
     }
     cfg.validate().map_err(|e| e.to_string())?;
     Ok((cfg, rest))
@@ -131,8 +161,8 @@ fn fmu(args: &[String]) -> Result<(), String> {
 }
 
 fn bench(args: &[String]) -> Result<(), String> {
-    use myofem::bench::{bench_scene, csv, render, setting, Scene};
-    use myofem::params::{IntegratorKind::*, SolverKind::*};
+    use myofem::bench::{bench_scene, csv, render, Scene, Setting};
+    use myofem::params::Fidelity;
     let (mut runs, mut out) = (3usize, PathBuf::from("results/bench"));
     let mut scenes = vec![Scene::ActivationStep, Scene::Gait, Scene::Paper];
     let mut it = args.iter();
@@ -155,17 +185,8 @@ fn bench(args: &[String]) -> Result<(), String> {
             o => return Err(format!("bench: unknown argument '{o}'\n{USAGE}")),
         }
     }
-    let reference = setting("reference", 2, Newton, Houbolt, 0.0025, 1e-6);
-    let settings = [
-        setting("fast", 0, Broyden, QuasiStatic, 0.01, 1e-3),
-        setting("L0", 0, Newton, Houbolt, 0.01, 1e-5),
-        setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-5),
-        setting("L1 broyden", 1, Broyden, Houbolt, 0.01, 1e-5),
-        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.01, 1e-5),
-        setting("default", 1, Newton, Houbolt, 0.005, 1e-5),
-        setting("L1 tol 1e-3 N", 1, Newton, Houbolt, 0.01, 1e-3),
-        setting("L2", 2, Newton, Houbolt, 0.01, 1e-5),
-    ];
+    let reference = Setting::preset(Fidelity::Reference);
+    let settings = myofem::bench::settings();
     let mut rows = Vec::new();
     for sc in scenes {
         // The paper protocol is long: one timed run of it.
