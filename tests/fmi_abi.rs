@@ -738,3 +738,249 @@ fn states_carry_phase_and_configuration() {
     f.free_state(s);
     g.free_state(s2);
 }
+
+// ---- the fidelity preset ----
+
+use myofem::params::{Fidelity, IntegratorKind, SolverKind};
+
+/// Enumeration value of a preset in the model description (1 fast, 2 default, 3 reference).
+fn fid(f: Fidelity) -> i32 {
+    Fidelity::ALL.iter().position(|&g| g == f).unwrap() as i32 + 1
+}
+
+/// The parameters a preset sets, read back through the FMI getters.
+#[derive(Debug, PartialEq)]
+struct PresetFields {
+    fidelity: i32,
+    mesh_level: i32,
+    solver: i32,
+    integrator: i32,
+    max_step: f64,
+    abs_tol: f64,
+}
+
+impl Fmu {
+    /// A new instance in initialisation mode, where parameters can be set and read.
+    fn configuring() -> Fmu {
+        let f = Fmu::new();
+        f.enter_init();
+        f
+    }
+
+    fn enter_init(&self) {
+        unsafe {
+            assert_eq!(fmi2SetupExperiment(self.c, 0, 0.0, 0.0, 1, 10.0), OK);
+            assert_eq!(fmi2EnterInitializationMode(self.c), OK);
+        }
+    }
+
+    fn preset_fields(&self) -> PresetFields {
+        PresetFields {
+            fidelity: self.int(vr::FIDELITY),
+            mesh_level: self.int(vr::MESH_LEVEL),
+            solver: self.int(vr::SOLVER_METHOD),
+            integrator: self.int(vr::INTEGRATOR),
+            max_step: self.real(vr::TIME_MAX_STEP),
+            abs_tol: self.real(vr::SOLVER_ABS_TOL),
+        }
+    }
+}
+
+/// What the getters must return for preset `f` with nothing else set.
+fn expected(f: Fidelity) -> PresetFields {
+    let p = f.preset();
+    PresetFields {
+        fidelity: fid(f),
+        mesh_level: p.mesh_level as i32,
+        solver: match p.solver {
+            SolverKind::Newton => 1,
+            SolverKind::Broyden => 2,
+        },
+        integrator: match p.integrator {
+            IntegratorKind::Houbolt => 1,
+            IntegratorKind::QuasiStatic => 2,
+        },
+        max_step: p.max_step,
+        abs_tol: p.abs_tol,
+    }
+}
+
+#[test]
+fn fidelity_alone_sets_its_preset() {
+    let f = Fmu::configuring();
+    assert_eq!(f.preset_fields(), expected(Fidelity::Default));
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    let fast = f.preset_fields();
+    assert_eq!(fast, expected(Fidelity::Fast));
+    assert_eq!(fast.mesh_level, 0);
+    assert_eq!(fast.integrator, 2, "quasistatic");
+    assert!(
+        f.log.has("fidelity = fast: mesh.level 0"),
+        "{}",
+        f.log.dump()
+    );
+    // Parameters outside the preset keep their values.
+    assert_eq!(f.real(vr::SOLVER_REL_TOL), 1e-9);
+    assert_eq!(f.real(vr::MATERIAL_MU_MUSCLE), 0.015);
+    // A second preset replaces the first one entirely.
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Reference)), OK);
+    assert_eq!(f.preset_fields(), expected(Fidelity::Reference));
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Default)), OK);
+    assert_eq!(f.preset_fields(), expected(Fidelity::Default));
+}
+
+#[test]
+fn explicit_parameters_override_the_preset_in_any_order() {
+    // fidelity first, then mesh.level; and the reverse
+    let a = Fmu::configuring();
+    assert_eq!(a.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    assert_eq!(a.set_int(vr::MESH_LEVEL, 2), OK);
+    let b = Fmu::configuring();
+    assert_eq!(b.set_int(vr::MESH_LEVEL, 2), OK);
+    assert_eq!(b.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    // both in one call, in either order
+    let c = Fmu::configuring();
+    let d = Fmu::configuring();
+    unsafe {
+        let rs = [vr::FIDELITY, vr::MESH_LEVEL];
+        let vs = [fid(Fidelity::Fast), 2];
+        assert_eq!(fmi2SetInteger(c.c, rs.as_ptr(), 2, vs.as_ptr()), OK);
+        let rs = [vr::MESH_LEVEL, vr::FIDELITY];
+        let vs = [2, fid(Fidelity::Fast)];
+        assert_eq!(fmi2SetInteger(d.c, rs.as_ptr(), 2, vs.as_ptr()), OK);
+    }
+    let want = PresetFields {
+        mesh_level: 2,
+        ..expected(Fidelity::Fast)
+    };
+    for (name, f) in [("a", &a), ("b", &b), ("c", &c), ("d", &d)] {
+        assert_eq!(f.preset_fields(), want, "{name}");
+    }
+
+    // A Real override survives a later change of preset; the last value set wins.
+    let e = Fmu::configuring();
+    assert_eq!(e.set_real(vr::SOLVER_ABS_TOL, 1e-4), OK);
+    assert_eq!(e.set_int(vr::FIDELITY, fid(Fidelity::Reference)), OK);
+    assert_eq!(e.set_real(vr::TIME_MAX_STEP, 0.02), OK);
+    assert_eq!(e.set_real(vr::TIME_MAX_STEP, 0.004), OK);
+    assert_eq!(e.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    assert_eq!(
+        e.preset_fields(),
+        PresetFields {
+            abs_tol: 1e-4,
+            max_step: 0.004,
+            ..expected(Fidelity::Fast)
+        }
+    );
+    // Setting a parameter to the value it already has still makes it explicit.
+    let g = Fmu::configuring();
+    assert_eq!(g.set_int(vr::MESH_LEVEL, 1), OK);
+    assert_eq!(g.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    assert_eq!(g.int(vr::MESH_LEVEL), 1);
+}
+
+#[test]
+fn bad_fidelity_values_are_errors_that_change_nothing() {
+    let f = Fmu::configuring();
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    assert_eq!(f.set_real(vr::SOLVER_ABS_TOL, 1e-4), OK);
+    let before = f.preset_fields();
+    for bad in [0, 4, -1, i32::MAX] {
+        f.log.take();
+        assert_eq!(f.set_int(vr::FIDELITY, bad), ERROR, "{bad}");
+        let needle = format!("fidelity = {bad} rejected");
+        assert!(f.log.has(&needle), "{needle}: {}", f.log.dump());
+        assert!(
+            f.log.has("allowed 1 (fast), 2 (default), 3 (reference)"),
+            "{}",
+            f.log.dump()
+        );
+        assert_eq!(f.preset_fields(), before, "{bad}");
+    }
+    // A batch with a bad fidelity stores none of its values.
+    unsafe {
+        let rs = [vr::MESH_LEVEL, vr::FIDELITY];
+        let vs = [3, 4];
+        assert_eq!(fmi2SetInteger(f.c, rs.as_ptr(), 2, vs.as_ptr()), ERROR);
+    }
+    assert_eq!(f.preset_fields(), before);
+    // ... and the earlier explicit values still apply under a new preset.
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Reference)), OK);
+    assert_eq!(f.real(vr::SOLVER_ABS_TOL), 1e-4);
+    assert_eq!(
+        f.int(vr::MESH_LEVEL),
+        expected(Fidelity::Reference).mesh_level
+    );
+    // fixed after initialisation like every parameter
+    unsafe { assert_eq!(fmi2ExitInitializationMode(f.c), OK, "{}", f.log.dump()) };
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Fast)), ERROR);
+    assert!(f.log.has("fidelity is a fixed parameter"));
+    assert_eq!(f.int(vr::FIDELITY), fid(Fidelity::Reference));
+}
+
+#[test]
+fn reset_forgets_the_preset_and_the_explicit_parameters() {
+    let f = Fmu::configuring();
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    assert_eq!(f.set_real(vr::SOLVER_ABS_TOL, 1e-4), OK);
+    assert_eq!(f.set_int(vr::SOLVER_METHOD, 2), OK);
+    assert_eq!(f.int(vr::MESH_LEVEL), 0);
+    unsafe { assert_eq!(fmi2Reset(f.c), OK) };
+    f.enter_init();
+    assert_eq!(f.preset_fields(), expected(Fidelity::Default));
+    assert_eq!(f.int(vr::MESH_LEVEL), 1);
+    // the overrides made before the reset are gone too
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Reference)), OK);
+    assert_eq!(f.preset_fields(), expected(Fidelity::Reference));
+}
+
+#[test]
+fn states_carry_the_preset_and_the_explicit_parameters() {
+    let f = Fmu::configuring();
+    assert_eq!(f.set_int(vr::MESH_LEVEL, 0), OK);
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    let s = f.get_state();
+    let blob = f.serialize(s);
+    // A change after the state was taken is undone by restoring it.
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Reference)), OK);
+    unsafe { assert_eq!(fmi2SetFMUstate(f.c, s), OK) };
+    assert_eq!(f.preset_fields(), expected(Fidelity::Fast));
+    // In another instance: mesh.level stays explicit under a new preset.
+    let g = Fmu::configuring();
+    let (st, s2) = g.deserialize(&blob);
+    assert_eq!(st, OK, "{}", g.log.dump());
+    unsafe { assert_eq!(fmi2SetFMUstate(g.c, s2), OK, "{}", g.log.dump()) };
+    assert_eq!(g.preset_fields(), expected(Fidelity::Fast));
+    assert_eq!(g.set_int(vr::FIDELITY, fid(Fidelity::Reference)), OK);
+    assert_eq!(
+        g.preset_fields(),
+        PresetFields {
+            mesh_level: 0,
+            ..expected(Fidelity::Reference)
+        }
+    );
+    f.free_state(s);
+    g.free_state(s2);
+}
+
+#[test]
+fn the_fast_preset_runs() {
+    let f = Fmu::new();
+    assert_eq!(f.set_int(vr::FIDELITY, fid(Fidelity::Fast)), OK);
+    f.init();
+    assert!(
+        f.log.has(&format!(
+            "muscle built: mesh level {}",
+            Fidelity::Fast.preset().mesh_level
+        )),
+        "{}",
+        f.log.dump()
+    );
+    assert_eq!(f.set_real(vr::ACTIVATION, 0.5), OK);
+    for i in 0..5 {
+        assert_eq!(f.step(i as f64 * 0.01, 0.01), OK, "{}", f.log.dump());
+    }
+    let force = f.real(vr::TENDON_FORCE);
+    assert!(force.is_finite() && force > 0.0, "tendon force {force} N");
+    assert_eq!(f.preset_fields(), expected(Fidelity::Fast));
+}

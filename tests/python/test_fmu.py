@@ -144,7 +144,8 @@ def test_model_description(md):
         "compartment.deep.drive", "tendon.force", "fascicle.superficial.length",
         "fascicle.deep.length", "fascicle.superficial.pennation", "fascicle.deep.pennation",
         "tendon.stiffness", "solver.iterations", "solver.factorizations", "volume.error",
-        "mesh.level", "solver.method", "integrator", "material.mu_muscle", "time.max_step",
+        "fidelity", "mesh.level", "solver.method", "integrator", "material.mu_muscle",
+        "time.max_step",
     ]:
         assert n in names, n
     pen = next(v for v in md.modelVariables if v.name == "fascicle.deep.pennation")
@@ -173,6 +174,46 @@ def test_simulate_fmu_with_an_input_signal(md):
     for name in res.dtype.names:
         assert np.all(np.isfinite(res[name])), name
     assert np.all(res["solver.iterations"][1:] >= 0)
+
+
+def test_fidelity_start_value_selects_a_preset(md):
+    var = next(v for v in md.modelVariables if v.name == "fidelity")
+    assert (var.type, var.causality, var.variability) == ("Enumeration", "parameter", "fixed")
+    items = {i.name: int(i.value) for i in var.declaredType.items}
+    assert items == {"fast": 1, "default": 2, "reference": 3}
+    assert int(var.start) == items["default"]
+    t = np.linspace(0.0, 0.1, 11)
+    signal = np.array(
+        [(x, 0.30, 0.0, 0.5) for x in t],
+        dtype=[("time", float), ("mtu.length", float), ("mtu.velocity", float), ("activation", float)],
+    )
+    recorded = ["tendon.force", "mesh.level", "integrator", "time.max_step"]
+
+    def run(**start_values):
+        # fmpy sets an Enumeration start value with fmi2SetInteger (its item value).
+        return simulate_fmu(
+            str(FMU), stop_time=0.1, output_interval=0.01, input=signal,
+            start_values=start_values, output=recorded,
+        )
+
+    fast = run(fidelity=items["fast"])
+    default = run(fidelity=items["default"])
+    assert list(fast["mesh.level"]) == [0] * len(fast)
+    assert list(fast["integrator"]) == [2] * len(fast)  # quasistatic
+    assert np.all(fast["time.max_step"] == 0.01)
+    assert list(default["mesh.level"]) == [1] * len(default)
+    assert list(default["integrator"]) == [1] * len(default)  # houbolt
+    for res in (fast, default):
+        assert np.all(np.isfinite(res["tendon.force"]))
+        assert res["tendon.force"][-1] > 0.0
+    gap = np.max(np.abs(fast["tendon.force"] - default["tendon.force"]))
+    assert gap > 1e-3 * np.max(np.abs(default["tendon.force"])), gap
+    # A parameter given next to the preset overrides it (fmpy sets fidelity first).
+    mixed = run(fidelity=items["fast"], **{"mesh.level": 1})
+    assert list(mixed["mesh.level"]) == [1] * len(mixed)
+    assert list(mixed["integrator"]) == [2] * len(mixed)
+    with pytest.raises(FMICallException):
+        run(fidelity=4)
 
 
 def test_fmu_state_round_trip_is_exact(md, vr, unzipped):
