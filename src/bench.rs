@@ -486,7 +486,7 @@ mod tests {
     fn bench_settings_named_after_presets_are_the_presets() {
         let all = settings();
         for f in [Fidelity::Fast, Fidelity::Default] {
-            let s = all.iter().find(|s| s.name == f.name()).expect(f.name());
+            let s = all.iter().find(|s| s.name == f.name()).unwrap();
             assert_eq!(s.config, ModelConfig::preset(f));
         }
         let r = Setting::preset(Fidelity::Reference);

@@ -757,13 +757,15 @@ mod tests {
 
     #[test]
     fn a_preset_sets_its_fields_and_no_others() {
-        let mut base = ModelConfig::default();
-        base.three_heads = true;
-        base.materials.mu_muscle = 0.02;
-        base.geometry = TaParams {
-            width_mm: base.geometry.width_mm + 1.0,
-            ..base.geometry.clone()
+        let mut base = ModelConfig {
+            three_heads: true,
+            geometry: TaParams {
+                width_mm: TaParams::default().width_mm + 1.0,
+                ..TaParams::default()
+            },
+            ..ModelConfig::default()
         };
+        base.materials.mu_muscle = 0.02;
         base.solver.rel_tol = 1e-7;
         base.solver.max_cutbacks = 3;
         base.solver.max_iterations = 40;
