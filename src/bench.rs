@@ -54,7 +54,7 @@ pub fn setting(
 
 /// The settings `myofem bench` runs against `Setting::preset(Fidelity::Reference)`:
 /// the `fast` and `default` presets (exactly what the FMU parameter `fidelity` gives) and
-/// single changes around them.
+/// single changes of the default (level 1, Newton, Houbolt, 5 ms, 1e-3 N).
 pub fn settings() -> Vec<Setting> {
     use IntegratorKind::*;
     use SolverKind::*;
@@ -68,14 +68,26 @@ pub fn settings() -> Vec<Setting> {
             0.01,
             1e-3,
         ),
-        setting("L0", 0, Newton, Houbolt, 0.01, 1e-5),
-        setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-5),
-        setting("L1 broyden", 1, Broyden, Houbolt, 0.01, 1e-5),
-        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.01, 1e-5),
+        setting("L0", 0, Newton, Houbolt, 0.005, 1e-3),
         Setting::preset(Fidelity::Default),
-        setting("L1 tol 1e-3 N", 1, Newton, Houbolt, 0.01, 1e-3),
-        setting("L2", 2, Newton, Houbolt, 0.01, 1e-5),
+        setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-3),
+        setting("L1 dt 2.5 ms", 1, Newton, Houbolt, 0.0025, 1e-3),
+        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.005, 1e-3),
+        setting("L1 broyden", 1, Broyden, Houbolt, 0.005, 1e-3),
+        setting("L1 tol 1e-5 N", 1, Newton, Houbolt, 0.005, 1e-5),
+        setting("L2", 2, Newton, Houbolt, 0.005, 1e-3),
     ]
+}
+
+/// The settings for one scene: all of [`settings`], except that the paper protocol
+/// (6 s simulated, one timed run) leaves out the two slowest level-1 variations.
+pub fn settings_for(scene: Scene) -> Vec<Setting> {
+    settings()
+        .into_iter()
+        .filter(|s| {
+            scene != Scene::Paper || !matches!(s.name.as_str(), "L1 broyden" | "L1 dt 2.5 ms")
+        })
+        .collect()
 }
 
 /// The gait-like cycle: θ(t) = 5° + 15° sin(2πt) (−10° … +20°), activation bursts
@@ -112,6 +124,7 @@ pub fn run_trace(
     let mut m = Muscle::new(cfg)?;
     m.initialize(&u(0.0))?;
     let mut tr = Trace::default();
+    tr.work.add_initialization(&m);
     for k in 0..n {
         let t = k as f64 * h;
         m.step(t, h, &u(t))?;

@@ -86,9 +86,30 @@ pub struct ConfigSummary {
 /// Work counters of a protocol run.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Work {
+    /// Communication steps.
     pub steps: u64,
+    /// Nonlinear iterations and factorisations, of the steps and the initial equilibria.
     pub iterations: u64,
     pub factorizations: u64,
+    /// Initial equilibria solved, and those restored from an earlier solve.
+    #[serde(default)]
+    pub initializations: u64,
+    #[serde(default)]
+    pub initializations_reused: u64,
+}
+
+impl Work {
+    /// Counts the work of the initial equilibrium `m` has just reached.
+    pub fn add_initialization(&mut self, m: &Muscle) {
+        if m.initialized_from_cache() {
+            self.initializations_reused += 1;
+        } else {
+            let r = m.last_report();
+            self.initializations += 1;
+            self.iterations += r.iterations as u64;
+            self.factorizations += r.factorizations as u64;
+        }
+    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -132,6 +153,7 @@ pub fn isometric_with(
     on_step: &mut dyn FnMut(&mut Muscle, f64) -> Result<(), ModelError>,
 ) -> Result<Outputs, ModelError> {
     m.initialize(&inputs(l_mm, 0.0, drives))?;
+    work.add_initialization(m);
     let n = (T_END / STEP).round() as usize;
     for k in 0..n {
         let t = k as f64 * STEP;
@@ -269,6 +291,7 @@ pub fn run_paper(
     for (theta, l) in PASSIVE_ANGLES {
         progress(done, total, &format!("passive {theta:+.0}°"));
         m.initialize(&inputs(l, 0.0, &two))?;
+        res.work.add_initialization(&m);
         res.passive.push(PassivePoint {
             theta_deg: theta,
             mtu_length_m: l * 1e-3,

@@ -14,13 +14,15 @@ commands:
       --level N        mesh level 0..3 (default 1, 400 hex8)
       --solver S       newton | broyden (default newton)
       --integrator I   houbolt | quasistatic (default houbolt)
+      --max-step S     largest internal time step in s (default 0.005)
+      --abs-tol N      absolute residual tolerance in N (default 0.001)
       --json FILE      also write the results as JSON
       --vtu DIR        also write VTU files (passive states, every step of the a = 1
                        isometric run) with .pvd series into DIR
       --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)
                        Whatever the order of the options: --config is the base,
                        --fidelity replaces the preset's fields of it, and --level,
-                       --solver, --integrator override both.
+                       --solver, --integrator, --max-step, --abs-tol override both.
   bench [--runs N] [--scenes paper,gait,step] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
                        DIR/bench.json (default DIR: results/bench)
@@ -29,13 +31,15 @@ commands:
 
 /// Model configuration from the common command-line options. The order of the options
 /// does not matter: the `--config` file (or the default configuration) is the base, a
-/// `--fidelity` preset is applied to it, then `--level`, `--solver` and `--integrator`.
+/// `--fidelity` preset is applied to it, then `--level`, `--solver`, `--integrator`,
+/// `--max-step` and `--abs-tol`.
 fn config_from(
     args: &[String],
 ) -> Result<(myofem::model::ModelConfig, Vec<(String, String)>), String> {
     use myofem::params::{Fidelity, IntegratorKind, SolverKind};
     let (mut file, mut fidelity, mut level, mut solver, mut integrator) =
         (None, None, None, None, None);
+    let (mut max_step, mut abs_tol): (Option<f64>, Option<f64>) = (None, None);
     let mut rest = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -50,6 +54,10 @@ fn config_from(
                 )
             }
             "--level" => level = Some(val()?.parse().map_err(|e| format!("--level: {e}"))?),
+            "--max-step" => {
+                max_step = Some(val()?.parse().map_err(|e| format!("--max-step: {e}"))?)
+            }
+            "--abs-tol" => abs_tol = Some(val()?.parse().map_err(|e| format!("--abs-tol: {e}"))?),
             "--solver" => {
                 solver = Some(match val()?.as_str() {
                     "newton" => SolverKind::Newton,
@@ -90,6 +98,12 @@ fn config_from(
     }
     if let Some(i) = integrator {
         cfg.time.integrator = i;
+    }
+    if let Some(h) = max_step {
+        cfg.time.max_step = h;
+    }
+    if let Some(t) = abs_tol {
+        cfg.solver.abs_tol = t;
     }
     cfg.validate().map_err(|e| e.to_string())?;
     Ok((cfg, rest))
@@ -186,9 +200,9 @@ fn bench(args: &[String]) -> Result<(), String> {
         }
     }
     let reference = Setting::preset(Fidelity::Reference);
-    let settings = myofem::bench::settings();
     let mut rows = Vec::new();
     for sc in scenes {
+        let settings = myofem::bench::settings_for(sc);
         // The paper protocol is long: one timed run of it.
         let n = if sc == Scene::Paper { 1 } else { runs };
         rows.extend(

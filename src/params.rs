@@ -68,7 +68,7 @@ pub enum IntegratorKind {
 /// | preset      | `mesh_level`  | `solver.kind` | `time.integrator` | `time.max_step` | `solver.abs_tol` |
 /// |-------------|---------------|---------------|-------------------|-----------------|------------------|
 /// | `fast`      | 0 (102 hex8)  | Newton        | quasi-static      | 10 ms           | 1e-3 N           |
-/// | `default`   | 1 (400 hex8)  | Newton        | Houbolt           | 5 ms            | 1e-5 N           |
+/// | `default`   | 1 (400 hex8)  | Newton        | Houbolt           | 5 ms            | 1e-3 N           |
 /// | `reference` | 2 (1116 hex8) | Newton        | Houbolt           | 2.5 ms          | 1e-6 N           |
 ///
 /// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
@@ -112,7 +112,7 @@ impl Fidelity {
                 solver: SolverKind::Newton,
                 integrator: IntegratorKind::Houbolt,
                 max_step: 0.005,
-                abs_tol: 1e-5,
+                abs_tol: 1e-3,
             },
             Fidelity::Reference => Preset {
                 mesh_level: 2,

@@ -661,3 +661,50 @@ fn starved_solver_reports_not_converged_keeps_state_and_the_interval_succeeds_on
     );
     assert!((m.time() - h).abs() < 1e-12 && (fresh.time() - h).abs() < 1e-12);
 }
+
+/// A communication step of exactly k internal steps takes k sub-steps, whatever the
+/// rounding of t + h − t (0.07 + 0.01 − 0.07 ≠ 0.01 in floating point).
+#[test]
+fn a_step_of_two_internal_steps_takes_two_sub_steps() {
+    let cfg = config();
+    let mut m = muscle(&cfg);
+    let l = l_at(10.0);
+    m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
+    let h = 2.0 * cfg.time.max_step;
+    for k in 0..8 {
+        let t = 0.07 + k as f64 * h;
+        m.step(t, h, &inputs(&m, l, 0.0, 0.1)).unwrap();
+        let r = m.last_report();
+        assert_eq!((r.substeps, r.cutbacks), (2, 0), "step at t = {t}");
+    }
+}
+
+/// Re-initialising at a length solved before restores that equilibrium bit for bit
+/// (no solve), and it equals a fresh instance's.
+#[test]
+fn repeated_initialisation_restores_the_same_equilibrium() {
+    let cfg = config();
+    let mut m = muscle(&cfg);
+    let (a, b) = (l_at(30.0), l_at(0.0));
+    m.initialize(&inputs(&m, a, 0.0, 0.0)).unwrap();
+    assert!(!m.initialized_from_cache());
+    let first = m.save_state();
+    let f_first = m.tendon_force();
+    m.step(0.0, 0.01, &inputs(&m, a, 0.0, 1.0)).unwrap();
+    m.initialize(&inputs(&m, b, 0.0, 0.0)).unwrap();
+    assert!(!m.initialized_from_cache());
+    assert!(
+        (m.tendon_force() - f_first).abs() > 1.0,
+        "other length, other force"
+    );
+    m.initialize(&inputs(&m, a, 0.0, 0.0)).unwrap();
+    assert!(m.initialized_from_cache());
+    assert!(m.save_state() == first, "restored state differs");
+    assert_eq!(m.tendon_force().to_bits(), f_first.to_bits());
+    let mut fresh = muscle(&cfg);
+    fresh.initialize(&inputs(&fresh, a, 0.0, 0.0)).unwrap();
+    assert!(
+        fresh.save_state() == first,
+        "fresh instance's state differs"
+    );
+}

@@ -212,6 +212,25 @@ pub struct Muscle {
     last: StepReport,
     initial: BodyState,
     cache: Option<Outputs>,
+    /// Initial equilibria solved so far, by the bits of `mtu.length`, with the report of
+    /// the solve (at most [`INIT_CACHE`]): initialising at a length seen before restores
+    /// the state instead of solving again (the solve is deterministic, so the state is
+    /// the same bit for bit). Not part of the FMU state.
+    init_cache: Vec<InitialEquilibrium>,
+    init_from_cache: bool,
+}
+
+/// Initial equilibria kept per instance.
+const INIT_CACHE: usize = 8;
+
+/// A solved initial equilibrium: the state, and what the last evaluation left behind
+/// that outputs read (internal forces for the reaction, element volume ratios).
+struct InitialEquilibrium {
+    length_bits: u64,
+    state: BodyState,
+    f_int: Vec<f64>,
+    elem_state: Vec<crate::assembly::ElemState>,
+    report: StepReport,
 }
 
 fn finite_in(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), ModelError> {
@@ -284,6 +303,8 @@ impl Muscle {
             last: StepReport::default(),
             initial,
             cache: None,
+            init_cache: Vec::new(),
+            init_from_cache: false,
         })
     }
 
@@ -299,6 +320,8 @@ impl Muscle {
     /// Mutable access to the body, for benchmarks and diagnostics (changing the state
     /// here bypasses the model's bookkeeping of time and boundary conditions).
     pub fn simulation_mut(&mut self) -> &mut Simulation {
+        // Settings changed through here would make cached equilibria stale.
+        self.init_cache.clear();
         self.cache = None;
         &mut self.sim
     }
@@ -315,6 +338,12 @@ impl Muscle {
     /// Report of the last step or initialisation.
     pub fn last_report(&self) -> &StepReport {
         &self.last
+    }
+
+    /// Whether the last [`Muscle::initialize`] restored an equilibrium solved before
+    /// (same `mtu.length`) instead of solving.
+    pub fn initialized_from_cache(&self) -> bool {
+        self.init_from_cache
     }
 
     /// Compartment names in input order ("superficial", "deep"; or "A", "B", "C").
@@ -363,13 +392,28 @@ impl Muscle {
 
     /// Quasi-static passive equilibrium at `u.mtu_length` (the muscle starts relaxed
     /// whatever `u.activation` says; activation acts from the first step on), reached
-    /// from the reference state in increments of at most 2 mm; time reset to 0.
+    /// from the reference state in increments of at most 2 mm; time reset to 0. A length
+    /// initialised before on this instance restores that equilibrium instead.
     pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
         self.check_inputs(u)?;
+        let key = u.mtu_length.to_bits();
+        let target = u.mtu_length * 1e3 - self.l_mt_ref_mm;
+        if let Some(c) = self.init_cache.iter().find(|c| c.length_bits == key) {
+            self.sim.set_state(&c.state).map_err(ModelError::BadState)?;
+            self.sim.sys.f_int.clone_from(&c.f_int);
+            self.sim.sys.elem_state.clone_from(&c.elem_state);
+            self.last = c.report.clone();
+            self.time = 0.0;
+            self.bc_mm = target;
+            self.inputs = Some(u.clone());
+            self.cache = None;
+            self.init_from_cache = true;
+            return Ok(());
+        }
+        self.init_from_cache = false;
         self.sim
             .set_state(&self.initial)
             .map_err(ModelError::BadState)?;
-        let target = u.mtu_length * 1e3 - self.l_mt_ref_mm;
         let zero = vec![0.0; self.sim.sys.mesh.lines.len()];
         let n = (target.abs() / 2.0).ceil().max(1.0);
         let ends = &self.tendon_end;
@@ -389,6 +433,16 @@ impl Muscle {
         match res {
             Ok(rep) => {
                 self.sim.settle();
+                if self.init_cache.len() >= INIT_CACHE {
+                    self.init_cache.remove(0);
+                }
+                self.init_cache.push(InitialEquilibrium {
+                    length_bits: key,
+                    state: self.sim.state(),
+                    f_int: self.sim.sys.f_int.clone(),
+                    elem_state: self.sim.sys.elem_state.clone(),
+                    report: rep.clone(),
+                });
                 self.last = rep;
                 self.time = 0.0;
                 self.bc_mm = target;
@@ -800,7 +854,7 @@ mod tests {
         let [fast, default, reference] = Fidelity::ALL.map(Fidelity::preset);
         assert!(fast.mesh_level < default.mesh_level && default.mesh_level < reference.mesh_level);
         assert!(fast.max_step >= default.max_step && default.max_step > reference.max_step);
-        assert!(fast.abs_tol > default.abs_tol && default.abs_tol > reference.abs_tol);
+        assert!(fast.abs_tol >= default.abs_tol && default.abs_tol > reference.abs_tol);
         assert_eq!(fast.integrator, IntegratorKind::QuasiStatic);
         assert_eq!(reference.integrator, IntegratorKind::Houbolt);
     }
