@@ -183,6 +183,8 @@ pub struct FeSystem {
     /// [`FeSystem::evaluate`] when it is given one.
     pub kfp_du: Vec<f64>,
     local: Vec<(Vec24, Mat24)>,
+    /// Evaluations so far (with or without tangent), for work accounting.
+    pub evaluations: u64,
 }
 
 impl FeSystem {
@@ -266,6 +268,7 @@ impl FeSystem {
             f_int: vec![0.0; 3 * nn],
             kfp_du: vec![0.0; dofs_n_free],
             local: vec![(Vec24::zeros(), Mat24::zeros()); ne.max(1)],
+            evaluations: 0,
             mesh,
         })
     }
@@ -429,6 +432,7 @@ impl FeSystem {
         tangent: bool,
         presc_du: Option<&[f64]>,
     ) -> Result<EvalInfo, AssemblyError> {
+        self.evaluations += 1;
         let ne = self.mesh.hexes.len();
         let mut local = std::mem::take(&mut self.local);
         self.f_int.iter_mut().for_each(|v| *v = 0.0);

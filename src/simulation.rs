@@ -57,12 +57,16 @@ impl std::fmt::Display for StepError {
 /// Totals over a step (or a sequence of sub-steps).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepReport {
+    /// Nonlinear iterations of the accepted sub-steps.
     pub iterations: usize,
+    /// Numeric factorisations; over an [`Simulation::advance`] those of every attempt,
+    /// failed sub-steps before a cut-back included.
     pub factorizations: usize,
     pub substeps: usize,
     pub cutbacks: usize,
     pub volume_updates: usize,
-    /// Residual evaluations (line-search trials and rejected steps included).
+    /// Residual evaluations, with or without tangent (line-search trials included; over
+    /// an advance, failed attempts too).
     pub residual_evaluations: usize,
     pub max_volume_error: f64,
     /// Residual norms of the last nonlinear solve.
@@ -111,8 +115,9 @@ struct StepProblem<'a> {
     load: &'a Load,
     /// Full displacement; prescribed entries hold their target values.
     full: Vec<f64>,
-    /// Residual evaluations so far.
+    /// Residual evaluations so far, and the free displacements of the last one.
     evals: usize,
+    last: Vec<f64>,
 }
 
 impl StepProblem<'_> {
@@ -136,6 +141,7 @@ impl Problem for StepProblem<'_> {
     }
     fn residual(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
         self.evals += 1;
+        self.last.clone_from_slice(u);
         self.scatter(u);
         self.sys
             .evaluate(&self.full, self.load, r, false, None)
@@ -144,6 +150,7 @@ impl Problem for StepProblem<'_> {
     }
     fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
         self.evals += 1;
+        self.last.clone_from_slice(u);
         self.scatter(u);
         self.sys
             .evaluate(&self.full, self.load, r, true, None)
@@ -378,6 +385,7 @@ impl Simulation {
             load,
             full,
             evals: 0,
+            last: vec![f64::NAN; nf],
         };
         for round in 0..=max_updates {
             let stats = match solver {
@@ -403,15 +411,20 @@ impl Simulation {
             }
             rep.volume_updates += 1;
         }
-        rep.residual_evaluations += prob.evals + 1;
         prob.scatter(&u_free);
-        // Leave f_int and element states consistent with the converged point.
-        let mut rr = vec![0.0; nf];
-        let full = prob.full.clone();
-        prob.sys
-            .evaluate(&full, load, &mut rr, false, None)
-            .map_err(|e| StepError::Solve(SolveError::Eval(eval_err(e))))?;
-        Ok((full, rep))
+        // f_int and the element states must be those of the converged point (outputs and
+        // the volume check read them); the solvers end on an evaluation there, so this
+        // evaluates again only if one did not.
+        if prob.last != u_free {
+            let mut rr = vec![0.0; nf];
+            let full = prob.full.clone();
+            prob.evals += 1;
+            prob.sys
+                .evaluate(&full, load, &mut rr, false, None)
+                .map_err(|e| StepError::Solve(SolveError::Eval(eval_err(e))))?;
+        }
+        rep.residual_evaluations += prob.evals;
+        Ok((prob.full.clone(), rep))
     }
 
     /// Advances over `[t0, t1]` in sub-steps of at most `max_dt`, prescribed values from
@@ -427,6 +440,9 @@ impl Simulation {
         max_dt: f64,
     ) -> Result<StepReport, StepError> {
         let backup = self.state();
+        // Factorisations and evaluations are counted on the solver objects, so that the
+        // work of failed attempts (cut-backs) is included.
+        let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
         let mut rep = StepReport::default();
         // The tolerance keeps t1 − t0 = k·max_dt (up to rounding) at k sub-steps, not k + 1.
         let n = ((t1 - t0) / max_dt * (1.0 - 1e-9)).ceil().max(1.0) as usize;
@@ -465,6 +481,8 @@ impl Simulation {
                 }
             }
         }
+        rep.factorizations = (self.chol.factorizations - f0) as usize;
+        rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
         Ok(rep)
     }
 }

@@ -188,10 +188,8 @@ pub fn hex8(
     f: &mut Vec24,
     mut k: Option<&mut Mat24>,
 ) -> Result<Hex8Out, KernelError> {
+    // `k` needs no clearing: the mirror at the end writes every entry.
     f.fill(0.0);
-    if let Some(k) = k.as_deref_mut() {
-        k.fill(0.0);
-    }
     let mut energy = 0.0;
     let mut v = 0.0;
     let mut g = [Vector3::zeros(); 8];

@@ -1,15 +1,16 @@
 //! Sparse symmetric direct solver on faer's supernodal Cholesky: symbolic analysis
-//! (fill-reducing ordering, elimination tree, supernodes) once per pattern; numeric
-//! LLᵀ per Newton step, with an LDLᵀ fall-back on the same symbolic structure when the
-//! tangent is not positive definite (e.g. large compressive pressures far from
-//! equilibrium). Work buffers are allocated once.
+//! (fill-reducing ordering, elimination tree, supernodes) and the permutation of the
+//! matrix pattern once per pattern; numeric LDLᵀ per Newton step (the tangent need not
+//! be positive definite: large pressures), LLᵀ on the same symbolic structure as the
+//! fall-back. Work buffers are allocated once.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky,
+    factorize_symbolic_cholesky, supernodal, LdltRef, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
 };
+use faer::sparse::utils::{permute_self_adjoint_scratch, permute_self_adjoint_to_unsorted};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
 
@@ -29,16 +30,26 @@ enum Kind {
     Ldlt,
 }
 
+/// The matrix pattern in the fill-reducing order, and where each of its entries comes
+/// from in the assembled values (computed once, so that a numeric factorisation gathers
+/// the values instead of permuting the matrix every time).
+struct Permuted {
+    pattern: SymbolicSparseColMat<usize>,
+    source: Vec<usize>,
+    values: Vec<f64>,
+}
+
 pub struct SparseCholesky {
     pattern: SymbolicSparseColMat<usize>,
+    permuted: Option<Permuted>,
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
     kind: Kind,
     factor_buf: MemBuffer,
     solve_buf: MemBuffer,
     pub factorizations: u64,
-    /// Factorisations that needed the LDLᵀ fall-back.
-    pub indefinite: u64,
+    /// Factorisations where LDLᵀ met a zero pivot and LLᵀ was tried.
+    pub ldlt_failures: u64,
 }
 
 impl SparseCholesky {
@@ -60,53 +71,137 @@ impl SparseCholesky {
             .factorize_numeric_llt_scratch::<f64>(par, Default::default())
             .or(symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()));
         let factor_buf = MemBuffer::new(req);
+        let permuted = match (symbolic.perm(), symbolic.raw()) {
+            (Some(perm), SymbolicCholeskyRaw::Supernodal(_)) => {
+                // Permute the entry numbers once: entry k of the permuted matrix is
+                // entry source[k] of the assembled one.
+                let nnz = p.row_idx.len();
+                let numbers: Vec<f64> = (0..nnz).map(|i| i as f64).collect();
+                let (mut val, mut col_ptr, mut row_idx) =
+                    (vec![0.0; nnz], vec![0usize; p.n + 1], vec![0usize; nnz]);
+                let mut buf = MemBuffer::new(permute_self_adjoint_scratch::<usize>(p.n));
+                permute_self_adjoint_to_unsorted(
+                    &mut val,
+                    &mut col_ptr,
+                    &mut row_idx,
+                    SparseColMatRef::new(pattern.as_ref(), &numbers),
+                    perm,
+                    Side::Lower,
+                    Side::Lower,
+                    MemStack::new(&mut buf),
+                );
+                let len = col_ptr[p.n];
+                let mut source = Vec::with_capacity(len);
+                let mut rows = Vec::with_capacity(len);
+                for c in 0..p.n {
+                    let mut col: Vec<(usize, usize)> = (col_ptr[c]..col_ptr[c + 1])
+                        .map(|k| (row_idx[k], val[k] as usize))
+                        .collect();
+                    col.sort_unstable();
+                    rows.extend(col.iter().map(|e| e.0));
+                    source.extend(col.iter().map(|e| e.1));
+                }
+                Some(Permuted {
+                    pattern: SymbolicSparseColMat::new_checked(p.n, p.n, col_ptr, None, rows),
+                    source,
+                    values: vec![0.0; len],
+                })
+            }
+            _ => None,
+        };
         let solve_buf = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, par));
         Ok(SparseCholesky {
             l_values: vec![0.0; symbolic.len_val()],
             pattern,
+            permuted,
             symbolic,
             kind: Kind::None,
             factor_buf,
             solve_buf,
             factorizations: 0,
-            indefinite: 0,
+            ldlt_failures: 0,
         })
     }
 
-    /// Numeric factorisation of the values in pattern order.
+    /// Numeric factorisation of the values in pattern order: LDLᵀ (no pivoting) first,
+    /// because the tangent of an active, pressurised muscle is often indefinite (the
+    /// pressure term p ∂²v); LLᵀ if LDLᵀ meets a zero pivot. For a positive definite
+    /// matrix both give the same factor up to rounding; trying LLᵀ first cost a failed
+    /// attempt on about a third of the factorisations of a gait cycle.
     pub fn factorize(&mut self, values: &[f64]) -> Result<(), LinearError> {
-        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
         self.factorizations += 1;
-        let llt = self.symbolic.factorize_numeric_llt::<f64>(
-            &mut self.l_values,
-            a,
-            Side::Lower,
-            LltRegularization::default(),
-            Par::Seq,
-            MemStack::new(&mut self.factor_buf),
-            Default::default(),
-        );
-        if llt.is_ok() {
-            self.kind = Kind::Llt;
+        if let Some(pm) = &mut self.permuted {
+            for (v, &k) in pm.values.iter_mut().zip(&pm.source) {
+                *v = values[k];
+            }
+        }
+        if self.numeric(values, Kind::Ldlt) && self.l_values.iter().all(|v| v.is_finite()) {
+            self.kind = Kind::Ldlt;
             return Ok(());
         }
-        self.indefinite += 1;
-        let ldlt = self.symbolic.factorize_numeric_ldlt::<f64>(
-            &mut self.l_values,
-            a,
-            Side::Lower,
-            LdltRegularization::default(),
-            Par::Seq,
-            MemStack::new(&mut self.factor_buf),
-            Default::default(),
-        );
-        let ok = ldlt.is_ok() && self.l_values.iter().all(|v| v.is_finite());
-        if ok {
-            self.kind = Kind::Ldlt;
+        self.ldlt_failures += 1;
+        if self.numeric(values, Kind::Llt) {
+            self.kind = Kind::Llt;
             Ok(())
         } else {
             self.kind = Kind::None;
             Err(LinearError::Singular)
+        }
+    }
+
+    /// One numeric factorisation attempt; `true` on success.
+    fn numeric(&mut self, values: &[f64], kind: Kind) -> bool {
+        let stack = MemStack::new(&mut self.factor_buf);
+        match (&self.permuted, self.symbolic.raw(), kind) {
+            (Some(pm), SymbolicCholeskyRaw::Supernodal(sn), Kind::Ldlt) => {
+                supernodal::factorize_supernodal_numeric_ldlt::<usize, f64>(
+                    &mut self.l_values,
+                    SparseColMatRef::new(pm.pattern.as_ref(), &pm.values),
+                    LdltRegularization::default(),
+                    sn,
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                )
+                .is_ok()
+            }
+            (Some(pm), SymbolicCholeskyRaw::Supernodal(sn), Kind::Llt) => {
+                supernodal::factorize_supernodal_numeric_llt::<usize, f64>(
+                    &mut self.l_values,
+                    SparseColMatRef::new(pm.pattern.as_ref(), &pm.values),
+                    LltRegularization::default(),
+                    sn,
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                )
+                .is_ok()
+            }
+            (_, _, Kind::Ldlt) => self
+                .symbolic
+                .factorize_numeric_ldlt::<f64>(
+                    &mut self.l_values,
+                    SparseColMatRef::new(self.pattern.as_ref(), values),
+                    Side::Lower,
+                    LdltRegularization::default(),
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                )
+                .is_ok(),
+            (_, _, Kind::Llt) => self
+                .symbolic
+                .factorize_numeric_llt::<f64>(
+                    &mut self.l_values,
+                    SparseColMatRef::new(self.pattern.as_ref(), values),
+                    Side::Lower,
+                    LltRegularization::default(),
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                )
+                .is_ok(),
+            (_, _, Kind::None) => false,
         }
     }
 

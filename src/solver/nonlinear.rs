@@ -223,11 +223,35 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         if converged(s, rn, r0, du) {
             return Ok(st);
         }
+        if stagnates(&st.residuals) {
+            break;
+        }
     }
     Err(SolveError::NoConvergence {
         iterations: st.iterations,
         residual: rn,
     })
+}
+
+/// Iterations a solve is given before [`stagnates`] may stop it, and the window.
+const STAGNATION_START: usize = 8;
+const STAGNATION_WINDOW: usize = 4;
+
+/// No halving of ‖R‖ within the last [`STAGNATION_WINDOW`] iterations (after at least
+/// [`STAGNATION_START`]): the iteration is wandering (the non-monotone line search lets
+/// ‖R‖ grow) rather than converging, and a cut-back step does better than the rest of
+/// the iteration budget. `residuals[0]` is ‖R₀‖.
+fn stagnates(residuals: &[f64]) -> bool {
+    let k = residuals.len() - 1;
+    if k < STAGNATION_START {
+        return false;
+    }
+    let best_before = residuals[..=k - STAGNATION_WINDOW]
+        .iter()
+        .fold(f64::INFINITY, |m, &v| m.min(v));
+    residuals[k - STAGNATION_WINDOW + 1..]
+        .iter()
+        .all(|&v| v > 0.5 * best_before)
 }
 
 /// Broyden's ("good") method on the inverse: H₀ = K(u₀)⁻¹ from one factorisation, and
@@ -340,4 +364,24 @@ pub fn broyden<P: Problem>(
         iterations: st.iterations,
         residual: rn,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stagnates;
+
+    #[test]
+    fn stagnation_is_no_halving_within_the_window() {
+        // Converging, even slowly (×0.7 per iteration): never stagnating.
+        let slow: Vec<f64> = (0..20).map(|i| 100.0 * 0.7f64.powi(i)).collect();
+        assert!((1..=slow.len()).all(|n| !stagnates(&slow[..n])));
+        // Wandering around 1e3 after a good start: stops once the window is full.
+        let mut wander = vec![2.0e3, 2.4e1, 9.1e1, 1.6e3, 1.8e3, 9.1e1, 1.8e3, 1.7e3];
+        assert!(!stagnates(&wander), "too early");
+        wander.push(1.4e3);
+        assert!(stagnates(&wander));
+        // A temporary increase that recovers within the window is fine.
+        let recover = [5.0, 4.0, 3.0, 2.5, 2.0, 1.8, 30.0, 20.0, 0.5];
+        assert!(!stagnates(&recover));
+    }
 }
