@@ -25,7 +25,8 @@ pub struct ModelConfig {
     /// The preset this configuration was built from (see [`Fidelity`]); the fields it
     /// sets may have been changed since.
     pub fidelity: Fidelity,
-    /// Mesh refinement level: 0 coarse, 1 default (≈ 390 hex8), 2, 3 finest.
+    /// Mesh refinement level: 0 coarse (102 hex8), 1 default (400, about the paper's 390),
+    /// 2, 3 finest.
     pub mesh_level: u32,
     /// Use the paper's three heads A, B, C instead of the two unipennate halves.
     pub three_heads: bool,
