@@ -18,4 +18,5 @@ pub mod model;
 pub mod params;
 pub mod simulation;
 pub mod solver;
+pub mod stress;
 pub mod ta;

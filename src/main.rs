@@ -26,6 +26,11 @@ commands:
   bench [--runs N] [--scenes paper,gait,step] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
                        DIR/bench.json (default DIR: results/bench)
+  stress [--level N] [--random-steps N (1000)] [--seed S] [--out DIR]
+                       long stability checks (activation jumps, 0.1–5 m/s, steps 1e-5–0.1 s,
+                       the whole length range, random input sequences) on level N
+                       (default 1); prints the table, writes DIR/stress.json (default
+                       DIR: results/stress); exit status 1 if a check fails
   bench-kernels        time per assembly, factorisation and solve, Newton iterations per
                        load step, on the default (400 hex8) and finest (3440 hex8) meshes";
 
@@ -222,6 +227,40 @@ fn bench(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
+fn stress(args: &[String]) -> Result<(), String> {
+    let mut cfg = myofem::model::ModelConfig::default();
+    let (mut n, mut seed, mut out) = (
+        1000usize,
+        0x9E37_79B9_7F4A_7C15u64,
+        PathBuf::from("results/stress"),
+    );
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut val = || it.next().cloned().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--level" => cfg.mesh_level = val()?.parse().map_err(|e| format!("--level: {e}"))?,
+            "--random-steps" => n = val()?.parse().map_err(|e| format!("--random-steps: {e}"))?,
+            "--seed" => seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
+            "--out" => out = val()?.into(),
+            o => return Err(format!("stress: unknown argument '{o}'\n{USAGE}")),
+        }
+    }
+    cfg.validate().map_err(|e| e.to_string())?;
+    let rows = myofem::stress::run_all(&cfg, n, seed, &mut |r| {
+        eprintln!("stress: {} done in {:.1} s", r.check, r.wall_s)
+    })
+    .map_err(|e| e.to_string())?;
+    print!("{}", myofem::stress::render(&rows));
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let json = serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("stress.json"), json).map_err(|e| e.to_string())?;
+    println!("written {}/stress.json", out.display());
+    match rows.iter().filter(|r| r.failure.is_some()).count() {
+        0 => Ok(()),
+        k => Err(format!("stress: {k} check(s) failed")),
+    }
+}
+
 fn bench_kernels() -> Result<(), String> {
     let rows = [1, 3]
         .iter()
@@ -239,6 +278,7 @@ fn main() -> ExitCode {
         Some("paper") => paper(&args[1..]),
         Some("bench") => bench(&args[1..]),
         Some("bench-kernels") => bench_kernels(),
+        Some("stress") => stress(&args[1..]),
         _ => Err(USAGE.to_string()),
     };
     match r {

@@ -11,6 +11,7 @@ use std::time::Instant;
 
 use myofem::model::{Inputs, ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE, MTU_SPEED_MAX};
 use myofem::params::IntegratorKind;
+use myofem::stress::{inputs, Rng};
 use myofem::ta::ankle::mtu_length_mm;
 
 fn config() -> ModelConfig {
@@ -27,15 +28,6 @@ fn muscle(cfg: &ModelConfig) -> Muscle {
 /// MTU length (m) at ankle angle `theta` (deg).
 fn l_at(theta: f64) -> f64 {
     mtu_length_mm(theta) * 1e-3
-}
-
-fn inputs(m: &Muscle, length: f64, velocity: f64, activation: f64) -> Inputs {
-    Inputs {
-        mtu_length: length,
-        mtu_velocity: velocity,
-        activation,
-        drives: vec![1.0; m.compartment_names().len()],
-    }
 }
 
 /// Every output field of the current state is finite.
@@ -458,29 +450,6 @@ fn initialize_outside_length_range_is_invalid_input_naming_mtu_length() {
 // 5. Random input sequences.
 // ---------------------------------------------------------------------------------
 
-/// xorshift64* generator (fixed seed, reproducible).
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.0 = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.unit()
-    }
-    fn chance(&mut self, p: f64) -> bool {
-        self.unit() < p
-    }
-}
-
 #[test]
 fn random_input_sequences_never_panic_nor_nan_and_errors_leave_state_unchanged() {
     let mut m = muscle(&config());
@@ -707,4 +676,14 @@ fn repeated_initialisation_restores_the_same_equilibrium() {
         fresh.save_state() == first,
         "fresh instance's state differs"
     );
+}
+
+/// The long-version runner of `myofem stress` on a short random sequence: every attempted
+/// step is accounted for, and the properties hold.
+#[test]
+fn the_long_stress_runner_accounts_for_every_step() {
+    let row = myofem::stress::random_sequence(&config(), 40, 7).unwrap();
+    assert_eq!(row.steps, row.ok + row.discarded + row.invalid, "{row:?}");
+    assert!(row.invalid > 0 && row.ok > 20, "{row:?}");
+    assert!(row.failure.is_none(), "{row:?}");
 }
