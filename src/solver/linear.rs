@@ -236,3 +236,84 @@ impl SparseCholesky {
         self.symbolic.len_val()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::assembly::DofMap;
+    use crate::mesh::{Mesh, Tissue};
+
+    /// Lower-triangular pattern of a hex8 block (`n` elements a side), nothing prescribed.
+    fn block_pattern(n: usize) -> Pattern {
+        let m = Mesh::block([n, n, n], [1.0, 1.0, 1.0], Tissue::Muscle);
+        let elem_dofs: Vec<[usize; 24]> = m
+            .hexes
+            .iter()
+            .map(|h| std::array::from_fn(|i| 3 * h.nodes[i / 3] + i % 3))
+            .collect();
+        Pattern::new(&elem_dofs, &DofMap::new(&vec![false; 3 * m.nodes.len()]))
+    }
+
+    /// y = K x for the symmetric matrix stored as its lower triangle in `p`.
+    fn sym_mul(p: &Pattern, v: &[f64], x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; p.n];
+        for c in 0..p.n {
+            for k in p.col_ptr[c]..p.col_ptr[c + 1] {
+                let r = p.row_idx[k];
+                y[r] += v[k] * x[c];
+                if r != c {
+                    y[c] += v[k] * x[r];
+                }
+            }
+        }
+        y
+    }
+
+    /// Diagonally dominant values on the pattern; `sign(i)` sets the sign of diagonal i.
+    fn values(p: &Pattern, sign: impl Fn(usize) -> f64) -> Vec<f64> {
+        let mut v = vec![0.0; p.row_idx.len()];
+        let mut off = vec![0.0; p.n];
+        for c in 0..p.n {
+            for k in p.col_ptr[c]..p.col_ptr[c + 1] {
+                let r = p.row_idx[k];
+                if r != c {
+                    v[k] = ((7 * r + 13 * c) % 17) as f64 / 17.0 - 0.5;
+                    off[r] += v[k].abs();
+                    off[c] += v[k].abs();
+                }
+            }
+        }
+        for c in 0..p.n {
+            v[p.col_ptr[c]] = sign(c) * (off[c] + 1.0);
+        }
+        v
+    }
+
+    fn solve_residual(p: &Pattern, chol: &mut SparseCholesky, v: &[f64]) -> f64 {
+        chol.factorize(v).unwrap();
+        let b: Vec<f64> = (0..p.n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut x = b.clone();
+        chol.solve(&mut x);
+        let kx = sym_mul(p, v, &x);
+        kx.iter()
+            .zip(&b)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn solves_definite_and_indefinite_systems_on_the_permuted_pattern() {
+        let p = block_pattern(4);
+        let mut chol = SparseCholesky::new(&p).unwrap();
+        assert!(
+            chol.permuted.is_some(),
+            "expected the supernodal, permuted path"
+        );
+        let spd = values(&p, |_| 1.0);
+        assert!(solve_residual(&p, &mut chol, &spd) < 1e-10);
+        let indefinite = values(&p, |i| if i % 3 == 0 { -1.0 } else { 1.0 });
+        assert!(solve_residual(&p, &mut chol, &indefinite) < 1e-10);
+        assert_eq!(chol.ldlt_failures, 0);
+        assert_eq!(chol.factorizations, 2);
+    }
+}
