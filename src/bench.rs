@@ -145,7 +145,8 @@ pub fn run_trace(
 /// The scenes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Scene {
-    /// The paper protocol (12 runs, 420 communication steps, 6.0 s simulated).
+    /// The paper protocol (5 passive equilibria, 7 isometric runs: 420 communication steps,
+    /// 4.2 s simulated).
     Paper,
     /// The gait-like cycle, 1 s at 100 Hz.
     Gait,
