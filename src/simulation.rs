@@ -76,7 +76,6 @@ pub struct StepReport {
 impl StepReport {
     fn add(&mut self, s: &Stats) {
         self.iterations += s.iterations;
-        self.factorizations += s.factorizations;
         self.residuals = s.residuals.clone();
     }
 }
@@ -115,8 +114,7 @@ struct StepProblem<'a> {
     load: &'a Load,
     /// Full displacement; prescribed entries hold their target values.
     full: Vec<f64>,
-    /// Residual evaluations so far, and the free displacements of the last one.
-    evals: usize,
+    /// Free displacements of the last evaluation.
     last: Vec<f64>,
 }
 
@@ -140,7 +138,6 @@ impl Problem for StepProblem<'_> {
         self.sys.n_free()
     }
     fn residual(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
-        self.evals += 1;
         self.last.clone_from_slice(u);
         self.scatter(u);
         self.sys
@@ -149,7 +146,6 @@ impl Problem for StepProblem<'_> {
             .map_err(eval_err)
     }
     fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
-        self.evals += 1;
         self.last.clone_from_slice(u);
         self.scatter(u);
         self.sys
@@ -339,6 +335,8 @@ impl Simulation {
         load: &Load,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
         let nf = self.sys.n_free();
+        // Work is counted on the solver objects: every factorisation and evaluation.
+        let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
         let mut rep = StepReport::default();
         let mut du_p = vec![0.0; self.u.len()];
         let mut full = self.u.clone();
@@ -362,8 +360,6 @@ impl Simulation {
             self.chol
                 .factorize(&self.sys.values)
                 .map_err(|e| StepError::Linear(format!("{e:?}")))?;
-            rep.factorizations += 1;
-            rep.residual_evaluations += 1;
             factorized = true;
             let mut d: Vec<f64> = r
                 .iter()
@@ -384,7 +380,6 @@ impl Simulation {
             chol: &mut self.chol,
             load,
             full,
-            evals: 0,
             last: vec![f64::NAN; nf],
         };
         for round in 0..=max_updates {
@@ -418,13 +413,14 @@ impl Simulation {
         if prob.last != u_free {
             let mut rr = vec![0.0; nf];
             let full = prob.full.clone();
-            prob.evals += 1;
             prob.sys
                 .evaluate(&full, load, &mut rr, false, None)
                 .map_err(|e| StepError::Solve(SolveError::Eval(eval_err(e))))?;
         }
-        rep.residual_evaluations += prob.evals;
-        Ok((prob.full.clone(), rep))
+        let full = prob.full.clone();
+        rep.factorizations = (self.chol.factorizations - f0) as usize;
+        rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
+        Ok((full, rep))
     }
 
     /// Advances over `[t0, t1]` in sub-steps of at most `max_dt`, prescribed values from
@@ -440,8 +436,8 @@ impl Simulation {
         max_dt: f64,
     ) -> Result<StepReport, StepError> {
         let backup = self.state();
-        // Factorisations and evaluations are counted on the solver objects, so that the
-        // work of failed attempts (cut-backs) is included.
+        // Factorisations and evaluations are counted on the solver objects (as in
+        // `solve_with_load`), so that the work of failed attempts (cut-backs) is included.
         let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
         let mut rep = StepReport::default();
         // The tolerance keeps t1 − t0 = k·max_dt (up to rounding) at k sub-steps, not k + 1.
@@ -457,9 +453,7 @@ impl Simulation {
             match self.step(&target, act, mode.with_dt(te - t)) {
                 Ok(r) => {
                     rep.iterations += r.iterations;
-                    rep.factorizations += r.factorizations;
                     rep.volume_updates += r.volume_updates;
-                    rep.residual_evaluations += r.residual_evaluations;
                     rep.max_volume_error = rep.max_volume_error.max(r.max_volume_error);
                     rep.residuals = r.residuals;
                     rep.substeps += 1;

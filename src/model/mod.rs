@@ -403,12 +403,8 @@ impl Muscle {
             self.sim.set_state(&c.state).map_err(ModelError::BadState)?;
             self.sim.sys.f_int.clone_from(&c.f_int);
             self.sim.sys.elem_state.clone_from(&c.elem_state);
-            self.last = c.report.clone();
-            self.time = 0.0;
-            self.bc_mm = target;
-            self.inputs = Some(u.clone());
-            self.cache = None;
-            self.init_from_cache = true;
+            let rep = c.report.clone();
+            self.initialized(rep, target, u, true);
             return Ok(());
         }
         self.init_from_cache = false;
@@ -444,11 +440,7 @@ impl Muscle {
                     elem_state: self.sim.sys.elem_state.clone(),
                     report: rep.clone(),
                 });
-                self.last = rep;
-                self.time = 0.0;
-                self.bc_mm = target;
-                self.inputs = Some(u.clone());
-                self.cache = None;
+                self.initialized(rep, target, u, false);
                 Ok(())
             }
             Err(e) => {
@@ -461,6 +453,16 @@ impl Muscle {
                 )))
             }
         }
+    }
+
+    /// Bookkeeping of a reached initial equilibrium (solved, or restored from the cache).
+    fn initialized(&mut self, rep: StepReport, target_mm: f64, u: &Inputs, from_cache: bool) {
+        self.last = rep;
+        self.time = 0.0;
+        self.bc_mm = target_mm;
+        self.inputs = Some(u.clone());
+        self.cache = None;
+        self.init_from_cache = from_cache;
     }
 
     /// Advances from `t` to `t + h`: activation held, the tendon end moved along
