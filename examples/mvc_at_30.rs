@@ -2,7 +2,7 @@
 //! tendon force, passive force and the fascicle geometry at rest and at MVC. The cheap
 //! check of the finest level when the whole study is too dear:
 //! `cargo run --release --example mvc_at_30 -- 3`.
-use myofem::convergence::{mvc, quasi_static, Fascicles};
+use myofem::convergence::{mvc, quasi_static, study_muscle, Fascicles};
 use myofem::model::ModelConfig;
 use myofem::ta::ankle::mtu_length_mm;
 
@@ -15,7 +15,7 @@ fn main() {
         ..ModelConfig::default()
     });
     let t0 = std::time::Instant::now();
-    let mut m = myofem::model::Muscle::new(&cfg).expect("model");
+    let mut m = study_muscle(&cfg).expect("model");
     let (rest, act) = mvc(&mut m, mtu_length_mm(30.0), &[1.0, 1.0]).expect("MVC");
     let (r, a) = (Fascicles::from(&rest), Fascicles::from(&act));
     println!(

@@ -18,7 +18,8 @@ def main(src, dst):
     hexes = [lv["hexes"] for lv in levels]
     labels = [lv["label"] for lv in levels]
     rich = dict((name, r) for name, r in data["study"].get("richardson", []))
-    fig, axes = plt.subplots(1, 4, figsize=(18, 4.2))
+    lopt = data.get("lopt") or []
+    fig, axes = plt.subplots(1, 5 if lopt else 4, figsize=(22 if lopt else 18, 4.2))
     ax = axes[0]
     for key, name, fmt in [
         ("at30", "MVC +30°", "o-"),
@@ -58,6 +59,17 @@ def main(src, dst):
     ax.set_ylabel("fraction of PCSA")
     ax.set_title("memory r0 (PCSA-weighted)")
     ax.legend(fontsize=8)
+    if lopt:
+        # F_AB at +30° against L_opt, L_opt = passive fascicle length at θ_opt.
+        ax = axes[4]
+        ax.plot([r[1] for r in lopt], [r[2] for r in lopt], "o-")
+        for theta, l_opt, f in lopt:
+            ax.annotate(f"θ_opt {theta:g}°", (l_opt, f), fontsize=7, textcoords="offset points", xytext=(4, 4))
+        ax.axhline(281.42, color="k", ls="--", lw=0.8, label="in vivo 281 N (paper)")
+        ax.set_xlabel("L_opt (mm)")
+        ax.set_ylabel("F_AB at +30° (N)")
+        ax.set_title("sensitivity to L_opt (default level)")
+        ax.legend(fontsize=8)
     for a in axes[:3]:
         for h, lab in zip(hexes, labels):
             a.annotate(lab, (h, a.get_ylim()[0]), fontsize=7, ha="center", va="bottom")

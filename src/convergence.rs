@@ -189,6 +189,16 @@ pub fn quasi_static(cfg: &ModelConfig) -> ModelConfig {
     c
 }
 
+/// The study's model: without the within-step continuation, since the ramp steps that
+/// fail directly converge after cut-backs to the same equilibria at a quarter of the
+/// factorisations (level 2, +30° MVC from the passive state: 239.101 N either way, 777 against
+/// 2461 factorisations).
+pub fn study_muscle(cfg: &ModelConfig) -> Result<Muscle, ModelError> {
+    let mut m = Muscle::new(cfg)?;
+    m.set_within_step_continuation(false);
+    Ok(m)
+}
+
 fn angle(m: &mut Muscle, theta: f64, two: &[f64]) -> Result<AngleResult, ModelError> {
     let (rest, act) = mvc(m, mtu_length_mm(theta), two)?;
     Ok(AngleResult {
@@ -208,7 +218,7 @@ fn angle(m: &mut Muscle, theta: f64, two: &[f64]) -> Result<AngleResult, ModelEr
 pub fn run_level(cfg: &ModelConfig, label: &str) -> Result<LevelResult, ModelError> {
     let t0 = std::time::Instant::now();
     let cfg = quasi_static(cfg);
-    let mut m = Muscle::new(&cfg)?;
+    let mut m = study_muscle(&cfg)?;
     if m.compartment_names().len() != 2 {
         return Err(ModelError::InvalidParameter(
             "the convergence study needs the two-halves compartments".into(),
@@ -309,7 +319,7 @@ pub fn analyse(levels: Vec<LevelResult>, level_ids: &[u32]) -> Study {
 /// halves) at each ankle angle of `thetas`, on the mesh of `cfg`.
 pub fn lopt_sweep(cfg: &ModelConfig, thetas: &[f64]) -> Result<Vec<(f64, f64, f64)>, ModelError> {
     let cfg = quasi_static(cfg);
-    let mut m = Muscle::new(&cfg)?;
+    let mut m = study_muscle(&cfg)?;
     let two = [1.0, 1.0];
     let mut rows = Vec::new();
     for &theta in thetas {
@@ -318,7 +328,7 @@ pub fn lopt_sweep(cfg: &ModelConfig, thetas: &[f64]) -> Result<Vec<(f64, f64, f6
         let l_opt = 0.5e3 * (o.fascicle_superficial_length + o.fascicle_deep_length);
         let mut c = cfg.clone();
         c.geometry.l_opt_mm = l_opt;
-        let mut mm = Muscle::new(&c)?;
+        let mut mm = study_muscle(&c)?;
         let f = mvc(&mut mm, mtu_length_mm(30.0), &two)?.1.tendon_force;
         rows.push((theta, l_opt, f));
     }

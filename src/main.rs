@@ -48,7 +48,7 @@ commands:
                        compartments, observed order and Richardson estimate; --directions
                        also refines level 1 in one direction at a time, --lopt sweeps
                        L_opt over the optimum-angle range; --from re-analyses the levels of
-                       an earlier run's JSON; writes DIR/convergence.{txt,json}
+                       an earlier run's JSON and runs only the --levels it lacks; writes DIR/convergence.{txt,json}
                        and, with .venv present, DIR/convergence.png (default DIR:
                        docs/convergence)
   envelope [--presets fast,default,reference] [--reduced P,..] [--tiny P,..] [--no-continuation]
@@ -176,7 +176,10 @@ fn paper(args: &[String]) -> CliResult<()> {
         if let Some(d) = p.parent() {
             std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
         }
-        let text = serde_json::to_string_pretty(&res)?;
+        // The results, and the table rows with their targets and sources.
+        let mut v = serde_json::to_value(&res)?;
+        v["table"] = serde_json::to_value(cli::paper_table::table(&res))?;
+        let text = serde_json::to_string_pretty(&v)?;
         std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
         println!("results written to {}", p.display());
     }
@@ -304,6 +307,7 @@ fn convergence(args: &[String]) -> CliResult<()> {
         .collect();
     let (cfg, rest) = config_from(&valued)?;
     let mut levels: Vec<u32> = vec![0, 1, 2, 3];
+    let mut levels_given = false;
     let (mut directions, mut lopt) = (false, false);
     let mut out = PathBuf::from("docs/convergence");
     let mut from: Option<PathBuf> = None;
@@ -313,7 +317,8 @@ fn convergence(args: &[String]) -> CliResult<()> {
                 levels = v
                     .split(',')
                     .map(|x| x.trim().parse().map_err(|e| format!("--levels: {e}")))
-                    .collect::<Result<_, _>>()?
+                    .collect::<Result<_, _>>()?;
+                levels_given = true;
             }
             "--out" => out = PathBuf::from(v),
             "--from" => from = Some(PathBuf::from(v)),
@@ -326,29 +331,50 @@ fn convergence(args: &[String]) -> CliResult<()> {
     }
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut bar = progress_bar("convergence");
-    let total = levels.len() + if directions { 5 } else { 0 } + usize::from(lopt);
     let mut done = 0;
     let mut rows = Vec::new();
+    let mut have: Vec<u32> = Vec::new();
     if let Some(f) = &from {
-        // Re-analyse the levels of an earlier run (its JSON) instead of running them.
+        // The levels of an earlier run (its JSON) are re-analysed instead of run again;
+        // with --levels, the listed levels it lacks are run and added.
         let text = std::fs::read_to_string(f).map_err(|e| format!("{}: {e}", f.display()))?;
         let v: serde_json::Value = serde_json::from_str(&text)?;
         rows = serde_json::from_value(v["study"]["levels"].clone())?;
-        levels = rows
+        have = rows
             .iter()
             .map(|r: &myofem::convergence::LevelResult| {
                 r.label.trim_start_matches('L').parse::<u32>()
             })
             .collect::<Result<_, _>>()?;
+        if !levels_given {
+            levels = have.clone();
+        }
     }
-    for &l in levels.iter().filter(|_| from.is_none()) {
+    let missing: Vec<u32> = levels
+        .iter()
+        .copied()
+        .filter(|l| !have.contains(l))
+        .collect();
+    let total = missing.len() + if directions { 5 } else { 0 } + usize::from(lopt);
+    for &l in &missing {
         bar(done, total, &format!("level {l}"));
         let mut c = cfg.clone();
         c.mesh_level = l;
         c.divisions = None;
         rows.push(run_level(&c, &format!("L{l}")).map_err(|e| e.to_string())?);
+        have.push(l);
         done += 1;
     }
+    // Rows in the order of --levels (levels of the JSON not listed are dropped).
+    let mut ordered = Vec::new();
+    for &l in &levels {
+        let i = have
+            .iter()
+            .position(|&h| h == l)
+            .expect("every listed level was run or read");
+        ordered.push(rows[i].clone());
+    }
+    let rows = ordered;
     let study = analyse(rows, &levels);
     let mut text = format!(
         "Mesh convergence (quasi-static MVC: activation ramped to 1 in 10 steps, held until the force settles), levels {levels:?}; \

@@ -147,6 +147,9 @@ const CONTINUATION_TOL: f64 = 10.0;
 /// Iterations after which a solve that has not reduced ‖R‖ tenfold is abandoned (when
 /// a continuation can take over).
 const DIVERGED_AFTER: usize = 4;
+
+/// Default largest number of stages of the within-step continuation.
+pub const CONTINUATION_STAGES: usize = 12;
 /// Smallest load increment of the continuation.
 const CONTINUATION_MIN_DLAMBDA: f64 = 1.0 / 64.0;
 
@@ -240,7 +243,7 @@ impl Simulation {
             max_cutbacks: 6,
             activation: vec![0.0; nl],
             trace: None,
-            continuation_stages: 12,
+            continuation_stages: CONTINUATION_STAGES,
             sys,
         })
     }

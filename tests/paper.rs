@@ -44,6 +44,35 @@ fn rest_fascicles_are_90_mm_long_at_10_degrees_pennation_at_20_degrees_plantarfl
     }
 }
 
+/// The two halves are mirror images in the reference state; at rest +20° the deep half
+/// must come out thicker and more pennate with fascicles of about the same length, as
+/// measured by ultrasound in 109 adults (Martin-Rodriguez et al. 2023, J Anat,
+/// doi:10.1111/joa.13864: deep thicker by 1.9 mm (men) / 3.4 mm (women), more pennate by
+/// 1.1° / 2.2°, fascicle length similar in both regions).
+#[test]
+fn at_rest_the_deep_half_is_thicker_and_more_pennate_with_similar_fascicles() {
+    let p = &passive(20.0).out;
+    let (ls, ld) = (p.fascicle_superficial_length_m, p.fascicle_deep_length_m);
+    let (a_s, a_d) = (
+        p.fascicle_superficial_pennation_rad,
+        p.fascicle_deep_pennation_rad,
+    );
+    let dt_mm = (ld * a_d.sin() - ls * a_s.sin()) * 1e3;
+    let da_deg = (a_d - a_s).to_degrees();
+    assert!(
+        (0.5..=5.0).contains(&dt_mm),
+        "deep − superficial thickness {dt_mm} mm"
+    );
+    assert!(
+        (0.5..=3.5).contains(&da_deg),
+        "deep − superficial pennation {da_deg}°"
+    );
+    assert!(
+        (ld / ls - 1.0).abs() < 0.05,
+        "fascicle lengths {ls} / {ld} m"
+    );
+}
+
 /// The stroke itself is the difference of two rows of the ankle → L_MT input table
 /// (SPEC §2), so it checks the table, not the model; what the model must show is that
 /// the stroke is taken up by fascicles that lengthen and rotate and by a tendon that

@@ -4,6 +4,7 @@
 use myofem::experiments::{PaperResults, Sample};
 
 /// One row of the results table: quantity, value, target text, paper value, pass.
+#[derive(serde::Serialize)]
 pub struct Row {
     pub quantity: String,
     pub value: String,
@@ -201,6 +202,39 @@ pub fn table(r: &PaperResults) -> Vec<Row> {
             "2.5 % / 7 % at 530 N (M&P 2000)",
             "—",
             None,
+        );
+    }
+    // Regional architecture at rest: deep − superficial half, against the ultrasound of
+    // Martin-Rodriguez et al. (2023, J Anat, doi:10.1111/joa.13864; 109 adults,
+    // both regions of the TA at rest): the deep region is thicker (men +1.9 mm, women
+    // +3.4 mm) and more pennate (+1.1°, +2.2°), the fascicle length similar in both.
+    // Half thickness = L sin α of the representative fascicle.
+    if let Some(rest) = r.passive.iter().find(|p| p.theta_deg == 20.0) {
+        let o = &rest.out;
+        let (ls, ld) = (
+            o.fascicle_superficial_length_m * 1e3,
+            o.fascicle_deep_length_m * 1e3,
+        );
+        let (a_s, a_d) = (
+            o.fascicle_superficial_pennation_rad,
+            o.fascicle_deep_pennation_rad,
+        );
+        let dt = ld * a_d.sin() - ls * a_s.sin();
+        let da = (a_d - a_s).to_degrees();
+        let dl = 100.0 * (ld / ls - 1.0);
+        row(
+            "rest +20°, deep − superficial: thickness (mm) / pennation (deg)",
+            format!("{dt:+.1} / {da:+.1}"),
+            "+1.9…+3.4 / +1.1…+2.2 (MR 2023)",
+            "—",
+            Some(dt > 0.0 && da > 0.0),
+        );
+        row(
+            "rest +20°, deep / superficial fascicle length (%)",
+            format!("{dl:+.1}"),
+            "similar (MR 2023)",
+            "—",
+            Some(dl.abs() < 5.0),
         );
     }
     // force (N) / L_s, L_d (mm) / α_s, α_d (deg) of one sample

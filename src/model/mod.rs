@@ -20,7 +20,7 @@ pub use io::{InputRates, Inputs, OutputSet, Outputs, MTU_LENGTH_RANGE, MTU_SPEED
 use crate::assembly::FeSystem;
 use crate::mesh::LineKind;
 use crate::params::NonlinearSolver;
-use crate::simulation::{BodyState, Mode, Simulation, StepReport};
+use crate::simulation::{BodyState, Mode, Simulation, StepReport, CONTINUATION_STAGES};
 use crate::solver::nonlinear::Settings;
 use crate::ta::build_ta;
 use crate::ta::geometry::fascicle_geometry;
@@ -160,6 +160,14 @@ impl Muscle {
         self.init_cache.clear();
         self.cache = None;
         &mut self.sim
+    }
+
+    /// Switches the within-step continuation of quasi-static and static steps (on by
+    /// default; see `Simulation::continuation`). Off, a step that fails directly is cut
+    /// back at once: cheaper where cut-backs converge, as on the activation ramps of the
+    /// convergence study.
+    pub fn set_within_step_continuation(&mut self, on: bool) {
+        self.sim.continuation_stages = if on { CONTINUATION_STAGES } else { 0 };
     }
 
     /// Reference (stress-free) muscle–tendon length (m).
