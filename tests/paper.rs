@@ -181,6 +181,43 @@ fn deep_pennation_rises_at_mvc_as_in_vivo() {
     }
 }
 
+/// The cause of the falling deep pennation, on level 0 (seconds): with nothing over the
+/// superficial aponeurosis the active superficial fascicles pull it towards the bone and
+/// the deep half thins faster than its fascicles shorten; with the superficial face
+/// sliding on the crural fascia (`Confinement::Fascia`) the deep half keeps its
+/// thickness and its pennation rises, as in vivo.
+#[test]
+fn with_the_superficial_face_on_the_fascia_deep_pennation_rises_at_mvc() {
+    use myofem::convergence::{mvc, quasi_static, study_muscle};
+    use myofem::ta::ankle::mtu_length_mm;
+    use myofem::ta::Confinement;
+    let run = |c: Confinement| {
+        let mut cfg = quasi_static(&ModelConfig {
+            mesh_level: 0,
+            ..ModelConfig::default()
+        });
+        cfg.geometry.confinement = c;
+        let mut m = study_muscle(&cfg).unwrap();
+        let (rest, act) = mvc(&mut m, mtu_length_mm(30.0), &[1.0, 1.0]).unwrap();
+        let thick =
+            |o: &myofem::model::Outputs| o.fascicle_deep_length * o.fascicle_deep_pennation.sin();
+        (
+            rest.fascicle_deep_pennation,
+            act.fascicle_deep_pennation,
+            thick(&rest),
+            thick(&act),
+        )
+    };
+    let (a0, a1, h0, h1) = run(Confinement::None);
+    assert!(
+        a1 < a0 && h1 < 0.9 * h0,
+        "free: {a0} → {a1} rad, {h0} → {h1} m"
+    );
+    let (a0, a1, h0, h1) = run(Confinement::Fascia);
+    assert!(a1 > a0, "fascia: deep pennation {a0} → {a1} rad");
+    assert!(h1 > 0.95 * h0, "fascia: deep half thickness {h0} → {h1} m");
+}
+
 /// Fast convergence check on the coarse levels: the cause of the earlier mesh dependence
 /// is the resolution along the fascicles. Refining level 0 across the width changes the
 /// MVC force by less than 1 %, refining it along the fascicles by more than twice that.

@@ -24,6 +24,7 @@ use crate::simulation::{BodyState, Mode, Simulation, StepReport, CONTINUATION_ST
 use crate::solver::nonlinear::Settings;
 use crate::ta::build_ta;
 use crate::ta::geometry::fascicle_geometry;
+use crate::ta::geometry::Confinement;
 
 /// One muscle instance (`Send`: instances may live on different threads).
 pub struct Muscle {
@@ -105,6 +106,14 @@ impl Muscle {
         for &nd in &tendon_end {
             prescribed[3 * nd..3 * nd + 3].fill(true);
         }
+        let walls = Walls {
+            y_top: ta.central_apo_thickness_mm / 2.0
+                + ta.half_thickness_mm
+                + ta.superficial_apo_thickness_mm,
+            z_side: ta.width_mm / 2.0,
+            x_end: ta.apo_end_x_mm,
+        };
+        confine(&mut prescribed, &mesh, walls, cfg.geometry.confinement);
         let compartments = mesh.compartments.clone();
         let mut sys = FeSystem::new(mesh, &cfg.materials, &prescribed)
             .map_err(|e| ModelError::InvalidParameter(e.to_string()))?;
@@ -593,5 +602,32 @@ fn series_geometry(
 fn set_tendon_end(ends: &[usize], d_mm: f64, out: &mut [f64]) {
     for &nd in ends {
         out[3 * nd] = d_mm;
+    }
+}
+
+/// Where the belly's faces are in the reference state (mm): the superficial face y, the
+/// sides ±z, and the end x of the central aponeurosis (the belly's distal end).
+#[derive(Clone, Copy)]
+struct Walls {
+    y_top: f64,
+    z_side: f64,
+    x_end: f64,
+}
+
+/// Marks the displacement components the sliding walls of `c` hold (see
+/// [`Confinement`]): y on the superficial face, z on the two sides, for the belly's nodes
+/// only (x up to the end of the central aponeurosis).
+fn confine(prescribed: &mut [bool], mesh: &crate::mesh::Mesh, w: Walls, c: Confinement) {
+    let eps = 1e-6;
+    for (nd, x) in mesh.nodes.iter().enumerate() {
+        if x[0] > w.x_end + eps {
+            continue;
+        }
+        if matches!(c, Confinement::Fascia | Confinement::Compartment) && x[1] >= w.y_top - eps {
+            prescribed[3 * nd + 1] = true;
+        }
+        if matches!(c, Confinement::Compartment) && x[2].abs() >= w.z_side - eps {
+            prescribed[3 * nd + 2] = true;
+        }
     }
 }

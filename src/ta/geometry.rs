@@ -101,6 +101,27 @@ pub struct TaParams {
     /// elongation at MVC is then a prediction to compare with Ito et al. (1998): 15 ± 2 mm
     /// at +20°.
     pub apo_collagen_csa_mm2: f64,
+    /// What holds the belly besides its origins (bone face, proximal face of the
+    /// superficial aponeurosis): nothing (default), or the walls of the anterior
+    /// compartment as frictionless sliding contacts (see [`Confinement`]).
+    pub confinement: Confinement,
+}
+
+/// Sliding (frictionless, bilateral) walls around the belly, a model of the osteofascial
+/// anterior compartment the TA lies in (crural fascia over the superficial aponeurosis,
+/// intermuscular septum and neighbours at the sides). Each wall holds one displacement
+/// component of the belly's face nodes at zero; the free tendon is not confined.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Confinement {
+    /// Only the origins are held (the superficial aponeurosis can sink towards the bone,
+    /// the sides bulge freely).
+    #[default]
+    None,
+    /// The superficial face slides on the crural fascia (its depth y is held).
+    Fascia,
+    /// The superficial face and both sides (y and z held on those faces).
+    Compartment,
 }
 
 /// Reference fascicle (L₀, α₀ in deg) such that moving its aponeurosis end by `stretch_mm`
@@ -150,6 +171,7 @@ impl Default for TaParams {
             l_opt_mm,
             opt_theta_deg: 12.5,
             apo_collagen_csa_mm2: 8.16,
+            confinement: Confinement::None,
         }
     }
 }

@@ -4,7 +4,7 @@
 pub mod ankle;
 pub mod geometry;
 
-pub use geometry::{build_ta, Divisions, FascicleGeometry, TaModel, TaParams};
+pub use geometry::{build_ta, Confinement, Divisions, FascicleGeometry, TaModel, TaParams};
 
 /// Why a TA mesh cannot be built.
 #[derive(Clone, Debug, PartialEq)]
