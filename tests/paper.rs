@@ -165,7 +165,7 @@ fn fascicles_shorten_in_both_halves_and_superficial_pennation_rises_at_mvc() {
 }
 
 #[test]
-#[ignore = "known gap: deep pennation falls at MVC (+30°: 10.6° → 9.1°), see README"]
+#[ignore = "known gap: deep pennation falls at MVC (+30°: 10.5° → 9.1°) with confinement none; cause and the fascia variant: README"]
 fn deep_pennation_rises_at_mvc_as_in_vivo() {
     let r = results();
     for (rest, mvc) in [
