@@ -3,7 +3,16 @@
 //! (defaults: fast 0.9 0 0.04 0.01 0.317; the start state as in `myofem envelope`).
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
-use myofem::stress::inputs;
+
+use cli::stress::inputs;
+
+/// The binary's stress and envelope tools (this example starts from their states).
+#[allow(dead_code)]
+#[path = "../src/cli"]
+mod cli {
+    pub mod envelope;
+    pub mod stress;
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -23,7 +32,7 @@ fn main() {
     if !continuation {
         m.simulation_mut().continuation_stages = 0;
     }
-    let t = myofem::envelope::lead_in(&mut m, l, v, a0).expect("start state");
+    let t = cli::envelope::lead_in(&mut m, l, v, a0).expect("start state");
     println!(
         "start: F = {:.2} N at L = {l} m, a = {a0}, v = {v} m/s",
         m.tendon_force()

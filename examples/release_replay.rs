@@ -3,7 +3,15 @@
 //! `cargo run --release --example release_replay -- PRESET SEED K`
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
-use myofem::stress::{inputs, ReleaseInputs};
+
+use cli::stress::{inputs, ReleaseInputs};
+
+/// The binary's stress tool (this example replays its sequences).
+#[allow(dead_code)]
+#[path = "../src/cli"]
+mod cli {
+    pub mod stress;
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

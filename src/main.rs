@@ -279,10 +279,10 @@ fn stress(args: &[String]) -> CliResult<()> {
         }
     }
     cfg.validate()?;
-    let rows = myofem::stress::run_all(&cfg, n, seed, &mut |r| {
+    let rows = cli::stress::run_all(&cfg, n, seed, &mut |r| {
         eprintln!("stress: {} done in {:.1} s", r.check, r.wall_s)
     })?;
-    print!("{}", myofem::stress::render(&rows));
+    print!("{}", cli::stress::render(&rows));
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let json = serde_json::to_string_pretty(&rows)?;
     std::fs::write(out.join("stress.json"), json)?;
@@ -438,7 +438,7 @@ fn convergence(args: &[String]) -> CliResult<()> {
 }
 
 fn envelope(args: &[String]) -> CliResult<()> {
-    use myofem::envelope::{csv, render, sweep, Grid};
+    use cli::envelope::{csv, render, sweep, Grid};
     use myofem::params::Fidelity;
     let mut presets = Fidelity::ALL.to_vec();
     let mut reduced = vec![Fidelity::Default];
@@ -495,9 +495,9 @@ fn envelope(args: &[String]) -> CliResult<()> {
     }
     if n > 0 {
         let cfg = myofem::model::ModelConfig::preset(Fidelity::Fast);
-        let row = myofem::stress::release_sequence(&cfg, n, seed, continuation)
+        let row = cli::stress::release_sequence(&cfg, n, seed, continuation)
             .map_err(|e| e.to_string())?;
-        let r = myofem::stress::render(std::slice::from_ref(&row));
+        let r = cli::stress::render(std::slice::from_ref(&row));
         text += &format!("\nrandom release-while-moving sequence, preset fast\n{r}");
         std::fs::write(out.join("envelope.txt"), &text).map_err(|e| e.to_string())?;
         std::fs::write(

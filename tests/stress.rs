@@ -11,8 +11,17 @@ use std::time::Instant;
 
 use myofem::model::{Inputs, ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE, MTU_SPEED_MAX};
 use myofem::params::IntegratorKind;
-use myofem::stress::{inputs, Rng};
 use myofem::ta::ankle::mtu_length_mm;
+
+use cli::stress::{inputs, Rng};
+
+/// The binary's stress and envelope tools, whose runners some of these tests check.
+#[allow(dead_code)]
+#[path = "../src/cli"]
+mod cli {
+    pub mod envelope;
+    pub mod stress;
+}
 
 fn config() -> ModelConfig {
     ModelConfig {
@@ -693,7 +702,7 @@ fn repeated_initialisation_restores_the_same_equilibrium() {
 /// step is accounted for, and the properties hold.
 #[test]
 fn the_long_stress_runner_accounts_for_every_step() {
-    let row = myofem::stress::random_sequence(&config(), 40, 7).unwrap();
+    let row = cli::stress::random_sequence(&config(), 40, 7).unwrap();
     assert_eq!(row.steps, row.ok + row.discarded + row.invalid, "{row:?}");
     assert!(row.invalid > 0 && row.ok > 20, "{row:?}");
     assert!(row.failure.is_none(), "{row:?}");
@@ -715,7 +724,7 @@ fn fast_preset_releases_while_lengthening_in_one_10ms_step_onto_the_passive_forc
     let cfg = ModelConfig::preset(Fidelity::Fast);
     let mut m = muscle(&cfg);
     let (l, v, h) = (0.317, 0.04, 0.01);
-    let t = myofem::envelope::lead_in(&mut m, l, v, 0.9).expect("moving active state");
+    let t = cli::envelope::lead_in(&mut m, l, v, 0.9).expect("moving active state");
     let active = m.tendon_force();
     let r = m.step(t, h, &inputs(&m, l, v, 0.0));
     assert!(r.is_ok(), "release while lengthening: {r:?}");
@@ -745,7 +754,7 @@ fn without_continuation_the_reported_release_is_a_dead_end() {
     let mut m = muscle(&ModelConfig::preset(Fidelity::Fast));
     m.simulation_mut().continuation_stages = 0;
     let (l, v, h) = (0.317, 0.04, 0.01);
-    let t = myofem::envelope::lead_in(&mut m, l, v, 0.9).expect("moving active state");
+    let t = cli::envelope::lead_in(&mut m, l, v, 0.9).expect("moving active state");
     let before = m.save_state();
     for k in [0, 3, 6] {
         let r = step_split(&mut m, t, h, l, v, 0.0, k);
@@ -768,7 +777,7 @@ fn random_release_while_moving_sequences_never_discard() {
     use myofem::params::Fidelity;
     let cfg = ModelConfig::preset(Fidelity::Fast);
     for seed in [7, 11] {
-        let row = myofem::stress::release_sequence(&cfg, 30, seed, true).unwrap();
+        let row = cli::stress::release_sequence(&cfg, 30, seed, true).unwrap();
         println!("{}: {} ({:.1} s)", row.check, row.detail, row.wall_s);
         assert!(row.failure.is_none(), "{row:?}");
         assert_eq!(row.steps, row.ok, "discarded steps: {row:?}");
@@ -779,7 +788,7 @@ fn random_release_while_moving_sequences_never_discard() {
 /// The same on the default mesh and integrator (Houbolt), a shorter sequence.
 #[test]
 fn random_release_while_moving_sequences_never_discard_on_the_default_preset() {
-    let row = myofem::stress::release_sequence(&ModelConfig::default(), 12, 5, true).unwrap();
+    let row = cli::stress::release_sequence(&ModelConfig::default(), 12, 5, true).unwrap();
     println!("{}: {} ({:.1} s)", row.check, row.detail, row.wall_s);
     assert!(row.failure.is_none(), "{row:?}");
     assert_eq!(row.steps, row.ok, "discarded steps: {row:?}");

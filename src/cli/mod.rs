@@ -4,4 +4,6 @@
 
 pub mod bench;
 pub mod convergence_table;
+pub mod envelope;
 pub mod paper_table;
+pub mod stress;

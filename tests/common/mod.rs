@@ -6,7 +6,10 @@ use myofem::simulation::Simulation;
 
 /// The crate's one deterministic generator (`Rng::symmetric` gives numbers in [-1, 1)).
 #[allow(unused_imports)]
-pub use myofem::stress::Rng;
+pub use stress::Rng;
+
+#[path = "../../src/cli/stress.rs"]
+mod stress;
 
 /// Prescribed mask for the given (node set, components).
 pub fn mask(mesh: &Mesh, fixed: &[(&str, &[usize])]) -> Vec<bool> {

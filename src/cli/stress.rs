@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
-use crate::model::{Inputs, ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE};
-use crate::ta::ankle::mtu_length_mm;
+use myofem::model::{Inputs, ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE};
+use myofem::ta::ankle::mtu_length_mm;
 
 /// One check's outcome.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -274,6 +274,7 @@ impl Rng {
         a + (b - a) * self.unit()
     }
     /// Uniform in [−1, 1).
+    #[allow(dead_code)] // used by the tests
     pub fn symmetric(&mut self) -> f64 {
         self.range(-1.0, 1.0)
     }

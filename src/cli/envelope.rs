@@ -14,9 +14,9 @@ use serde::{Deserialize, Serialize};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
-use crate::model::{ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE};
-use crate::params::Fidelity;
-use crate::stress::inputs;
+use super::stress::inputs;
+use myofem::model::{ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE};
+use myofem::params::Fidelity;
 
 /// How a case's step ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
