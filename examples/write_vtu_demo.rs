@@ -3,8 +3,16 @@
 //!
 //! `cargo run --release --example write_vtu_demo -- <out.vtu> [level] [--three-heads]`
 
-use myofem::io::{mesh_frame, write_vtu};
 use myofem::ta::{build_ta, TaParams};
+
+use cli::vtu::{mesh_frame, write_vtu};
+
+/// The binary's VTU writer.
+#[allow(dead_code)]
+#[path = "../src/cli"]
+mod cli {
+    pub mod vtu;
+}
 
 fn fail(e: impl std::fmt::Display) -> ! {
     eprintln!("{e}");

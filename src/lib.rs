@@ -12,7 +12,6 @@ pub mod element;
 pub mod experiments;
 pub mod fmi;
 pub mod integrator;
-pub mod io;
 pub mod material;
 pub mod mesh;
 pub mod model;

@@ -181,7 +181,7 @@ fn paper(args: &[String]) -> CliResult<()> {
         println!("results written to {}", p.display());
     }
     if let Some(d) = vtu {
-        for p in myofem::io::series::write_vtu_series(&cfg, &d)? {
+        for p in cli::vtu_series::write_vtu_series(&cfg, &d)? {
             println!("VTU series {}", p.display());
         }
     }

@@ -7,3 +7,5 @@ pub mod convergence_table;
 pub mod envelope;
 pub mod paper_table;
 pub mod stress;
+pub mod vtu;
+pub mod vtu_series;

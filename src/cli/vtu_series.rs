@@ -5,9 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use super::vtu::{mesh_frame, write_pvd, write_vtu, Field, VtuError, VtuFrame};
-use crate::experiments::{isometric_with, Work, PASSIVE_ANGLES, STEP};
-use crate::mesh::LineKind;
-use crate::model::{Inputs, ModelConfig, ModelError, Muscle};
+use myofem::experiments::{isometric_with, Work, PASSIVE_ANGLES, STEP};
+use myofem::mesh::LineKind;
+use myofem::model::{Inputs, ModelConfig, ModelError, Muscle};
 
 /// The deformed mesh of the muscle's current state with the cell fields material,
 /// compartment, fibre direction (deformed, unit), fibre stretch λ = |F̄ n₀| (F̄ the

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::mesh::Mesh;
+use myofem::mesh::Mesh;
 
 /// Why a frame or a collection cannot be written.
 #[derive(Debug)]
@@ -375,7 +375,7 @@ mod tests {
 
     #[test]
     fn mesh_frame_carries_the_mesh_fields() {
-        use crate::mesh::Tissue;
+        use myofem::mesh::Tissue;
         let mut m = Mesh::block([2, 1, 1], [2.0, 1.0, 1.0], Tissue::Tendon);
         m.hexes[1].tissue = Tissue::Muscle;
         m.hexes[1].compartment = Some(1);
