@@ -4,12 +4,13 @@
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
-use cli::stress::inputs;
+use cli::drive::inputs;
 
 /// The binary's stress and envelope tools (this example starts from their states).
 #[allow(dead_code)]
 #[path = "../src/cli"]
 mod cli {
+    pub mod drive;
     pub mod envelope;
     pub mod stress;
 }

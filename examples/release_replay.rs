@@ -4,12 +4,14 @@
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
-use cli::stress::{inputs, ReleaseInputs};
+use cli::drive::inputs;
+use cli::stress::ReleaseInputs;
 
 /// The binary's stress tool (this example replays its sequences).
 #[allow(dead_code)]
 #[path = "../src/cli"]
 mod cli {
+    pub mod drive;
     pub mod stress;
 }
 

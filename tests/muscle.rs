@@ -1,18 +1,12 @@
 //! The muscle model's derived outputs against finite differences of its own solutions.
 
 use myofem::assembly::AssemblyError;
-use myofem::model::{Inputs, ModelConfig, Muscle, StiffnessError};
+use myofem::model::{ModelConfig, Muscle, StiffnessError};
 use myofem::params::IntegratorKind;
 use myofem::ta::ankle::mtu_length_mm;
 
-fn inputs(m: &Muscle, length: f64, activation: f64) -> Inputs {
-    Inputs {
-        mtu_length: length,
-        mtu_velocity: 0.0,
-        activation,
-        drives: vec![1.0; m.compartment_names().len()],
-    }
-}
+mod common;
+use common::inputs;
 
 /// Quasi-static steps of `H` at length `l` and activation `a`, `n` of them. The first
 /// moves the tendon end to `l`; the fibres lengthen or shorten during it, so the
@@ -23,7 +17,8 @@ fn settle(m: &mut Muscle, l: f64, a: f64, n: usize) -> f64 {
     const H: f64 = 1.0;
     for _ in 0..n {
         let t = m.time();
-        m.step(t, H, &inputs(m, l, a)).expect("quasi-static step");
+        m.step(t, H, &inputs(m, l, 0.0, a))
+            .expect("quasi-static step");
     }
     m.tendon_force()
 }
@@ -51,7 +46,7 @@ fn tendon_stiffness_matches_finite_differences() {
     for theta in [0.0, 30.0] {
         let l = mtu_length_mm(theta) * 1e-3;
         for a in [0.0, 0.6] {
-            m.initialize(&inputs(&m, l, 0.0)).unwrap();
+            m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
             if a > 0.0 {
                 // Activation at L sets the fibre memory r₀ there (ramped up: a jump
                 // to 0.6 in one quasi-static step does not converge), then held.
@@ -92,7 +87,7 @@ fn accepted(m: &Muscle, field: &str, v: f64) -> bool {
     let (root, path) = field.split_once('.').unwrap();
     let mut doc = match root {
         "config" => serde_json::to_value(ModelConfig::default()).unwrap(),
-        "inputs" => serde_json::to_value(inputs(m, 0.30, 0.5)).unwrap(),
+        "inputs" => serde_json::to_value(inputs(m, 0.30, 0.0, 0.5)).unwrap(),
         _ => panic!("unexpected field {field}"),
     };
     let mut slot = &mut doc;
@@ -187,7 +182,7 @@ fn tendon_stiffness_reports_why_it_failed_and_the_output_falls_back_to_zero() {
         ..ModelConfig::default()
     };
     let mut m = Muscle::new(&cfg).unwrap();
-    m.initialize(&inputs(&m, 0.30, 0.0)).unwrap();
+    m.initialize(&inputs(&m, 0.30, 0.0, 0.0)).unwrap();
     assert!(m.tendon_stiffness_n_per_mm().unwrap() > 0.0);
     let sim = m.simulation_mut();
     // x = −X: the mirror image, det F = −1 everywhere.
@@ -216,15 +211,15 @@ fn outputs_after_a_failed_step_are_those_of_the_kept_state() {
     cfg.time.max_step = 0.01;
     let l = mtu_length_mm(30.0) * 1e-3;
     let mut direct = Muscle::new(&cfg).unwrap();
-    direct.initialize(&inputs(&direct, l, 0.0)).unwrap();
+    direct.initialize(&inputs(&direct, l, 0.0, 0.0)).unwrap();
     let rest = direct.outputs();
     // One iteration and no cut-back cannot absorb a jump to full activation with a 5 mm
     // stretch (the initial equilibrium is solved with the default limits).
     cfg.solver.max_iterations = 1;
     cfg.solver.max_cutbacks = 0;
     let mut m = Muscle::new(&cfg).unwrap();
-    m.initialize(&inputs(&m, l, 0.0)).unwrap();
-    let r = m.step(0.0, 0.01, &inputs(&m, l + 0.005, 1.0));
+    m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
+    let r = m.step(0.0, 0.01, &inputs(&m, l + 0.005, 0.0, 1.0));
     assert!(r.is_err(), "the provoking step converged");
     let kept = m.outputs();
     assert_eq!(kept.tendon_force, rest.tendon_force);

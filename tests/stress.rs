@@ -13,12 +13,13 @@ use myofem::model::{Inputs, ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE, M
 use myofem::params::IntegratorKind;
 use myofem::ta::ankle::mtu_length_mm;
 
-use cli::stress::{inputs, Rng};
+use cli::drive::{inputs, Rng};
 
 /// The binary's stress and envelope tools, whose runners some of these tests check.
 #[allow(dead_code)]
 #[path = "../src/cli"]
 mod cli {
+    pub mod drive;
     pub mod envelope;
     pub mod stress;
 }

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
-use super::stress::inputs;
+use super::drive::inputs;
 use myofem::model::{ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE};
 use myofem::params::Fidelity;
 

@@ -4,12 +4,14 @@ use myofem::mesh::{Mesh, Tissue};
 use myofem::params::Materials;
 use myofem::simulation::Simulation;
 
-/// The crate's one deterministic generator (`Rng::symmetric` gives numbers in [-1, 1)).
+/// Inputs with every drive at 1, and the one deterministic generator (`Rng::symmetric`
+/// gives numbers in [-1, 1)).
 #[allow(unused_imports)]
-pub use stress::Rng;
+pub use drive::{inputs, Rng};
 
-#[path = "../../src/cli/stress.rs"]
-mod stress;
+/// The binary's input helpers, compiled here from the same file.
+#[path = "../../src/cli/drive.rs"]
+mod drive;
 
 /// Prescribed mask for the given (node set, components).
 pub fn mask(mesh: &Mesh, fixed: &[(&str, &[usize])]) -> Vec<bool> {
