@@ -31,14 +31,14 @@ fn main() {
     let continuation = !args.iter().any(|a| a == "--no-continuation");
     let mut m = Muscle::new(&ModelConfig::preset(f)).expect("model");
     if !continuation {
-        m.simulation_mut().continuation_stages = 0;
+        m.set_continuation_stages(0);
     }
     let t = cli::envelope::lead_in(&mut m, l, v, a0).expect("start state");
     println!(
         "start: F = {:.2} N at L = {l} m, a = {a0}, v = {v} m/s",
         m.tendon_force()
     );
-    m.simulation_mut().trace = Some(Vec::new());
+    m.set_trace(true);
     let t0 = std::time::Instant::now();
     let f0 = m.simulation().chol.factorizations;
     let r = m.step(t, h, &inputs(&m, l, v, a1));

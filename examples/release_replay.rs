@@ -34,7 +34,7 @@ fn main() {
                 "step {i}: t = {t}, h = {h}, a {a_prev} → {}, L = {}, v = {}",
                 u.activation, u.mtu_length, u.mtu_velocity
             );
-            m.simulation_mut().trace = Some(Vec::new());
+            m.set_trace(true);
         }
         let r = m.step(t, h, &u);
         if i == k || r.is_err() {

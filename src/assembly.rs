@@ -196,6 +196,7 @@ impl std::fmt::Display for SystemError {
 impl std::error::Error for SystemError {}
 
 /// Static data of the finite-element system for one mesh.
+#[derive(Clone)]
 pub struct FeSystem {
     pub mesh: Mesh,
     pub refs: Vec<Hex8Ref>,

@@ -1,7 +1,6 @@
 //! The muscle model's derived outputs against finite differences of its own solutions.
 
-use myofem::assembly::AssemblyError;
-use myofem::model::{ModelConfig, Muscle, StiffnessError};
+use myofem::model::{ModelConfig, Muscle};
 use myofem::params::IntegratorKind;
 use myofem::ta::ankle::mtu_length_mm;
 
@@ -171,31 +170,6 @@ fn input_and_parameter_ranges_agree_with_variables_json() {
         checked += 1;
     }
     assert!(checked >= 26, "only {checked} variables checked");
-}
-
-/// When the tangent cannot be evaluated (here: every element inverted), the stiffness
-/// says why, and the output is the documented fallback 0 N/m, not NaN.
-#[test]
-fn tendon_stiffness_reports_why_it_failed_and_the_output_falls_back_to_zero() {
-    let cfg = ModelConfig {
-        mesh_level: 0,
-        ..ModelConfig::default()
-    };
-    let mut m = Muscle::new(&cfg).unwrap();
-    m.initialize(&inputs(&m, 0.30, 0.0, 0.0)).unwrap();
-    assert!(m.tendon_stiffness_n_per_mm().unwrap() > 0.0);
-    let sim = m.simulation_mut();
-    // x = −X: the mirror image, det F = −1 everywhere.
-    for (n, p) in sim.sys.mesh.nodes.clone().iter().enumerate() {
-        for c in 0..3 {
-            sim.u[3 * n + c] = -2.0 * p[c];
-        }
-    }
-    match m.tendon_stiffness_n_per_mm() {
-        Err(StiffnessError::Assembly(AssemblyError::Inverted { .. })) => {}
-        other => panic!("expected an inverted-element error, got {other:?}"),
-    }
-    assert_eq!(m.outputs().tendon_stiffness, 0.0);
 }
 
 /// A step that does not converge keeps the state at its start, and the outputs read

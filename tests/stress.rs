@@ -753,7 +753,7 @@ fn fast_preset_releases_while_lengthening_in_one_10ms_step_onto_the_passive_forc
 fn without_continuation_the_reported_release_is_a_dead_end() {
     use myofem::params::Fidelity;
     let mut m = muscle(&ModelConfig::preset(Fidelity::Fast));
-    m.simulation_mut().continuation_stages = 0;
+    m.set_continuation_stages(0);
     let (l, v, h) = (0.317, 0.04, 0.01);
     let t = cli::envelope::lead_in(&mut m, l, v, 0.9).expect("moving active state");
     let before = m.save_state();

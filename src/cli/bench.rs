@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use myofem::model::{Inputs, ModelConfig, ModelError, Muscle};
 use myofem::scenes::{Scene, Setting, Trace};
+use myofem::solver::linear::SparseCholesky;
 use myofem::ta::ankle::mtu_length_mm;
 /// One row of the run-time / error table.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -219,7 +220,7 @@ fn median_ms(n: usize, mut f: impl FnMut()) -> f64 {
     t[n / 2]
 }
 
-pub fn kernel_costs(level: u32, n: usize) -> Result<KernelRow, ModelError> {
+pub fn kernel_costs(level: u32, n: usize) -> Result<KernelRow, Box<dyn std::error::Error>> {
     let cfg = ModelConfig {
         mesh_level: level,
         ..ModelConfig::default()
@@ -245,39 +246,39 @@ pub fn kernel_costs(level: u32, n: usize) -> Result<KernelRow, ModelError> {
             },
         )?;
     }
-    let sim = m.simulation_mut();
-    sim.sys.parallel = false;
+    // The kernels run on a copy of the muscle's system in that state, with a
+    // factorisation of their own.
+    let sim = m.simulation();
+    let mut sys = sim.sys.clone();
+    sys.parallel = false;
+    let mut chol = SparseCholesky::new(&sys.pattern)?;
     let load = sim.static_load();
-    let nf = sim.sys.n_free();
+    let nf = sys.n_free();
     let mut r = vec![0.0; nf];
     let x = sim.u.clone();
     let t_k = median_ms(n, || {
-        sim.sys
-            .evaluate(&x, &load, &mut r, true, None)
+        sys.evaluate(&x, &load, &mut r, true, None)
             .expect("evaluate");
     });
     let t_r = median_ms(n, || {
-        sim.sys
-            .evaluate(&x, &load, &mut r, false, None)
+        sys.evaluate(&x, &load, &mut r, false, None)
             .expect("evaluate");
     });
-    sim.sys
-        .evaluate(&x, &load, &mut r, true, None)
-        .expect("evaluate");
-    let values = sim.sys.values.clone();
+    sys.evaluate(&x, &load, &mut r, true, None)?;
+    let values = sys.values.clone();
     let t_f = median_ms(n, || {
-        sim.chol.factorize(&values).expect("factorize");
+        chol.factorize(&values).expect("factorize");
     });
     let t_s = median_ms(n, || {
         let mut b = r.clone();
-        sim.chol.solve(&mut b);
+        chol.solve(&mut b);
     });
     Ok(KernelRow {
         mesh_level: level,
-        hexes: sim.sys.mesh.hexes.len(),
+        hexes: sys.mesh.hexes.len(),
         free_dofs: nf,
-        matrix_nnz: sim.sys.pattern.nnz(),
-        factor_nnz: sim.chol.factor_nnz(),
+        matrix_nnz: sys.pattern.nnz(),
+        factor_nnz: chol.factor_nnz(),
         assemble_tangent_ms: t_k,
         assemble_residual_ms: t_r,
         factorize_ms: t_f,

@@ -207,7 +207,7 @@ pub fn sweep(
     let cfg = ModelConfig::preset(preset);
     let mut m = Muscle::new(&cfg)?;
     if !continuation {
-        m.simulation_mut().continuation_stages = 0;
+        m.set_continuation_stages(0);
     }
     let mut froms: Vec<f64> = Vec::new();
     for &(a, _) in &grid.jumps {

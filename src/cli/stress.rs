@@ -429,7 +429,7 @@ pub fn release_sequence(
     let t0 = Instant::now();
     let mut m = Muscle::new(cfg)?;
     if !continuation {
-        m.simulation_mut().continuation_stages = 0;
+        m.set_continuation_stages(0);
     }
     let mut seq = ReleaseInputs::new(seed);
     m.initialize(&inputs(&m, seq.length, 0.0, 0.0))?;

@@ -153,13 +153,20 @@ impl Muscle {
         &self.sim
     }
 
-    /// Mutable access to the body, for benchmarks and diagnostics (changing the state
-    /// here bypasses the model's bookkeeping of time and boundary conditions).
-    pub fn simulation_mut(&mut self) -> &mut Simulation {
-        // Settings changed through here would make cached equilibria stale.
+    /// Most continuation stages per sub-step of a step without inertia (12 unless set;
+    /// 0 switches the continuation off, which the stress and envelope tools compare
+    /// against). The cached initial equilibria were found with the old setting and are
+    /// dropped.
+    pub fn set_continuation_stages(&mut self, stages: usize) {
         self.init_cache.clear();
         self.cache = None;
-        &mut self.sim
+        self.sim.continuation_stages = stages;
+    }
+
+    /// Starts (`true`, with an empty log) or stops recording every step attempt's
+    /// residual norms and outcome in `simulation().trace` (diagnostics of hard steps).
+    pub fn set_trace(&mut self, on: bool) {
+        self.sim.trace = on.then(Vec::new);
     }
 
     /// Reference (stress-free) muscle–tendon length (m).
@@ -585,5 +592,38 @@ fn series_geometry(
 fn set_tendon_end(ends: &[usize], d_mm: f64, out: &mut [f64]) {
     for &nd in ends {
         out[3 * nd] = d_mm;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::assembly::AssemblyError;
+
+    /// When the tangent cannot be evaluated (here: every element inverted, a state no
+    /// input reaches, so it is written into the body directly), the stiffness says why,
+    /// and the output is the documented fallback 0 N/m, not NaN.
+    #[test]
+    fn tendon_stiffness_reports_why_it_failed_and_the_output_falls_back_to_zero() {
+        let cfg = ModelConfig {
+            mesh_level: 0,
+            ..ModelConfig::default()
+        };
+        let mut m = Muscle::new(&cfg).unwrap();
+        let drives = vec![1.0; m.compartment_names().len()];
+        m.initialize(&Inputs::held(300.0, 0.0, &drives)).unwrap();
+        assert!(m.tendon_stiffness_n_per_mm().unwrap() > 0.0);
+        // x = −X: the mirror image, det F = −1 everywhere.
+        for (n, p) in m.sim.sys.mesh.nodes.clone().iter().enumerate() {
+            for c in 0..3 {
+                m.sim.u[3 * n + c] = -2.0 * p[c];
+            }
+        }
+        m.cache = None;
+        match m.tendon_stiffness_n_per_mm() {
+            Err(StiffnessError::Assembly(AssemblyError::Inverted { .. })) => {}
+            other => panic!("expected an inverted-element error, got {other:?}"),
+        }
+        assert_eq!(m.outputs().tendon_stiffness, 0.0);
     }
 }
