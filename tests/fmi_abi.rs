@@ -1,6 +1,10 @@
 //! Drives the exported `fmi2*` functions directly, as a C host would. Assertions are about
 //! the FMI contract (statuses, state handling, logging), not about muscle numbers.
 
+// The `unsafe` blocks here are calls of the entry points under test with arguments the
+// tests own; the promises they rely on are the FMI contract the tests check.
+#![allow(clippy::undocumented_unsafe_blocks)]
+
 use std::ffi::{c_char, c_void, CStr, CString};
 use std::ptr::{null, null_mut};
 use std::sync::Mutex;
@@ -41,9 +45,15 @@ unsafe extern "C" fn collect(
     category: *const c_char,
     message: *const c_char,
 ) {
-    let log = &*(env as *const Log);
-    let cat = CStr::from_ptr(category).to_string_lossy().into_owned();
-    let raw = CStr::from_ptr(message).to_string_lossy().into_owned();
+    // SAFETY: `env` is the `componentEnvironment` of `callbacks`, a `Log` that outlives
+    // the instance.
+    let log = unsafe { &*(env as *const Log) };
+    // SAFETY: the FMU passes NUL-terminated strings that stay valid for the call.
+    let (cat, raw) = unsafe { (CStr::from_ptr(category), CStr::from_ptr(message)) };
+    let (cat, raw) = (
+        cat.to_string_lossy().into_owned(),
+        raw.to_string_lossy().into_owned(),
+    );
     log.0.lock().unwrap().push((status, cat, raw));
 }
 

@@ -2,6 +2,10 @@
 //!
 //! Each entry point: null checks, the allowed-state mask ("illegal call sequence"), then the
 //! body inside `catch_unwind`, so that no panic crosses the C ABI.
+//!
+//! Every use of an importer's pointer is its own `unsafe` block with a `// SAFETY:` comment
+//! that names the promise it relies on, also inside the `unsafe extern "C"` functions (the
+//! crate denies `unsafe_op_in_unsafe_fn` and `clippy::undocumented_unsafe_blocks`).
 
 #![allow(non_snake_case, clippy::missing_safety_doc)]
 
@@ -144,21 +148,18 @@ unsafe fn c_str<'a>(p: *const c_char) -> Option<&'a str> {
     }
 }
 
-/// Runs `f` on a valid instance in an allowed state; catches panics.
-///
-/// # Safety
-/// As `instance`.
-unsafe fn with_instance(
-    c: Fmi2Component,
+/// Runs `f` on the instance (from [`instance`]; `None`: Error) if its state allows
+/// `func`; catches panics, which poison the instance.
+fn with_instance(
+    inst: Option<&mut Instance>,
     func: &'static str,
     mask: u32,
     f: impl FnOnce(&mut Instance) -> Status,
 ) -> Fmi2Status {
+    let Some(inst) = inst else {
+        return Status::Error as Fmi2Status;
+    };
     let r = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: the caller's promise on `c`.
-        let Some(inst) = (unsafe { instance(c) }) else {
-            return Status::Error;
-        };
         if inst.phase().bit() & mask == 0 {
             return inst.error(&format!(
                 "{func}: illegal call sequence (instance is in state {:?})",
@@ -171,12 +172,7 @@ unsafe fn with_instance(
         Ok(s) => s as Fmi2Status,
         Err(p) => {
             let what = panic_text(p.as_ref());
-            let _ = catch_unwind(AssertUnwindSafe(|| {
-                // SAFETY: the caller's promise on `c`.
-                if let Some(inst) = unsafe { instance(c) } {
-                    inst.poison(func, &what);
-                }
-            }));
+            let _ = catch_unwind(AssertUnwindSafe(|| inst.poison(func, &what)));
             Status::Error as Fmi2Status
         }
     }
@@ -258,13 +254,19 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
     n_categories: usize,
     categories: *const Fmi2String,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: `categories` is NULL or holds `nCategories` strings for the call (FMI 2.0,
+    // 2.1.5).
+    let categories = unsafe { slice(categories, n_categories) };
     with_instance(c, "fmi2SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
-        let Some(ptrs) = slice(categories, n_categories) else {
+        let Some(ptrs) = categories else {
             return inst.error("fmi2SetDebugLogging: categories is NULL");
         };
         let mut names = Vec::with_capacity(ptrs.len());
         for &p in ptrs {
-            match c_str(p) {
+            // SAFETY: each category is NULL or a NUL-terminated string (FMI 2.0, 2.1.5).
+            match unsafe { c_str(p) } {
                 Some(s) => names.push(s.to_string()),
                 None => return inst.error("fmi2SetDebugLogging: NULL or non-UTF-8 category"),
             }
@@ -284,7 +286,9 @@ pub unsafe extern "C" fn fmi2Instantiate(
     logging_on: Fmi2Boolean,
 ) -> Fmi2Component {
     let r = catch_unwind(AssertUnwindSafe(|| {
-        let Some(&cb) = slice(functions, 1).and_then(|f| f.first()) else {
+        // SAFETY: `functions` is NULL or points to the importer's callback struct, which
+        // stays valid for the call (FMI 2.0, 2.1.5); it is copied here.
+        let Some(&cb) = unsafe { slice(functions, 1) }.and_then(|f| f.first()) else {
             return std::ptr::null_mut();
         };
         let name = if instance_name.is_null() {
@@ -310,7 +314,8 @@ pub unsafe extern "C" fn fmi2Instantiate(
                 "fmi2Instantiate: {kind} is not supported, MyoFEM is a co-simulation FMU"
             ));
         }
-        match c_str(fmu_guid) {
+        // SAFETY: `fmuGUID` is NULL or a NUL-terminated string (FMI 2.0, 2.1.5).
+        match unsafe { c_str(fmu_guid) } {
             Some(g) if g == GUID => {}
             g => {
                 return fail(&format!(
@@ -320,7 +325,8 @@ pub unsafe extern "C" fn fmi2Instantiate(
             }
         }
         let mut inst = Box::new(Instance::new(name, cb, logging_on != FMI2_FALSE));
-        match c_str(fmu_resource_location).filter(|s| !s.is_empty()) {
+        // SAFETY: `fmuResourceLocation` is NULL or a NUL-terminated string (FMI 2.0, 2.1.5).
+        match unsafe { c_str(fmu_resource_location) }.filter(|s| !s.is_empty()) {
             None => inst.event("fmi2Instantiate: no fmuResourceLocation given"),
             Some(uri) => match parse_resource_location(uri) {
                 Ok(dir) => {
@@ -351,7 +357,8 @@ pub unsafe extern "C" fn fmi2Instantiate(
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeInstance(c: Fmi2Component) {
     let _ = catch_unwind(AssertUnwindSafe(|| {
-        if let Some(inst) = instance(c) {
+        // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+        if let Some(inst) = unsafe { instance(c) } {
             inst.event("fmi2FreeInstance");
             inst.retire();
             // SAFETY: `c` is a live instance from `Box::into_raw` (checked by `instance`);
@@ -370,6 +377,8 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     stop_time_defined: Fmi2Boolean,
     stop_time: Fmi2Real,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2SetupExperiment", mask::SETUP_EXPERIMENT, |inst| {
         if !start_time.is_finite() {
             return inst.error(&format!(
@@ -398,6 +407,8 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Fmi2Component) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(
         c,
         "fmi2EnterInitializationMode",
@@ -411,6 +422,8 @@ pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Fmi2Component) -> Fmi2St
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Fmi2Component) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(
         c,
         "fmi2ExitInitializationMode",
@@ -424,6 +437,8 @@ pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Fmi2Component) -> Fmi2Sta
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Terminate(c: Fmi2Component) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2Terminate", mask::TERMINATE, |inst| {
         inst.terminate();
         Status::Ok
@@ -432,6 +447,8 @@ pub unsafe extern "C" fn fmi2Terminate(c: Fmi2Component) -> Fmi2Status {
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Reset(c: Fmi2Component) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2Reset", mask::RESET, |inst| {
         inst.reset();
         inst.event("reset to the instantiated state with default parameters");
@@ -448,8 +465,12 @@ pub unsafe extern "C" fn fmi2GetReal(
     nvr: usize,
     value: *mut Fmi2Real,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value) = unsafe { (slice(vr, nvr), slice_mut(value, nvr)) };
     with_instance(c, "fmi2GetReal", mask::GET, |inst| {
-        let (Some(vr), Some(value)) = (slice(vr, nvr), slice_mut(value, nvr)) else {
+        let (Some(vr), Some(value)) = (vr, value) else {
             return inst.error("fmi2GetReal: vr or value is NULL");
         };
         let r = inst.get_real(vr, value);
@@ -464,8 +485,12 @@ pub unsafe extern "C" fn fmi2GetInteger(
     nvr: usize,
     value: *mut Fmi2Integer,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value) = unsafe { (slice(vr, nvr), slice_mut(value, nvr)) };
     with_instance(c, "fmi2GetInteger", mask::GET, |inst| {
-        let (Some(vr), Some(value)) = (slice(vr, nvr), slice_mut(value, nvr)) else {
+        let (Some(vr), Some(value)) = (vr, value) else {
             return inst.error("fmi2GetInteger: vr or value is NULL");
         };
         let r = inst.get_integer(vr, value);
@@ -480,14 +505,12 @@ pub unsafe extern "C" fn fmi2GetBoolean(
     nvr: usize,
     value: *mut Fmi2Boolean,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value_ok) = unsafe { (slice(vr, nvr), slice_mut(value, nvr).is_some()) };
     with_instance(c, "fmi2GetBoolean", mask::GET, |inst| {
-        no_variables_of(
-            inst,
-            "fmi2GetBoolean",
-            "Boolean",
-            slice(vr, nvr),
-            slice_mut(value, nvr).is_some(),
-        )
+        no_variables_of(inst, "fmi2GetBoolean", "Boolean", vr, value_ok)
     })
 }
 
@@ -498,14 +521,12 @@ pub unsafe extern "C" fn fmi2GetString(
     nvr: usize,
     value: *mut Fmi2String,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value_ok) = unsafe { (slice(vr, nvr), slice_mut(value, nvr).is_some()) };
     with_instance(c, "fmi2GetString", mask::GET, |inst| {
-        no_variables_of(
-            inst,
-            "fmi2GetString",
-            "String",
-            slice(vr, nvr),
-            slice_mut(value, nvr).is_some(),
-        )
+        no_variables_of(inst, "fmi2GetString", "String", vr, value_ok)
     })
 }
 
@@ -516,8 +537,12 @@ pub unsafe extern "C" fn fmi2SetReal(
     nvr: usize,
     value: *const Fmi2Real,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value) = unsafe { (slice(vr, nvr), slice(value, nvr)) };
     with_instance(c, "fmi2SetReal", mask::SET, |inst| {
-        let (Some(vr), Some(value)) = (slice(vr, nvr), slice(value, nvr)) else {
+        let (Some(vr), Some(value)) = (vr, value) else {
             return inst.error("fmi2SetReal: vr or value is NULL");
         };
         let r = inst.set_real(vr, value);
@@ -532,8 +557,12 @@ pub unsafe extern "C" fn fmi2SetInteger(
     nvr: usize,
     value: *const Fmi2Integer,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value) = unsafe { (slice(vr, nvr), slice(value, nvr)) };
     with_instance(c, "fmi2SetInteger", mask::SET, |inst| {
-        let (Some(vr), Some(value)) = (slice(vr, nvr), slice(value, nvr)) else {
+        let (Some(vr), Some(value)) = (vr, value) else {
             return inst.error("fmi2SetInteger: vr or value is NULL");
         };
         let r = inst.set_integer(vr, value);
@@ -548,14 +577,12 @@ pub unsafe extern "C" fn fmi2SetBoolean(
     nvr: usize,
     value: *const Fmi2Boolean,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value_ok) = unsafe { (slice(vr, nvr), slice(value, nvr).is_some()) };
     with_instance(c, "fmi2SetBoolean", mask::SET, |inst| {
-        no_variables_of(
-            inst,
-            "fmi2SetBoolean",
-            "Boolean",
-            slice(vr, nvr),
-            slice(value, nvr).is_some(),
-        )
+        no_variables_of(inst, "fmi2SetBoolean", "Boolean", vr, value_ok)
     })
 }
 
@@ -566,14 +593,12 @@ pub unsafe extern "C" fn fmi2SetString(
     nvr: usize,
     value: *const Fmi2String,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let (vr, value_ok) = unsafe { (slice(vr, nvr), slice(value, nvr).is_some()) };
     with_instance(c, "fmi2SetString", mask::SET, |inst| {
-        no_variables_of(
-            inst,
-            "fmi2SetString",
-            "String",
-            slice(vr, nvr),
-            slice(value, nvr).is_some(),
-        )
+        no_variables_of(inst, "fmi2SetString", "String", vr, value_ok)
     })
 }
 
@@ -581,6 +606,8 @@ pub unsafe extern "C" fn fmi2SetString(
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, state: *mut Fmi2FMUstate) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2GetFMUstate", mask::FMU_STATE, |inst| {
         if state.is_null() {
             return inst.error("fmi2GetFMUstate: FMUstate is NULL");
@@ -589,7 +616,9 @@ pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, state: *mut Fmi2FMUst
             Ok(s) => s,
             Err(e) => return inst.error(&format!("fmi2GetFMUstate: {e}")),
         };
-        let status = put_state(inst, "fmi2GetFMUstate", state, snapshot);
+        // SAFETY: `state` is non-NULL (checked above) and writable, `*state` NULL or a
+        // state of this library (FMI 2.0, 2.1.8).
+        let status = unsafe { put_state(inst, "fmi2GetFMUstate", state, snapshot) };
         if status == Status::Ok {
             inst.event(&format!("FMU state taken at t = {} s", inst.time()));
         }
@@ -599,8 +628,12 @@ pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, state: *mut Fmi2FMUst
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetFMUstate(c: Fmi2Component, state: Fmi2FMUstate) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2SetFMUstate", mask::FMU_STATE, |inst| {
-        let Some(b) = state_box(state) else {
+        // SAFETY: `FMUstate` is NULL or a state of this library not yet freed (FMI 2.0,
+        // 2.1.8).
+        let Some(b) = (unsafe { state_box(state) }) else {
             return inst.error("fmi2SetFMUstate: FMUstate is NULL or not a MyoFEM state");
         };
         let r = inst.restore(&b.snapshot);
@@ -616,17 +649,23 @@ pub unsafe extern "C" fn fmi2FreeFMUstate(
     c: Fmi2Component,
     state: *mut Fmi2FMUstate,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2FreeFMUstate", mask::FMU_STATE, |inst| {
-        let Some(handle) = slice(state, 1).map(|h| h[0]) else {
+        // SAFETY: `FMUstate` is NULL or points to the importer's handle (FMI 2.0, 2.1.8).
+        let Some(handle) = (unsafe { slice(state, 1) }).map(|h| h[0]) else {
             return inst.error("fmi2FreeFMUstate: FMUstate is NULL");
         };
         if handle.is_null() {
             return Status::Ok;
         }
-        if state_box(handle).is_none() {
+        // SAFETY: the handle is a state of this library not yet freed, or refused by the
+        // magic check (FMI 2.0, 2.1.8).
+        if unsafe { state_box(handle) }.is_none() {
             return inst.error("fmi2FreeFMUstate: not a MyoFEM state");
         }
-        free_state_box(state);
+        // SAFETY: `state` is non-NULL and writable, `*state` a live state (checked above).
+        unsafe { free_state_box(state) };
         Status::Ok
     })
 }
@@ -647,8 +686,12 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     state: Fmi2FMUstate,
     size: *mut usize,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2SerializedFMUstateSize", mask::FMU_STATE, |inst| {
-        let Some(b) = state_box(state) else {
+        // SAFETY: `FMUstate` is NULL or a state of this library not yet freed (FMI 2.0,
+        // 2.1.8).
+        let Some(b) = (unsafe { state_box(state) }) else {
             return inst
                 .error("fmi2SerializedFMUstateSize: FMUstate is NULL or not a MyoFEM state");
         };
@@ -657,7 +700,8 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
         }
         match serialized(inst, b) {
             Ok(bytes) => {
-                write_out(size, bytes.len());
+                // SAFETY: `size` is non-NULL (checked above) and writable (FMI 2.0, 2.1.8).
+                unsafe { write_out(size, bytes.len()) };
                 Status::Ok
             }
             Err(s) => s,
@@ -672,8 +716,12 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
     serialized_state: *mut Fmi2Byte,
     size: usize,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2SerializeFMUstate", mask::FMU_STATE, |inst| {
-        let Some(b) = state_box(state) else {
+        // SAFETY: `FMUstate` is NULL or a state of this library not yet freed (FMI 2.0,
+        // 2.1.8).
+        let Some(b) = (unsafe { state_box(state) }) else {
             return inst.error("fmi2SerializeFMUstate: FMUstate is NULL or not a MyoFEM state");
         };
         let bytes = match serialized(inst, b) {
@@ -686,7 +734,9 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
                 bytes.len()
             ));
         }
-        let Some(out) = slice_mut(serialized_state as *mut u8, bytes.len()) else {
+        // SAFETY: `serializedState` is NULL or a writable buffer of `size` ≥ `bytes.len()`
+        // bytes (checked above) for the call (FMI 2.0, 2.1.8).
+        let Some(out) = (unsafe { slice_mut(serialized_state as *mut u8, bytes.len()) }) else {
             return inst.error("fmi2SerializeFMUstate: serializedState is NULL");
         };
         out.copy_from_slice(bytes);
@@ -701,18 +751,24 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     size: usize,
     state: *mut Fmi2FMUstate,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2DeSerializeFMUstate", mask::FMU_STATE, |inst| {
         if state.is_null() {
             return inst.error("fmi2DeSerializeFMUstate: FMUstate is NULL");
         }
-        let Some(bytes) = slice(serialized_state as *const u8, size) else {
+        // SAFETY: `serializedState` is NULL or holds `size` bytes for the call (FMI 2.0,
+        // 2.1.8).
+        let Some(bytes) = (unsafe { slice(serialized_state as *const u8, size) }) else {
             return inst.error("fmi2DeSerializeFMUstate: serializedState is NULL");
         };
         let snapshot = match Snapshot::deserialize(bytes, GUID) {
             Ok(s) => s,
             Err(e) => return inst.error(&format!("fmi2DeSerializeFMUstate: {e}")),
         };
-        put_state(inst, "fmi2DeSerializeFMUstate", state, snapshot)
+        // SAFETY: `state` is non-NULL (checked above) and writable, `*state` NULL or a
+        // state of this library (FMI 2.0, 2.1.8).
+        unsafe { put_state(inst, "fmi2DeSerializeFMUstate", state, snapshot) }
     })
 }
 
@@ -726,6 +782,8 @@ pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
     _dv_known: *const Fmi2Real,
     _dv_unknown: *mut Fmi2Real,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(
         c,
         "fmi2GetDirectionalDerivative",
@@ -748,14 +806,16 @@ pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
     order: *const Fmi2Integer,
     value: *const Fmi2Real,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let args = unsafe { (slice(vr, nvr), slice(order, nvr), slice(value, nvr)) };
     with_instance(
         c,
         "fmi2SetRealInputDerivatives",
         mask::SET_INPUT_DERIVATIVES,
         |inst| {
-            let (Some(vr), Some(order), Some(value)) =
-                (slice(vr, nvr), slice(order, nvr), slice(value, nvr))
-            else {
+            let (Some(vr), Some(order), Some(value)) = args else {
                 return inst.error("fmi2SetRealInputDerivatives: vr, order or value is NULL");
             };
             match inst.set_input_derivatives(vr, order, value) {
@@ -774,14 +834,16 @@ pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
     order: *const Fmi2Integer,
     value: *mut Fmi2Real,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
+    // SAFETY: the array arguments are NULL or hold `nvr` values for the call (FMI 2.0, 2.1.7).
+    let args = unsafe { (slice(vr, nvr), slice(order, nvr), slice_mut(value, nvr)) };
     with_instance(
         c,
         "fmi2GetRealOutputDerivatives",
         mask::GET_OUTPUT_DERIVATIVES,
         |inst| {
-            let (Some(vr), Some(order), Some(value)) =
-                (slice(vr, nvr), slice(order, nvr), slice_mut(value, nvr))
-            else {
+            let (Some(vr), Some(order), Some(value)) = args else {
                 return inst.error("fmi2GetRealOutputDerivatives: vr, order or value is NULL");
             };
             let r = inst.output_derivatives(vr, order, value);
@@ -797,6 +859,8 @@ pub unsafe extern "C" fn fmi2DoStep(
     communication_step_size: Fmi2Real,
     _no_set_fmu_state_prior_to_current_point: Fmi2Boolean,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2DoStep", mask::DO_STEP, |inst| {
         inst.do_step(current_communication_point, communication_step_size)
     })
@@ -804,6 +868,8 @@ pub unsafe extern "C" fn fmi2DoStep(
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2CancelStep(c: Fmi2Component) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2CancelStep", mask::CANCEL_STEP, |inst| {
         inst.error(
             "fmi2CancelStep: not supported (canRunAsynchronuously=false: fmi2DoStep always \
@@ -818,6 +884,8 @@ pub unsafe extern "C" fn fmi2GetStatus(
     kind: Fmi2StatusKind,
     value: *mut Fmi2Status,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2GetStatus", mask::GET_STATUS, |inst| {
         if value.is_null() {
             return inst.error("fmi2GetStatus: value is NULL");
@@ -839,12 +907,16 @@ pub unsafe extern "C" fn fmi2GetRealStatus(
     kind: Fmi2StatusKind,
     value: *mut Fmi2Real,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2GetRealStatus", mask::GET_STATUS, |inst| {
         if value.is_null() {
             return inst.error("fmi2GetRealStatus: value is NULL");
         }
         if kind == FMI2_LAST_SUCCESSFUL_TIME {
-            write_out(value, inst.time());
+            // SAFETY: `value` is non-NULL (checked above) and writable (the status
+            // functions of FMI 2.0 co-simulation).
+            unsafe { write_out(value, inst.time()) };
             Status::Ok
         } else {
             inst.error(&format!(
@@ -860,6 +932,8 @@ pub unsafe extern "C" fn fmi2GetIntegerStatus(
     kind: Fmi2StatusKind,
     value: *mut Fmi2Integer,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2GetIntegerStatus", mask::GET_STATUS, |inst| {
         if value.is_null() {
             return inst.error("fmi2GetIntegerStatus: value is NULL");
@@ -876,19 +950,21 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
     kind: Fmi2StatusKind,
     value: *mut Fmi2Boolean,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2GetBooleanStatus", mask::GET_STATUS, |inst| {
         if value.is_null() {
             return inst.error("fmi2GetBooleanStatus: value is NULL");
         }
         if kind == FMI2_TERMINATED {
-            write_out(
-                value,
-                if inst.terminated() {
-                    FMI2_TRUE
-                } else {
-                    FMI2_FALSE
-                },
-            );
+            let terminated = if inst.terminated() {
+                FMI2_TRUE
+            } else {
+                FMI2_FALSE
+            };
+            // SAFETY: `value` is non-NULL (checked above) and writable (the status
+            // functions of FMI 2.0 co-simulation).
+            unsafe { write_out(value, terminated) };
             Status::Ok
         } else {
             inst.error(&format!(
@@ -904,6 +980,8 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
     kind: Fmi2StatusKind,
     value: *mut Fmi2String,
 ) -> Fmi2Status {
+    // SAFETY: `c` is NULL or a live instance of this library (`instance`).
+    let c = unsafe { instance(c) };
     with_instance(c, "fmi2GetStringStatus", mask::GET_STATUS, |inst| {
         if value.is_null() {
             return inst.error("fmi2GetStringStatus: value is NULL");
