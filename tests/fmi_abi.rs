@@ -783,6 +783,54 @@ fn write_fmu_packs_the_library_and_description() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The shipped library holds the model and the FMI layer only: its debug info (kept next
+/// to the `.fmu`) names the library's modules, and none of the command-line tools (they
+/// live in the binary, `src/cli/`).
+#[test]
+fn the_shipped_library_holds_no_command_line_tools() {
+    let dir = std::env::temp_dir().join(format!("myofem-fmu-tools-{}", std::process::id()));
+    myofem::fmi::package::write_fmu(&dir).expect("write_fmu");
+    let debug = std::fs::read(dir.join("MyoFEM.so.debug")).unwrap();
+    let has = |needle: &str| debug.windows(needle.len()).any(|w| w == needle.as_bytes());
+    // A module path as it appears in the debug info: in a mangled (legacy) name,
+    // `_ZN6myofem3fmi…`, or inside the name of a generic instance, `myofem::fmi::…`.
+    let names = |path: &str| {
+        let mangled: String = path
+            .split("::")
+            .map(|s| format!("{}{s}", s.len()))
+            .collect();
+        [format!("_ZN{mangled}"), format!("{path}::")]
+    };
+    // The names are there to be found (without debug info the check below would pass
+    // whatever the library holds).
+    for module in [
+        "myofem::fmi::exports",
+        "myofem::model",
+        "myofem::simulation",
+    ] {
+        assert!(
+            names(module).iter().any(|n| has(n)),
+            "no {module} in the library's debug info"
+        );
+    }
+    for tool in [
+        "cli",
+        "stress",
+        "envelope",
+        "io",
+        "bench",
+        "experiments::write_vtu_series",
+    ] {
+        for n in names(&format!("myofem::{tool}")) {
+            assert!(!has(&n), "the library contains {n}");
+        }
+    }
+    for function in ["write_vtu", "vtu_frame", "kernel_costs", "render_table"] {
+        assert!(!has(function), "the library contains {function}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn states_carry_phase_and_configuration() {
     // A state taken before initialisation brings an initialised instance back there.
