@@ -35,6 +35,7 @@ impl Rng {
         a + (b - a) * self.unit()
     }
     /// Uniform in [−1, 1).
+    #[allow(dead_code)] // the tests use it, the binary does not
     pub fn symmetric(&mut self) -> f64 {
         self.range(-1.0, 1.0)
     }

@@ -8,8 +8,6 @@
 
 pub mod bench;
 pub mod convergence_table;
-// Shared with the tests, which use all of it.
-#[allow(dead_code)]
 pub mod drive;
 pub mod envelope;
 pub mod paper_table;
