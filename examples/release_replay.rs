@@ -3,7 +3,17 @@
 //! `cargo run --release --example release_replay -- PRESET SEED K`
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
-use myofem::stress::{inputs, ReleaseInputs};
+
+use cli::drive::inputs;
+use cli::stress::ReleaseInputs;
+
+/// The binary's stress tool (this example replays its sequences).
+#[allow(dead_code)]
+#[path = "../src/cli"]
+mod cli {
+    pub mod drive;
+    pub mod stress;
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -24,7 +34,7 @@ fn main() {
                 "step {i}: t = {t}, h = {h}, a {a_prev} → {}, L = {}, v = {}",
                 u.activation, u.mtu_length, u.mtu_velocity
             );
-            m.simulation_mut().trace = Some(Vec::new());
+            m.set_trace(true);
         }
         let r = m.step(t, h, &u);
         if i == k || r.is_err() {

@@ -195,7 +195,7 @@ pub fn quasi_static(cfg: &ModelConfig) -> ModelConfig {
 /// 2461 factorisations).
 pub fn study_muscle(cfg: &ModelConfig) -> Result<Muscle, ModelError> {
     let mut m = Muscle::new(cfg)?;
-    m.set_within_step_continuation(false);
+    m.set_continuation_stages(0);
     Ok(m)
 }
 

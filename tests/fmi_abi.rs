@@ -1,6 +1,10 @@
 //! Drives the exported `fmi2*` functions directly, as a C host would. Assertions are about
 //! the FMI contract (statuses, state handling, logging), not about muscle numbers.
 
+// The `unsafe` blocks here are calls of the entry points under test with arguments the
+// tests own; the promises they rely on are the FMI contract the tests check.
+#![allow(clippy::undocumented_unsafe_blocks)]
+
 use std::ffi::{c_char, c_void, CStr, CString};
 use std::ptr::{null, null_mut};
 use std::sync::Mutex;
@@ -41,9 +45,15 @@ unsafe extern "C" fn collect(
     category: *const c_char,
     message: *const c_char,
 ) {
-    let log = &*(env as *const Log);
-    let cat = CStr::from_ptr(category).to_string_lossy().into_owned();
-    let raw = CStr::from_ptr(message).to_string_lossy().into_owned();
+    // SAFETY: `env` is the `componentEnvironment` of `callbacks`, a `Log` that outlives
+    // the instance.
+    let log = unsafe { &*(env as *const Log) };
+    // SAFETY: the FMU passes NUL-terminated strings that stay valid for the call.
+    let (cat, raw) = unsafe { (CStr::from_ptr(category), CStr::from_ptr(message)) };
+    let (cat, raw) = (
+        cat.to_string_lossy().into_owned(),
+        raw.to_string_lossy().into_owned(),
+    );
     log.0.lock().unwrap().push((status, cat, raw));
 }
 
@@ -770,6 +780,54 @@ fn write_fmu_packs_the_library_and_description() {
     assert_eq!(col("theta_deg"), myofem::ta::ankle::THETA_DEG);
     assert_eq!(col("l_mt_mm"), myofem::ta::ankle::L_MT_MM);
     assert_eq!(col("moment_arm_mm"), myofem::ta::ankle::MOMENT_ARM_MM);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The shipped library holds the model and the FMI layer only: its debug info (kept next
+/// to the `.fmu`) names the library's modules, and none of the command-line tools (they
+/// live in the binary, `src/cli/`).
+#[test]
+fn the_shipped_library_holds_no_command_line_tools() {
+    let dir = std::env::temp_dir().join(format!("myofem-fmu-tools-{}", std::process::id()));
+    myofem::fmi::package::write_fmu(&dir).expect("write_fmu");
+    let debug = std::fs::read(dir.join("MyoFEM.so.debug")).unwrap();
+    let has = |needle: &str| debug.windows(needle.len()).any(|w| w == needle.as_bytes());
+    // A module path as it appears in the debug info: in a mangled (legacy) name,
+    // `_ZN6myofem3fmi…`, or inside the name of a generic instance, `myofem::fmi::…`.
+    let names = |path: &str| {
+        let mangled: String = path
+            .split("::")
+            .map(|s| format!("{}{s}", s.len()))
+            .collect();
+        [format!("_ZN{mangled}"), format!("{path}::")]
+    };
+    // The names are there to be found (without debug info the check below would pass
+    // whatever the library holds).
+    for module in [
+        "myofem::fmi::exports",
+        "myofem::model",
+        "myofem::simulation",
+    ] {
+        assert!(
+            names(module).iter().any(|n| has(n)),
+            "no {module} in the library's debug info"
+        );
+    }
+    for tool in [
+        "cli",
+        "stress",
+        "envelope",
+        "io",
+        "bench",
+        "experiments::write_vtu_series",
+    ] {
+        for n in names(&format!("myofem::{tool}")) {
+            assert!(!has(&n), "the library contains {n}");
+        }
+    }
+    for function in ["write_vtu", "vtu_frame", "kernel_costs", "render_table"] {
+        assert!(!has(function), "the library contains {function}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

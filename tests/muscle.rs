@@ -1,18 +1,11 @@
 //! The muscle model's derived outputs against finite differences of its own solutions.
 
-use myofem::assembly::AssemblyError;
-use myofem::model::{Inputs, ModelConfig, Muscle, StiffnessError};
+use myofem::model::{ModelConfig, Muscle};
 use myofem::params::IntegratorKind;
 use myofem::ta::ankle::mtu_length_mm;
 
-fn inputs(m: &Muscle, length: f64, activation: f64) -> Inputs {
-    Inputs {
-        mtu_length: length,
-        mtu_velocity: 0.0,
-        activation,
-        drives: vec![1.0; m.compartment_names().len()],
-    }
-}
+mod common;
+use common::inputs;
 
 /// Quasi-static steps of `H` at length `l` and activation `a`, `n` of them. The first
 /// moves the tendon end to `l`; the fibres lengthen or shorten during it, so the
@@ -23,7 +16,8 @@ fn settle(m: &mut Muscle, l: f64, a: f64, n: usize) -> f64 {
     const H: f64 = 1.0;
     for _ in 0..n {
         let t = m.time();
-        m.step(t, H, &inputs(m, l, a)).expect("quasi-static step");
+        m.step(t, H, &inputs(m, l, 0.0, a))
+            .expect("quasi-static step");
     }
     m.tendon_force()
 }
@@ -51,7 +45,7 @@ fn tendon_stiffness_matches_finite_differences() {
     for theta in [0.0, 30.0] {
         let l = mtu_length_mm(theta) * 1e-3;
         for a in [0.0, 0.6] {
-            m.initialize(&inputs(&m, l, 0.0)).unwrap();
+            m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
             if a > 0.0 {
                 // Activation at L sets the fibre memory r₀ there (ramped up: a jump
                 // to 0.6 in one quasi-static step does not converge), then held.
@@ -92,7 +86,7 @@ fn accepted(m: &Muscle, field: &str, v: f64) -> bool {
     let (root, path) = field.split_once('.').unwrap();
     let mut doc = match root {
         "config" => serde_json::to_value(ModelConfig::default()).unwrap(),
-        "inputs" => serde_json::to_value(inputs(m, 0.30, 0.5)).unwrap(),
+        "inputs" => serde_json::to_value(inputs(m, 0.30, 0.0, 0.5)).unwrap(),
         _ => panic!("unexpected field {field}"),
     };
     let mut slot = &mut doc;
@@ -178,31 +172,6 @@ fn input_and_parameter_ranges_agree_with_variables_json() {
     assert!(checked >= 26, "only {checked} variables checked");
 }
 
-/// When the tangent cannot be evaluated (here: every element inverted), the stiffness
-/// says why, and the output is the documented fallback 0 N/m, not NaN.
-#[test]
-fn tendon_stiffness_reports_why_it_failed_and_the_output_falls_back_to_zero() {
-    let cfg = ModelConfig {
-        mesh_level: 0,
-        ..ModelConfig::default()
-    };
-    let mut m = Muscle::new(&cfg).unwrap();
-    m.initialize(&inputs(&m, 0.30, 0.0)).unwrap();
-    assert!(m.tendon_stiffness_n_per_mm().unwrap() > 0.0);
-    let sim = m.simulation_mut();
-    // x = −X: the mirror image, det F = −1 everywhere.
-    for (n, p) in sim.sys.mesh.nodes.clone().iter().enumerate() {
-        for c in 0..3 {
-            sim.u[3 * n + c] = -2.0 * p[c];
-        }
-    }
-    match m.tendon_stiffness_n_per_mm() {
-        Err(StiffnessError::Assembly(AssemblyError::Inverted { .. })) => {}
-        other => panic!("expected an inverted-element error, got {other:?}"),
-    }
-    assert_eq!(m.outputs().tendon_stiffness, 0.0);
-}
-
 /// A step that does not converge keeps the state at its start, and the outputs read
 /// after it are that state's, even when no output was read before the step (the failed
 /// attempt's internal forces are not the state's).
@@ -216,15 +185,15 @@ fn outputs_after_a_failed_step_are_those_of_the_kept_state() {
     cfg.time.max_step = 0.01;
     let l = mtu_length_mm(30.0) * 1e-3;
     let mut direct = Muscle::new(&cfg).unwrap();
-    direct.initialize(&inputs(&direct, l, 0.0)).unwrap();
+    direct.initialize(&inputs(&direct, l, 0.0, 0.0)).unwrap();
     let rest = direct.outputs();
     // One iteration and no cut-back cannot absorb a jump to full activation with a 5 mm
     // stretch (the initial equilibrium is solved with the default limits).
     cfg.solver.max_iterations = 1;
     cfg.solver.max_cutbacks = 0;
     let mut m = Muscle::new(&cfg).unwrap();
-    m.initialize(&inputs(&m, l, 0.0)).unwrap();
-    let r = m.step(0.0, 0.01, &inputs(&m, l + 0.005, 1.0));
+    m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
+    let r = m.step(0.0, 0.01, &inputs(&m, l + 0.005, 0.0, 1.0));
     assert!(r.is_err(), "the provoking step converged");
     let kept = m.outputs();
     assert_eq!(kept.tendon_force, rest.tendon_force);

@@ -14,9 +14,9 @@ use serde::{Deserialize, Serialize};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
-use crate::model::{ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE};
-use crate::params::Fidelity;
-use crate::stress::inputs;
+use super::drive::inputs;
+use myofem::model::{ModelConfig, ModelError, Muscle, MTU_LENGTH_RANGE};
+use myofem::params::Fidelity;
 
 /// How a case's step ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -207,7 +207,7 @@ pub fn sweep(
     let cfg = ModelConfig::preset(preset);
     let mut m = Muscle::new(&cfg)?;
     if !continuation {
-        m.simulation_mut().continuation_stages = 0;
+        m.set_continuation_stages(0);
     }
     let mut froms: Vec<f64> = Vec::new();
     for &(a, _) in &grid.jumps {
