@@ -6,6 +6,7 @@ import json
 import sys
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -71,6 +72,7 @@ def main(src, dst):
         ax.set_title("sensitivity to L_opt (default level)")
         ax.legend(fontsize=8)
     for a in axes[:3]:
+        a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         for h, lab in zip(hexes, labels):
             a.annotate(lab, (h, a.get_ylim()[0]), fontsize=7, ha="center", va="bottom")
     fig.tight_layout()
