@@ -18,6 +18,7 @@ pub mod material;
 pub mod mesh;
 pub mod model;
 pub mod params;
+pub mod rom;
 pub mod scenes;
 pub mod simulation;
 pub mod solver;

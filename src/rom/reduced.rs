@@ -1,0 +1,845 @@
+//! The reduced-order muscle: displacements u = ℓ d + V q (the affine lifting ℓ carries
+//! the prescribed tendon-end displacement d, V the POD modes over the free dofs), a
+//! Galerkin-projected residual Vᵀ R(u) = 0 solved for q by the crate's Newton on dense
+//! k × k systems, and two ways to evaluate it:
+//!
+//! - **projection only**: the full assembly ([`FeSystem::evaluate`]) then Vᵀ R, Vᵀ K V
+//!   (as expensive as the full model per iteration; it separates the projection error);
+//! - **ECSW** (energy-conserving sampling and weighting, Farhat et al. 2014): only the
+//!   sampled elements (with their hosted fibre and tendon lines) are evaluated, each
+//!   weighted, Σ_e w_e V_eᵀ f_e and Σ_e w_e V_eᵀ K_e V_e; the tangent stays symmetric.
+//!   The elements on the tendon end carry weight 1, so the tendon force (their reaction)
+//!   is evaluated exactly on the reduced state.
+//!
+//! Inertia (Houbolt) is exact in the reduced space: Vᵀ M ü with the constant k × k
+//! matrices Vᵀ M V and Vᵀ M ℓ. The fibre memories r₀ and the rate terms are computed
+//! exactly on the evaluated lines; the volume multipliers are updated on the evaluated
+//! elements (augmented Lagrangian, as in the full model).
+
+#![allow(non_snake_case)]
+
+use crate::assembly::{FeSystem, Load};
+use crate::element::hex8::{hex8, Mat24, Vec24};
+use crate::integrator::{History, Houbolt};
+use crate::material::active::Memory;
+use crate::mesh::LineKind;
+use crate::model::{Inputs, ModelConfig, ModelError, Muscle};
+use crate::params::IntegratorKind;
+use crate::solver::nonlinear::{self, EvalError, Problem, Settings};
+use crate::ta::geometry::fascicle_geometry;
+
+/// Lifting and modes of a reduced model.
+#[derive(Clone, Debug)]
+pub struct Basis {
+    /// Displacement of all dofs for a unit tendon-end displacement (1 mm along x on the
+    /// tendon end, the linear static response of the free dofs, 0 on the fixed ones).
+    pub lift: Vec<f64>,
+    /// Modes over the free dofs, orthonormal in aᵀ M b / m̄.
+    pub modes: Vec<Vec<f64>>,
+    /// Mean lumped mass of the free dofs (t).
+    pub mbar: f64,
+    /// POD energies of the snapshots (all, decreasing).
+    pub energy: Vec<f64>,
+}
+
+impl Basis {
+    pub fn k(&self) -> usize {
+        self.modes.len()
+    }
+    /// The same lifting with the first `k` modes.
+    pub fn truncated(&self, k: usize) -> Basis {
+        Basis {
+            lift: self.lift.clone(),
+            modes: self.modes[..k.min(self.modes.len())].to_vec(),
+            mbar: self.mbar,
+            energy: self.energy.clone(),
+        }
+    }
+}
+
+/// Sampled elements and their ECSW weights.
+#[derive(Clone, Debug)]
+pub struct Sampling {
+    pub elements: Vec<usize>,
+    pub weights: Vec<f64>,
+}
+
+/// Work counters of a reduced model.
+#[derive(Clone, Debug, Default)]
+pub struct RomWork {
+    pub steps: usize,
+    pub iterations: usize,
+    pub evaluations: usize,
+    pub cutbacks: usize,
+}
+
+/// One sampled element: its weight and its rows of ℓ and V.
+struct Sample {
+    e: usize,
+    w: f64,
+    /// ℓ on the element's 24 local dofs.
+    lift: [f64; 24],
+    /// V on the local dofs, row-major 24 × k (zero rows on prescribed dofs).
+    ve: Vec<f64>,
+    /// Local nodes on the tendon end (their x-force is the reaction).
+    tendon_local: Vec<usize>,
+}
+
+/// Internal force (and tangent) of element `e` with its hosted lines at nodal positions
+/// `x`, multiplier `lambda`; returns Θ. The same as the full assembly's element kernel.
+#[allow(clippy::too_many_arguments)]
+pub fn element_force(
+    sys: &FeSystem,
+    e: usize,
+    x: &[[f64; 3]; 8],
+    load: &Load,
+    lambda: f64,
+    f: &mut Vec24,
+    k: Option<&mut Mat24>,
+) -> Result<f64, EvalError> {
+    let mut k = k;
+    let out = hex8(
+        &sys.refs[e],
+        x,
+        &sys.mr[e],
+        &sys.vol[e],
+        lambda,
+        sys.formulation,
+        f,
+        k.as_deref_mut(),
+    )
+    .map_err(|_| EvalError::Inverted { element: e })?;
+    for &i in &sys.hosted[e] {
+        let l = sys.lines[i].length(x);
+        let (n, dn) = sys.line_force(i, l, load);
+        if n != 0.0 || dn != 0.0 {
+            sys.lines[i].add_force(x, n, dn, f, k.as_deref_mut());
+        }
+    }
+    Ok(out.theta)
+}
+
+/// Dense LU with partial pivoting of a k × k row-major matrix (in place).
+fn lu_factor(a: &mut [f64], n: usize, piv: &mut [usize]) -> bool {
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| a[i * n + c].abs().total_cmp(&a[j * n + c].abs()))
+            .unwrap_or(c);
+        if a[p * n + c] == 0.0 || !a[p * n + c].is_finite() {
+            return false;
+        }
+        piv[c] = p;
+        if p != c {
+            for j in 0..n {
+                a.swap(c * n + j, p * n + j);
+            }
+        }
+        let d = a[c * n + c];
+        for i in c + 1..n {
+            let m = a[i * n + c] / d;
+            a[i * n + c] = m;
+            if m != 0.0 {
+                for j in c + 1..n {
+                    a[i * n + j] -= m * a[c * n + j];
+                }
+            }
+        }
+    }
+    true
+}
+
+fn lu_solve(a: &[f64], n: usize, piv: &[usize], b: &mut [f64]) {
+    for c in 0..n {
+        b.swap(c, piv[c]);
+        for i in c + 1..n {
+            b[i] -= a[i * n + c] * b[c];
+        }
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for j in i + 1..n {
+            s -= a[i * n + j] * b[j];
+        }
+        b[i] = s / a[i * n + i];
+    }
+}
+
+/// Result of one reduced evaluation.
+struct RedEval {
+    r: Vec<f64>,
+    k: Option<Vec<f64>>,
+    reaction: f64,
+}
+
+/// The reduced muscle. It owns a full [`Muscle`] for the mesh, the materials and the
+/// boundary-condition sets (and, in projection mode, the full assembly); the state of
+/// that muscle is not used.
+pub struct Rom {
+    muscle: Muscle,
+    basis: Basis,
+    samples: Option<Vec<Sample>>,
+    /// Elements whose volume ratio is checked and whose multiplier is updated.
+    elems: Vec<usize>,
+    /// Lines whose memory and rate are kept.
+    lines: Vec<usize>,
+    tendon_end: Vec<usize>,
+    l_ref_mm: f64,
+    mq: Vec<f64>,
+    mg: Vec<f64>,
+    settings: Settings,
+    volume_tol: f64,
+    max_volume_updates: usize,
+    max_cutbacks: usize,
+    integrator: IntegratorKind,
+    max_step: f64,
+    // State.
+    q: Vec<f64>,
+    d: f64,
+    hist: History,
+    memory: Vec<Memory>,
+    activation: Vec<f64>,
+    theta: Vec<f64>,
+    reaction: f64,
+    bc_mm: f64,
+    pub work: RomWork,
+}
+
+/// Per-step data of the reduced residual.
+struct StepData {
+    d: f64,
+    load: Load,
+    /// Houbolt: (c_acc, history part of q̈, of d̈).
+    inertia: Option<(f64, Vec<f64>, f64)>,
+}
+
+impl Rom {
+    /// A reduced model of `cfg` with `basis`; `sampling` None evaluates the full
+    /// assembly (projection only).
+    pub fn new(
+        cfg: &ModelConfig,
+        basis: Basis,
+        sampling: Option<&Sampling>,
+    ) -> Result<Rom, ModelError> {
+        let muscle = Muscle::new(cfg)?;
+        let sys = &muscle.simulation().sys;
+        let tendon_end = sys
+            .mesh
+            .node_set("tendon_end")
+            .ok_or_else(|| ModelError::InvalidParameter("mesh lacks node set tendon_end".into()))?
+            .to_vec();
+        let k = basis.k();
+        let nf = sys.n_free();
+        if basis.lift.len() != 3 * sys.mesh.nodes.len() || basis.modes.iter().any(|v| v.len() != nf)
+        {
+            return Err(ModelError::InvalidParameter(
+                "reduced basis does not fit this mesh".into(),
+            ));
+        }
+        let mf: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| sys.mass[g / 3]).collect();
+        let mut mq = vec![0.0; k * k];
+        let mut mg = vec![0.0; k];
+        let lift_f: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| basis.lift[g]).collect();
+        for i in 0..k {
+            for j in 0..k {
+                mq[i * k + j] = (0..nf)
+                    .map(|a| basis.modes[i][a] * mf[a] * basis.modes[j][a])
+                    .sum();
+            }
+            mg[i] = (0..nf).map(|a| basis.modes[i][a] * mf[a] * lift_f[a]).sum();
+        }
+        let ne = sys.mesh.hexes.len();
+        let (samples, elems, lines) = match sampling {
+            None => (None, (0..ne).collect(), (0..sys.mesh.lines.len()).collect()),
+            Some(s) => {
+                let mut samples = Vec::new();
+                let mut lines = Vec::new();
+                for (&e, &w) in s.elements.iter().zip(&s.weights) {
+                    let ed = &sys.elem_dofs[e];
+                    let mut ve = vec![0.0; 24 * k];
+                    for a in 0..24 {
+                        let fi = sys.dofs.free_index[ed[a]];
+                        if fi != u32::MAX {
+                            for j in 0..k {
+                                ve[a * k + j] = basis.modes[j][fi as usize];
+                            }
+                        }
+                    }
+                    let tendon_local = (0..8)
+                        .filter(|&a| tendon_end.contains(&sys.mesh.hexes[e].nodes[a]))
+                        .collect();
+                    lines.extend_from_slice(&sys.hosted[e]);
+                    samples.push(Sample {
+                        e,
+                        w,
+                        lift: std::array::from_fn(|a| basis.lift[ed[a]]),
+                        ve,
+                        tendon_local,
+                    });
+                }
+                (Some(samples), s.elements.clone(), lines)
+            }
+        };
+        let nl = sys.mesh.lines.len();
+        let c = muscle.config();
+        let settings = Settings {
+            abs_tol: c.solver.abs_tol,
+            rel_tol: c.solver.rel_tol,
+            du_tol: c.solver.du_tol,
+            max_iterations: c.solver.max_iterations,
+            ..Settings::default()
+        };
+        let (volume_tol, max_cutbacks) = (c.solver.volume_tol, c.solver.max_cutbacks);
+        let (integrator, max_step) = (c.time.integrator, c.time.max_step);
+        let l_ref_mm = muscle.reference_length() * 1e3;
+        Ok(Rom {
+            basis,
+            samples,
+            elems,
+            lines,
+            tendon_end,
+            l_ref_mm,
+            mq,
+            mg,
+            settings,
+            volume_tol,
+            max_volume_updates: 8,
+            max_cutbacks,
+            integrator,
+            max_step,
+            q: vec![0.0; k],
+            d: 0.0,
+            hist: History::at_rest(&vec![0.0; k + 1], max_step),
+            memory: vec![Memory::default(); nl],
+            activation: vec![0.0; nl],
+            theta: vec![1.0; ne],
+            reaction: 0.0,
+            bc_mm: 0.0,
+            work: RomWork::default(),
+            muscle,
+        })
+    }
+
+    pub fn basis(&self) -> &Basis {
+        &self.basis
+    }
+    /// Number of evaluated elements (all in projection mode).
+    pub fn sampled_elements(&self) -> usize {
+        self.elems.len()
+    }
+    pub fn system(&self) -> &FeSystem {
+        &self.muscle.simulation().sys
+    }
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// All dofs u = ℓ d + V q.
+    pub fn full_u(&self, q: &[f64], d: f64) -> Vec<f64> {
+        let sys = self.system();
+        let mut u: Vec<f64> = self.basis.lift.iter().map(|l| l * d).collect();
+        for (j, v) in self.basis.modes.iter().enumerate() {
+            if q[j] != 0.0 {
+                for (i, &g) in sys.dofs.free_dofs.iter().enumerate() {
+                    u[g] += q[j] * v[i];
+                }
+            }
+        }
+        u
+    }
+
+    /// Nodal positions of element `e` at (q, d), from the basis rows of its dofs.
+    fn element_x(&self, e: usize, q: &[f64], d: f64) -> [[f64; 3]; 8] {
+        let sys = self.system();
+        let ed = &sys.elem_dofs[e];
+        let h = &sys.mesh.hexes[e];
+        std::array::from_fn(|a| {
+            let X = sys.mesh.nodes[h.nodes[a]];
+            std::array::from_fn(|c| {
+                let g = ed[3 * a + c];
+                let mut v = X[c] + self.basis.lift[g] * d;
+                let fi = sys.dofs.free_index[g];
+                if fi != u32::MAX {
+                    for (j, m) in self.basis.modes.iter().enumerate() {
+                        v += m[fi as usize] * q[j];
+                    }
+                }
+                v
+            })
+        })
+    }
+
+    fn line_length(&self, i: usize, q: &[f64], d: f64) -> f64 {
+        let sys = self.system();
+        let host = sys.mesh.lines[i].host;
+        sys.lines[i].length(&self.element_x(host, q, d))
+    }
+
+    /// Reduced residual (and tangent, row-major k × k) at q for one step's data.
+    fn evaluate(&mut self, q: &[f64], sd: &StepData, tangent: bool) -> Result<RedEval, EvalError> {
+        self.work.evaluations += 1;
+        let k = self.basis.k();
+        let mut r = vec![0.0; k];
+        let mut kq = if tangent { Some(vec![0.0; k * k]) } else { None };
+        let reaction: f64;
+        match self.samples.take() {
+            None => {
+                let u = self.full_u(q, sd.d);
+                let mut load = sd.load.clone();
+                if let Some((c, hq, hd)) = &sd.inertia {
+                    load.inertia = Some((*c, self.full_u(hq, *hd)));
+                }
+                let tendon_end = self.tendon_end.clone();
+                let sim = self.muscle.simulation_mut();
+                let sys = &mut sim.sys;
+                let nf = sys.n_free();
+                let mut rf = vec![0.0; nf];
+                sys.evaluate(&u, &load, &mut rf, tangent, None)
+                    .map_err(|e| match e {
+                        crate::assembly::AssemblyError::Inverted { element } => {
+                            EvalError::Inverted { element }
+                        }
+                        crate::assembly::AssemblyError::NonFinite => EvalError::NonFinite,
+                    })?;
+                reaction = sys.reaction(&tendon_end, [1.0, 0.0, 0.0]);
+                for (t, s) in self.theta.iter_mut().zip(&sys.elem_state) {
+                    *t = s.theta;
+                }
+                let modes = &self.basis.modes;
+                for (j, v) in modes.iter().enumerate() {
+                    r[j] = v.iter().zip(&rf).map(|(a, b)| a * b).sum();
+                }
+                if let Some(kq) = kq.as_mut() {
+                    // K V from the lower triangle (symmetric), then Vᵀ (K V).
+                    let p = &sys.pattern;
+                    let vals = &sys.values;
+                    let mut kv = vec![vec![0.0; nf]; k];
+                    for c in 0..nf {
+                        for s in p.col_ptr[c]..p.col_ptr[c + 1] {
+                            let row = p.row_idx[s];
+                            let a = vals[s];
+                            for j in 0..k {
+                                kv[j][row] += a * modes[j][c];
+                                if row != c {
+                                    kv[j][c] += a * modes[j][row];
+                                }
+                            }
+                        }
+                    }
+                    for i in 0..k {
+                        for j in 0..k {
+                            kq[i * k + j] = modes[i].iter().zip(&kv[j]).map(|(a, b)| a * b).sum();
+                        }
+                    }
+                }
+            }
+            Some(samples) => {
+                let res = self.evaluate_sampled(&samples, q, sd, &mut r, kq.as_deref_mut());
+                self.samples = Some(samples);
+                reaction = res?;
+                if let Some((c, hq, hd)) = &sd.inertia {
+                    for i in 0..k {
+                        let mut s = self.mg[i] * (c * sd.d + hd);
+                        for j in 0..k {
+                            s += self.mq[i * k + j] * (c * q[j] + hq[j]);
+                        }
+                        r[i] += s;
+                        if let Some(kq) = kq.as_mut() {
+                            for j in 0..k {
+                                kq[i * k + j] += c * self.mq[i * k + j];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if r.iter().any(|v| !v.is_finite()) {
+            return Err(EvalError::NonFinite);
+        }
+        self.reaction = reaction;
+        Ok(RedEval {
+            r,
+            k: kq,
+            reaction,
+        })
+    }
+
+    /// ECSW sums over the sampled elements; returns the tendon-end reaction.
+    fn evaluate_sampled(
+        &mut self,
+        samples: &[Sample],
+        q: &[f64],
+        sd: &StepData,
+        r: &mut [f64],
+        mut kq: Option<&mut [f64]>,
+    ) -> Result<f64, EvalError> {
+        let k = q.len();
+        let sys = &self.muscle.simulation().sys;
+        let mut f = Vec24::zeros();
+        let mut ke = Mat24::zeros();
+        let mut kv = vec![0.0; 24 * k];
+        let mut reaction = 0.0;
+        for s in samples {
+            let e = s.e;
+            let h = &sys.mesh.hexes[e];
+            let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+                let X = sys.mesh.nodes[h.nodes[a]];
+                std::array::from_fn(|c| {
+                    let row = 3 * a + c;
+                    let v = &s.ve[row * k..(row + 1) * k];
+                    X[c] + s.lift[row] * sd.d + v.iter().zip(q).map(|(a, b)| a * b).sum::<f64>()
+                })
+            });
+            let want_k = kq.is_some();
+            let theta = element_force(
+                sys,
+                e,
+                &x,
+                &sd.load,
+                sys.lambda[e],
+                &mut f,
+                if want_k { Some(&mut ke) } else { None },
+            )?;
+            self.theta[e] = theta;
+            for &a in &s.tendon_local {
+                reaction += f[3 * a];
+            }
+            for a in 0..24 {
+                let fa = s.w * f[a];
+                if fa != 0.0 {
+                    let v = &s.ve[a * k..(a + 1) * k];
+                    for j in 0..k {
+                        r[j] += v[j] * fa;
+                    }
+                }
+            }
+            if let Some(kq) = kq.as_deref_mut() {
+                // (K_e V_e) then V_eᵀ (K_e V_e), weighted.
+                kv.iter_mut().for_each(|v| *v = 0.0);
+                for a in 0..24 {
+                    let out = &mut kv[a * k..(a + 1) * k];
+                    for b in 0..24 {
+                        let kab = ke[(a, b)];
+                        if kab != 0.0 {
+                            let vb = &s.ve[b * k..(b + 1) * k];
+                            for j in 0..k {
+                                out[j] += kab * vb[j];
+                            }
+                        }
+                    }
+                }
+                for a in 0..24 {
+                    let va = &s.ve[a * k..(a + 1) * k];
+                    let row = &kv[a * k..(a + 1) * k];
+                    for i in 0..k {
+                        let c = s.w * va[i];
+                        if c != 0.0 {
+                            let out = &mut kq[i * k..(i + 1) * k];
+                            for j in 0..k {
+                                out[j] += c * row[j];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(reaction)
+    }
+
+    /// Reduced residual and tangent at (q, d) under a static load built from the given
+    /// per-line activation (memories set at the current ratios where active): for tests
+    /// of the derivative and of the reduced assembly.
+    pub fn residual_and_tangent(
+        &mut self,
+        q: &[f64],
+        d: f64,
+        act: &[f64],
+    ) -> Result<(Vec<f64>, Vec<f64>, f64), EvalError> {
+        let r0 = (0..act.len())
+            .map(|i| {
+                let sys = self.system();
+                match sys.mesh.lines[i].kind {
+                    LineKind::Active { l_opt, .. } if act[i] > 0.0 => {
+                        Some(self.line_length(i, q, d) / l_opt)
+                    }
+                    _ => None,
+                }
+            })
+            .collect();
+        let sd = StepData {
+            d,
+            load: Load {
+                activation: act.to_vec(),
+                r0,
+                rate: None,
+                inertia: None,
+            },
+            inertia: None,
+        };
+        let e = self.evaluate(q, &sd, true)?;
+        Ok((e.r, e.k.unwrap_or_default(), e.reaction))
+    }
+
+    /// One internal step to tendon-end displacement `d` with per-line activation `act`;
+    /// `dt` None is a static step. On error the state is unchanged.
+    fn step_internal(&mut self, d: f64, act: &[f64], dt: Option<f64>) -> Result<(), EvalError> {
+        let k = self.basis.k();
+        let old_mem = self.memory.clone();
+        let old_hist = self.hist.clone();
+        let old_lambda: Vec<f64> = self.system().lambda.clone();
+        let (q0, d0) = (self.q.clone(), self.d);
+        let nl = self.memory.len();
+        for &i in &self.lines.clone() {
+            if let LineKind::Active { l_opt, .. } = self.system().mesh.lines[i].kind {
+                let r = self.line_length(i, &q0, d0) / l_opt;
+                self.memory[i].update(act[i], r);
+            }
+        }
+        let mut load = Load {
+            activation: act.to_vec(),
+            r0: self.memory.iter().map(|m| m.r0()).collect(),
+            rate: None,
+            inertia: None,
+        };
+        let mut inertia = None;
+        match (dt, self.integrator) {
+            (None, _) => {}
+            (Some(dt), IntegratorKind::QuasiStatic) => {
+                let mut hist = vec![0.0; nl];
+                for &i in &self.lines {
+                    hist[i] = -self.line_length(i, &q0, d0) / dt;
+                }
+                load.rate = Some((1.0 / dt, hist));
+            }
+            (Some(dt), IntegratorKind::Houbolt) => {
+                self.hist.resample(dt);
+                let lv: Vec<(Vec<f64>, f64)> = (0..3)
+                    .map(|l| {
+                        let z = &self.hist.levels[l];
+                        (z[..k].to_vec(), z[k])
+                    })
+                    .collect();
+                let mut hist = vec![0.0; nl];
+                for &i in &self.lines {
+                    let ql = [0, 1, 2].map(|l| self.line_length(i, &lv[l].0, lv[l].1));
+                    hist[i] = Houbolt::vel_hist_of(ql, dt);
+                }
+                load.rate = Some((Houbolt::vel_coef(dt), hist));
+                let hz: Vec<f64> = (0..=k).map(|j| Houbolt::acc_hist(&self.hist, j)).collect();
+                inertia = Some((Houbolt::acc_coef(dt), hz[..k].to_vec(), hz[k]));
+            }
+        }
+        let sd = StepData { d, load, inertia };
+        let res = self.solve(&sd);
+        match res {
+            Ok(q) => {
+                let mut z = q.clone();
+                z.push(d);
+                if dt.is_some() {
+                    self.hist.push(&z);
+                } else {
+                    self.hist = History::at_rest(&z, self.hist.dt);
+                }
+                self.q = q;
+                self.d = d;
+                self.activation = act.to_vec();
+                self.work.steps += 1;
+                Ok(())
+            }
+            Err(e) => {
+                self.memory = old_mem;
+                self.hist = old_hist;
+                self.muscle.simulation_mut().sys.lambda = old_lambda;
+                Err(e)
+            }
+        }
+    }
+
+    /// Newton on q with augmented-Lagrangian volume updates on the evaluated elements.
+    fn solve(&mut self, sd: &StepData) -> Result<Vec<f64>, EvalError> {
+        let mut q = self.q.clone();
+        let settings = self.settings.clone();
+        for round in 0..=self.max_volume_updates {
+            let mut p = RedProblem {
+                rom: self,
+                sd,
+                lu: Vec::new(),
+                piv: Vec::new(),
+            };
+            let stats = nonlinear::newton(&mut p, &mut q, &settings).map_err(|e| match e {
+                crate::solver::nonlinear::SolveError::Eval(e) => e,
+                _ => EvalError::Singular,
+            })?;
+            self.work.iterations += stats.iterations;
+            // The solver ends on an evaluation at q, so θ and the reaction are those of q.
+            let max_err = self
+                .elems
+                .iter()
+                .fold(0.0f64, |m, &e| m.max((self.theta[e] - 1.0).abs()));
+            if max_err <= self.volume_tol || round == self.max_volume_updates {
+                break;
+            }
+            let elems = self.elems.clone();
+            let theta = self.theta.clone();
+            let sys = &mut self.muscle.simulation_mut().sys;
+            for &e in &elems {
+                sys.lambda[e] += sys.vol[e].kappa * (theta[e] - 1.0);
+            }
+        }
+        // Make sure the stored reaction is that of the converged q.
+        self.evaluate(&q, sd, false)?;
+        Ok(q)
+    }
+
+    /// Per-line activation of the inputs (activation × the fibre's compartment drive).
+    fn line_activation(&self, u: &Inputs) -> Vec<f64> {
+        self.system()
+            .mesh
+            .lines
+            .iter()
+            .map(|l| match l.kind {
+                LineKind::Active { compartment, .. } => {
+                    u.activation * u.drives.get(compartment).copied().unwrap_or(1.0)
+                }
+                LineKind::Tendon { .. } => 0.0,
+            })
+            .collect()
+    }
+
+    /// Passive static equilibrium at `u.mtu_length` from the reference state in
+    /// increments of at most 2 mm (as [`Muscle::initialize`]); time reset.
+    pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
+        self.muscle.check_inputs(u)?;
+        let k = self.basis.k();
+        self.q = vec![0.0; k];
+        self.d = 0.0;
+        self.memory.iter_mut().for_each(|m| *m = Memory::default());
+        self.muscle
+            .simulation_mut()
+            .sys
+            .lambda
+            .iter_mut()
+            .for_each(|l| *l = 0.0);
+        self.hist = History::at_rest(&vec![0.0; k + 1], self.max_step);
+        let target = u.mtu_length * 1e3 - self.l_ref_mm;
+        let n = (target.abs() / 2.0).ceil().max(1.0) as usize;
+        let zero = vec![0.0; self.memory.len()];
+        for s in 1..=n {
+            self.step_internal(target * s as f64 / n as f64, &zero, None)
+                .map_err(|e| ModelError::NotConverged(format!("reduced initial equilibrium: {e:?}")))?;
+        }
+        let mut z = self.q.clone();
+        z.push(self.d);
+        self.hist = History::at_rest(&z, self.max_step);
+        self.activation = zero;
+        self.bc_mm = target;
+        Ok(())
+    }
+
+    /// Advances from t to t + h as [`Muscle::step`] does (tendon end along
+    /// L(t) + v (τ − t), a mismatch at t blended out, internal steps of at most
+    /// `time.max_step`, halving on failure).
+    pub fn step(&mut self, t: f64, h: f64, u: &Inputs) -> Result<(), ModelError> {
+        self.muscle.check_inputs(u)?;
+        let act = self.line_activation(u);
+        let (l0, v) = (u.mtu_length * 1e3 - self.l_ref_mm, u.mtu_velocity * 1e3);
+        let gap = self.bc_mm - l0;
+        let bc = |tau: f64| l0 + v * (tau - t) + gap * (1.0 - (tau - t) / h);
+        let n = ((h / self.max_step) * (1.0 - 1e-9)).ceil().max(1.0) as usize;
+        let dt = h / n as f64;
+        let (mut tau, mut hh, mut level) = (t, dt, 0usize);
+        let t1 = t + h;
+        while tau < t1 - 1e-12 * h {
+            let te = (tau + hh).min(t1);
+            match self.step_internal(bc(te), &act, Some(te - tau)) {
+                Ok(()) => {
+                    tau = te;
+                    if level > 0 && hh < dt {
+                        hh = (2.0 * hh).min(dt);
+                        level -= 1;
+                    }
+                }
+                Err(e) => {
+                    if level >= self.max_cutbacks {
+                        return Err(ModelError::NotConverged(format!(
+                            "reduced step t = {t} s, h = {h} s: {e:?}"
+                        )));
+                    }
+                    level += 1;
+                    self.work.cutbacks += 1;
+                    hh *= 0.5;
+                }
+            }
+        }
+        self.bc_mm = l0 + v * h;
+        Ok(())
+    }
+
+    /// Tendon force (N) of the converged state.
+    pub fn tendon_force(&self) -> f64 {
+        self.reaction
+    }
+
+    /// Fascicle lengths (m), superficial and deep, of the converged state.
+    pub fn fascicle_lengths(&self) -> (f64, f64) {
+        let u = self.full_u(&self.q, self.d);
+        let mesh = &self.system().mesh;
+        let x: Vec<[f64; 3]> = mesh
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(n, p)| std::array::from_fn(|c| p[c] + u[3 * n + c]))
+            .collect();
+        let geo = |name: &str| {
+            mesh.chains
+                .iter()
+                .position(|c| c.name == name)
+                .map_or(f64::NAN, |c| fascicle_geometry(mesh, &x, c).length_mm * 1e-3)
+        };
+        (geo("superficial"), geo("deep"))
+    }
+
+    /// Largest |Θ − 1| over the evaluated elements at the last evaluation.
+    pub fn max_volume_error(&self) -> f64 {
+        self.elems
+            .iter()
+            .fold(0.0f64, |m, &e| m.max((self.theta[e] - 1.0).abs()))
+    }
+
+    /// Displacement q, d and the per-element multipliers (for comparisons).
+    pub fn state(&self) -> (Vec<f64>, f64) {
+        (self.q.clone(), self.d)
+    }
+}
+
+struct RedProblem<'a> {
+    rom: &'a mut Rom,
+    sd: &'a StepData,
+    lu: Vec<f64>,
+    piv: Vec<usize>,
+}
+
+impl Problem for RedProblem<'_> {
+    fn n(&self) -> usize {
+        self.rom.basis.k()
+    }
+    fn residual(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+        let e = self.rom.evaluate(u, self.sd, false)?;
+        r.copy_from_slice(&e.r);
+        Ok(())
+    }
+    fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+        let e = self.rom.evaluate(u, self.sd, true)?;
+        r.copy_from_slice(&e.r);
+        let k = r.len();
+        self.lu = e.k.unwrap_or_default();
+        self.piv = vec![0; k];
+        if lu_factor(&mut self.lu, k, &mut self.piv) {
+            Ok(())
+        } else {
+            Err(EvalError::Singular)
+        }
+    }
+    fn solve(&mut self, rhs: &mut [f64]) {
+        lu_solve(&self.lu, rhs.len(), &self.piv, rhs);
+    }
+}

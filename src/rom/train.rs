@@ -1,0 +1,478 @@
+//! Training of the reduced model on the full one: random input trajectories, snapshot
+//! collection, the lifting, the POD basis and the ECSW sampling.
+
+use std::time::Instant;
+
+use crate::assembly::Load;
+use crate::element::hex8::Vec24;
+use crate::model::{Inputs, ModelConfig, ModelError, Muscle, OutputSet};
+use crate::rom::nnls::{nnls, ColMatrix};
+use crate::rom::pod::pod;
+use crate::rom::reduced::{element_force, Basis, Rom, Sampling};
+
+/// xorshift64* generator (fixed seed, same sequence everywhere).
+#[derive(Clone, Debug)]
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        let mut x = self.0;
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        self.0 = x;
+        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.unit()
+    }
+}
+
+/// Inputs at the communication points t_k = k h.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    pub name: String,
+    pub h: f64,
+    pub inputs: Vec<Inputs>,
+}
+
+/// A random training or test trajectory of `duration` s at step `h`:
+///
+/// - MTU length: the mid-length plus four sinusoids of random phase at 0.2–1.5 Hz,
+///   scaled to span `length_range` (m) (band-limited; the velocity, its exact derivative,
+///   mostly stays below 0.5 m/s), plus, with probability ½, one fast stretch–shortening
+///   pulse of up to 1.5 m/s;
+/// - activation: a sequence of rests at exactly 0, steps, ramps and bell-shaped bursts
+///   to random levels, each returning to 0 or moving to a new level;
+/// - drives: both 1, or random levels changing at random times.
+pub fn random_trajectory(
+    name: &str,
+    seed: u64,
+    duration: f64,
+    h: f64,
+    length_range: (f64, f64),
+    n_drives: usize,
+) -> Trajectory {
+    let mut rng = Rng::new(seed);
+    let (lo, hi) = length_range;
+    let freqs: Vec<(f64, f64, f64)> = (0..4)
+        .map(|_| {
+            (
+                rng.range(0.2, 1.5),
+                rng.range(0.0, std::f64::consts::TAU),
+                rng.range(0.3, 1.0),
+            )
+        })
+        .collect();
+    let n = (duration / h).round() as usize;
+    let raw = |t: f64| -> (f64, f64) {
+        freqs.iter().fold((0.0, 0.0), |(l, v), &(f, ph, a)| {
+            let w = std::f64::consts::TAU * f;
+            (l + a * (w * t + ph).sin(), v + a * w * (w * t + ph).cos())
+        })
+    };
+    let (mut mn, mut mx) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..=n {
+        let (l, _) = raw(k as f64 * h);
+        mn = mn.min(l);
+        mx = mx.max(l);
+    }
+    let scale = (hi - lo) / (mx - mn).max(1e-12);
+    // Optional fast pulse: a raised cosine of amplitude ±3 mm over 20 ms.
+    let pulse = (rng.unit() < 0.5).then(|| {
+        (
+            rng.range(0.1, duration - 0.1),
+            rng.range(-3e-3, 3e-3),
+            0.02,
+        )
+    });
+    // Activation events.
+    let mut act = vec![0.0; n + 1];
+    let mut t = rng.range(0.0, 0.1);
+    let mut level = 0.0f64;
+    while t < duration {
+        let kind = rng.next_u64() % 5;
+        let dur = rng.range(0.05, 0.25);
+        let target = if rng.unit() < 0.4 {
+            0.0
+        } else {
+            rng.range(0.1, 1.0)
+        };
+        let (k0, k1) = (
+            (t / h).round() as usize,
+            (((t + dur) / h).round() as usize).min(n),
+        );
+        for (k, a) in act.iter_mut().enumerate().take(k1 + 1).skip(k0) {
+            let s = (k - k0) as f64 / (k1 - k0).max(1) as f64;
+            *a = match kind {
+                0 => target,                                            // step
+                1 => level + (target - level) * s,                      // ramp
+                2 => target * (std::f64::consts::PI * s).sin().powi(2), // burst, back to 0
+                3 => 0.0,                                               // rest
+                _ => level + (target - level) * (s * 4.0).min(1.0),     // fast ramp
+            };
+        }
+        level = act[k1];
+        t += dur;
+    }
+    // Drives.
+    let mut drives = vec![vec![1.0; n_drives]; n + 1];
+    if rng.unit() < 0.6 {
+        let mut cur: Vec<f64> = (0..n_drives).map(|_| rng.range(0.2, 1.0)).collect();
+        for (k, dk) in drives.iter_mut().enumerate() {
+            if k % 37 == 0 && rng.unit() < 0.5 {
+                cur = (0..n_drives)
+                    .map(|_| if rng.unit() < 0.2 { 0.0 } else { rng.range(0.2, 1.0) })
+                    .collect();
+            }
+            dk.clone_from(&cur);
+        }
+    }
+    let inputs = (0..n)
+        .map(|k| {
+            let t = k as f64 * h;
+            let (l, v) = raw(t);
+            let (mut l, mut v) = (lo + (l - mn) * scale, v * scale);
+            if let Some((tp, amp, w)) = pulse {
+                let s = (t - tp) / w;
+                if (0.0..1.0).contains(&s) {
+                    let c = std::f64::consts::TAU;
+                    l += amp * 0.5 * (1.0 - (c * s).cos());
+                    v += amp * 0.5 * c / w * (c * s).sin();
+                }
+            }
+            Inputs {
+                mtu_length: l.clamp(lo - 3e-3, hi + 3e-3),
+                mtu_velocity: v,
+                activation: act[k].clamp(0.0, 1.0),
+                drives: drives[k].clone(),
+            }
+        })
+        .collect();
+    Trajectory {
+        name: name.into(),
+        h,
+        inputs,
+    }
+}
+
+/// One converged state of the full model.
+#[derive(Clone, Debug)]
+pub struct Snapshot {
+    /// Free displacements.
+    pub u_free: Vec<f64>,
+    /// Tendon-end displacement (mm).
+    pub d: f64,
+    pub activation: Vec<f64>,
+    pub r0: Vec<Option<f64>>,
+    pub lambda: Vec<f64>,
+}
+
+/// Outputs of a run, per communication step.
+#[derive(Clone, Debug, Default)]
+pub struct RunTrace {
+    pub force: Vec<f64>,
+    pub fascicle_sup: Vec<f64>,
+    pub fascicle_deep: Vec<f64>,
+    /// Wall time of the steps (initialisation excluded), s.
+    pub step_wall_s: f64,
+    /// Error that ended the run early, if any.
+    pub failure: Option<String>,
+}
+
+impl RunTrace {
+    fn push(&mut self, f: f64, sup: f64, deep: f64) {
+        self.force.push(f);
+        self.fascicle_sup.push(sup);
+        self.fascicle_deep.push(deep);
+    }
+}
+
+fn snapshot_of(m: &Muscle) -> Snapshot {
+    let sim = m.simulation();
+    let sys = &sim.sys;
+    let end = sys.mesh.node_set("tendon_end").map_or(0, |s| s[0]);
+    Snapshot {
+        u_free: sys.dofs.free_dofs.iter().map(|&g| sim.u[g]).collect(),
+        d: sim.u[3 * end],
+        activation: sim.activation.clone(),
+        r0: sim.memory.iter().map(|m| m.r0()).collect(),
+        lambda: sys.lambda.clone(),
+    }
+}
+
+/// Runs the full model on `traj`, recording the outputs and, with `snaps`, a snapshot
+/// after the initialisation and after every step.
+pub fn run_full(
+    cfg: &ModelConfig,
+    traj: &Trajectory,
+    mut snaps: Option<&mut Vec<Snapshot>>,
+) -> Result<RunTrace, ModelError> {
+    let mut m = Muscle::new(cfg)?;
+    m.initialize(&traj.inputs[0])?;
+    if let Some(s) = snaps.as_deref_mut() {
+        s.push(snapshot_of(&m));
+    }
+    let mut tr = RunTrace::default();
+    let sel = OutputSet {
+        geometry: true,
+        stiffness: false,
+    };
+    for (k, u) in traj.inputs.iter().enumerate() {
+        let t = k as f64 * traj.h;
+        let t0 = Instant::now();
+        let r = m.step(t, traj.h, u);
+        tr.step_wall_s += t0.elapsed().as_secs_f64();
+        if let Err(e) = r {
+            tr.failure = Some(e.to_string());
+            break;
+        }
+        let o = m.outputs_selected(sel);
+        tr.push(
+            o.tendon_force,
+            o.fascicle_superficial_length,
+            o.fascicle_deep_length,
+        );
+        if let Some(s) = snaps.as_deref_mut() {
+            s.push(snapshot_of(&m));
+        }
+    }
+    Ok(tr)
+}
+
+/// Runs the reduced model on `traj`.
+pub fn run_rom(rom: &mut Rom, traj: &Trajectory) -> Result<RunTrace, ModelError> {
+    rom.initialize(&traj.inputs[0])?;
+    let mut tr = RunTrace::default();
+    for (k, u) in traj.inputs.iter().enumerate() {
+        let t = k as f64 * traj.h;
+        let t0 = Instant::now();
+        let r = rom.step(t, traj.h, u);
+        let f = rom.tendon_force();
+        tr.step_wall_s += t0.elapsed().as_secs_f64();
+        if let Err(e) = r {
+            tr.failure = Some(e.to_string());
+            break;
+        }
+        // The fascicle geometry reconstructs the whole mesh: an output, timed apart
+        // (the full model's is not timed either).
+        let (sup, deep) = rom.fascicle_lengths();
+        tr.push(f, sup, deep);
+    }
+    Ok(tr)
+}
+
+/// Passive equilibria of the full model at `lengths` (m) as snapshots.
+pub fn passive_snapshots(cfg: &ModelConfig, lengths: &[f64]) -> Result<Vec<Snapshot>, ModelError> {
+    let mut m = Muscle::new(cfg)?;
+    let mut out = Vec::new();
+    for &l in lengths {
+        m.initialize(&Inputs::held(l * 1e3, 0.0, &vec![1.0; m.compartment_names().len()]))?;
+        out.push(snapshot_of(&m));
+    }
+    Ok(out)
+}
+
+/// The affine lifting: 1 mm along x on the tendon end, the linear static response
+/// K_ff⁻¹(−K_fp e) of the free dofs at the reference state, 0 on the fixed dofs.
+pub fn linear_lifting(cfg: &ModelConfig) -> Result<Vec<f64>, ModelError> {
+    let mut m = Muscle::new(cfg)?;
+    let sim = m.simulation_mut();
+    let nd = sim.u.len();
+    let ends = sim
+        .sys
+        .mesh
+        .node_set("tendon_end")
+        .ok_or_else(|| ModelError::InvalidParameter("mesh lacks node set tendon_end".into()))?
+        .to_vec();
+    let mut dp = vec![0.0; nd];
+    for &n in &ends {
+        dp[3 * n] = 1.0;
+    }
+    let load = sim.static_load();
+    let mut r = vec![0.0; sim.sys.n_free()];
+    let u0 = vec![0.0; nd];
+    sim.sys
+        .evaluate(&u0, &load, &mut r, true, Some(&dp))
+        .map_err(|e| ModelError::NotConverged(e.to_string()))?;
+    sim.chol
+        .factorize(&sim.sys.values)
+        .map_err(|e| ModelError::NotConverged(e.to_string()))?;
+    let mut df: Vec<f64> = sim.sys.kfp_du.iter().map(|v| -v).collect();
+    sim.chol.solve(&mut df);
+    for (i, &g) in sim.sys.dofs.free_dofs.iter().enumerate() {
+        dp[g] = df[i];
+    }
+    Ok(dp)
+}
+
+/// POD basis of `k` modes from the snapshots (the lifting removed first).
+pub fn build_basis(cfg: &ModelConfig, lift: Vec<f64>, snaps: &[Snapshot], k: usize) -> Result<Basis, ModelError> {
+    let m = Muscle::new(cfg)?;
+    let sys = &m.simulation().sys;
+    let mass: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| sys.mass[g / 3]).collect();
+    let mbar = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
+    let lift_f: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| lift[g]).collect();
+    let data: Vec<Vec<f64>> = snaps
+        .iter()
+        .map(|s| s.u_free.iter().zip(&lift_f).map(|(u, l)| u - l * s.d).collect())
+        .collect();
+    let p = pod(&data, &mass, mbar, k);
+    Ok(Basis {
+        lift,
+        modes: p.modes,
+        mbar,
+        energy: p.energy,
+    })
+}
+
+/// The basis coordinates q of a snapshot (M-orthogonal projection).
+pub fn project(rom: &Rom, s: &Snapshot) -> Vec<f64> {
+    let sys = rom.system();
+    let b = rom.basis();
+    b.modes
+        .iter()
+        .map(|v| {
+            sys.dofs
+                .free_dofs
+                .iter()
+                .enumerate()
+                .map(|(i, &g)| v[i] * sys.mass[g / 3] * (s.u_free[i] - b.lift[g] * s.d))
+                .sum::<f64>()
+                / b.mbar
+        })
+        .collect()
+}
+
+/// Result of the ECSW training.
+#[derive(Clone, Debug)]
+pub struct EcswReport {
+    pub sampling: Sampling,
+    pub relative_residual: f64,
+    pub iterations: usize,
+    pub reached_tolerance: bool,
+    pub fixed: usize,
+    pub wall_s: f64,
+}
+
+/// ECSW: for each training snapshot s (projected on the basis) and element e, the
+/// reduced internal force c_es = V_eᵀ f_e(u_s) under the snapshot's static load and
+/// multipliers, each snapshot's block scaled by 1/‖Σ_e c_es‖; the elements on the
+/// tendon end get weight 1, the others non-negative weights by NNLS, stopping at
+/// ‖G w − b‖ ≤ `tol` ‖b‖. `rom` must be a projection-only model with the basis.
+pub fn train_ecsw(rom: &Rom, snaps: &[Snapshot], tol: f64) -> EcswReport {
+    let t0 = Instant::now();
+    let sys = rom.system();
+    let b = rom.basis();
+    let k = b.k();
+    let ne = sys.mesh.hexes.len();
+    let ends = sys.mesh.node_set("tendon_end").unwrap_or(&[]).to_vec();
+    let fixed: Vec<bool> = (0..ne)
+        .map(|e| sys.mesh.hexes[e].nodes.iter().any(|n| ends.contains(n)))
+        .collect();
+    let rows = k * snaps.len();
+    let mut cols = vec![vec![0.0; rows]; ne];
+    let mut f = Vec24::zeros();
+    for (s, snap) in snaps.iter().enumerate() {
+        let q = project(rom, snap);
+        let u = rom.full_u(&q, snap.d);
+        let load = Load {
+            activation: snap.activation.clone(),
+            r0: snap.r0.clone(),
+            rate: None,
+            inertia: None,
+        };
+        let mut block = vec![vec![0.0; k]; ne];
+        for (e, blk) in block.iter_mut().enumerate() {
+            let x = sys.element_x(e, &u);
+            if element_force(sys, e, &x, &load, snap.lambda[e], &mut f, None).is_err() {
+                continue;
+            }
+            let ed = &sys.elem_dofs[e];
+            for a in 0..24 {
+                let fi = sys.dofs.free_index[ed[a]];
+                if fi != u32::MAX && f[a] != 0.0 {
+                    for j in 0..k {
+                        blk[j] += b.modes[j][fi as usize] * f[a];
+                    }
+                }
+            }
+        }
+        let mut tot = vec![0.0; k];
+        for blk in &block {
+            for j in 0..k {
+                tot[j] += blk[j];
+            }
+        }
+        let scale = 1.0 / tot.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
+        for (e, blk) in block.iter().enumerate() {
+            for j in 0..k {
+                cols[e][s * k + j] = blk[j] * scale;
+            }
+        }
+    }
+    let mut rhs = vec![0.0; rows];
+    for col in &cols {
+        for (r, c) in rhs.iter_mut().zip(col) {
+            *r += c;
+        }
+    }
+    let bnorm = rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let mut target = rhs.clone();
+    for (e, col) in cols.iter().enumerate() {
+        if fixed[e] {
+            for (r, c) in target.iter_mut().zip(col) {
+                *r -= c;
+            }
+        }
+    }
+    let free: Vec<usize> = (0..ne).filter(|&e| !fixed[e]).collect();
+    let a = ColMatrix {
+        rows,
+        cols: free.iter().map(|&e| cols[e].clone()).collect(),
+    };
+    // The stopping tolerance is relative to ‖b‖ of all elements.
+    let tnorm = target.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-300);
+    let res = nnls(&a, &target, tol * bnorm / tnorm, free.len());
+    let mut elements = Vec::new();
+    let mut weights = Vec::new();
+    for e in 0..ne {
+        if fixed[e] {
+            elements.push(e);
+            weights.push(1.0);
+        }
+    }
+    for (i, &e) in free.iter().enumerate() {
+        if res.x[i] > 0.0 {
+            elements.push(e);
+            weights.push(res.x[i]);
+        }
+    }
+    EcswReport {
+        sampling: Sampling { elements, weights },
+        relative_residual: res.relative_residual * tnorm / bnorm.max(1e-300),
+        iterations: res.iterations,
+        reached_tolerance: res.reached_tolerance,
+        fixed: fixed.iter().filter(|&&v| v).count(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+/// Maximum absolute difference over the maximum magnitude of the reference (the bench's
+/// error measure), over the common length of the two traces.
+pub fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
+    let n = a.len().min(r.len());
+    let scale = r[..n].iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    a[..n]
+        .iter()
+        .zip(&r[..n])
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
