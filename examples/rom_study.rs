@@ -46,6 +46,11 @@ fn errors(runs: &[RunTrace], full: &[RunTrace]) -> (f64, f64, usize) {
         if r.failure.is_some() || r.force.len() < f.force.len() {
             fails += 1;
         }
+        if r.force.is_empty() {
+            fe = f64::INFINITY;
+            le = f64::INFINITY;
+            continue;
+        }
         fe = fe.max(max_rel_err(&r.force, &f.force));
         le = le
             .max(max_rel_err(&r.fascicle_sup, &f.fascicle_sup))
@@ -156,6 +161,11 @@ fn main() {
                 ..RunTrace::default()
             }))
             .collect();
+        for (r, t) in runs.iter().zip(&tests) {
+            if let Some(f) = &r.failure {
+                println!("    {}: failed after {} steps: {f}", t.name, r.force.len());
+            }
+        }
         let w = runs.iter().map(|r| r.step_wall_s).sum();
         (runs, w)
     };

@@ -46,6 +46,27 @@ impl Basis {
     pub fn k(&self) -> usize {
         self.modes.len()
     }
+    /// The complete basis of the free dofs (one unit mode per dof, scaled to be
+    /// orthonormal in aᵀ M b / m̄): with it the reduced model is the full model.
+    pub fn complete(sys: &FeSystem, lift: Vec<f64>) -> Basis {
+        let nf = sys.n_free();
+        let mf: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| sys.mass[g / 3]).collect();
+        let mbar = mf.iter().sum::<f64>() / nf.max(1) as f64;
+        let modes = (0..nf)
+            .map(|i| {
+                let mut v = vec![0.0; nf];
+                v[i] = (mbar / mf[i]).sqrt();
+                v
+            })
+            .collect();
+        Basis {
+            lift,
+            modes,
+            mbar,
+            energy: Vec::new(),
+        }
+    }
+
     /// The same lifting with the first `k` modes.
     pub fn truncated(&self, k: usize) -> Basis {
         Basis {
@@ -149,8 +170,11 @@ fn lu_factor(a: &mut [f64], n: usize, piv: &mut [usize]) -> bool {
 }
 
 fn lu_solve(a: &[f64], n: usize, piv: &[usize], b: &mut [f64]) {
+    // The factorisation swapped whole rows (multipliers included): all swaps first.
     for c in 0..n {
         b.swap(c, piv[c]);
+    }
+    for c in 0..n {
         for i in c + 1..n {
             b[i] -= a[i * n + c] * b[c];
         }
@@ -168,6 +192,8 @@ fn lu_solve(a: &[f64], n: usize, piv: &[usize], b: &mut [f64]) {
 struct RedEval {
     r: Vec<f64>,
     k: Option<Vec<f64>>,
+    /// With the tangent: ∂r/∂d, the coupling to the tendon-end displacement.
+    g: Option<Vec<f64>>,
     reaction: f64,
 }
 
@@ -220,7 +246,12 @@ impl Rom {
         basis: Basis,
         sampling: Option<&Sampling>,
     ) -> Result<Rom, ModelError> {
-        let muscle = Muscle::new(cfg)?;
+        let mut muscle = Muscle::new(cfg)?;
+        if let Some(f) = std::env::var("ROM_KAPPA").ok().and_then(|v| v.parse::<f64>().ok()) {
+            for v in muscle.simulation_mut().sys.vol.iter_mut() {
+                v.kappa *= f;
+            }
+        }
         let sys = &muscle.simulation().sys;
         let tendon_end = sys
             .mesh
@@ -286,6 +317,8 @@ impl Rom {
             rel_tol: c.solver.rel_tol,
             du_tol: c.solver.du_tol,
             max_iterations: c.solver.max_iterations,
+            full_first_step: std::env::var_os("ROM_FULL_FIRST").is_some(),
+            monotone: true,
             ..Settings::default()
         };
         let (volume_tol, max_cutbacks) = (c.solver.volume_tol, c.solver.max_cutbacks);
@@ -380,6 +413,7 @@ impl Rom {
         let k = self.basis.k();
         let mut r = vec![0.0; k];
         let mut kq = if tangent { Some(vec![0.0; k * k]) } else { None };
+        let mut g = if tangent { Some(vec![0.0; k]) } else { None };
         let reaction: f64;
         match self.samples.take() {
             None => {
@@ -393,7 +427,14 @@ impl Rom {
                 let sys = &mut sim.sys;
                 let nf = sys.n_free();
                 let mut rf = vec![0.0; nf];
-                sys.evaluate(&u, &load, &mut rf, tangent, None)
+                let presc: Vec<f64> = self
+                    .basis
+                    .lift
+                    .iter()
+                    .enumerate()
+                    .map(|(i, l)| if sys.dofs.free_index[i] == u32::MAX { *l } else { 0.0 })
+                    .collect();
+                sys.evaluate(&u, &load, &mut rf, tangent, tangent.then_some(&presc[..]))
                     .map_err(|e| match e {
                         crate::assembly::AssemblyError::Inverted { element } => {
                             EvalError::Inverted { element }
@@ -408,11 +449,15 @@ impl Rom {
                 for (j, v) in modes.iter().enumerate() {
                     r[j] = v.iter().zip(&rf).map(|(a, b)| a * b).sum();
                 }
-                if let Some(kq) = kq.as_mut() {
-                    // K V from the lower triangle (symmetric), then Vᵀ (K V).
+                if let (Some(kq), Some(g)) = (kq.as_mut(), g.as_mut()) {
+                    // K V from the lower triangle (symmetric), then Vᵀ (K V); the
+                    // coupling Vᵀ (K_ff ℓ_f + K_fp ℓ_p) in the same pass (column k).
                     let p = &sys.pattern;
                     let vals = &sys.values;
-                    let mut kv = vec![vec![0.0; nf]; k];
+                    let lift_f: Vec<f64> =
+                        sys.dofs.free_dofs.iter().map(|&d| self.basis.lift[d]).collect();
+                    let mut kv = vec![vec![0.0; nf]; k + 1];
+                    kv[k].clone_from(&sys.kfp_du);
                     for c in 0..nf {
                         for s in p.col_ptr[c]..p.col_ptr[c + 1] {
                             let row = p.row_idx[s];
@@ -423,7 +468,14 @@ impl Rom {
                                     kv[j][c] += a * modes[j][row];
                                 }
                             }
+                            kv[k][row] += a * lift_f[c];
+                            if row != c {
+                                kv[k][c] += a * lift_f[row];
+                            }
                         }
+                    }
+                    for i in 0..k {
+                        g[i] = modes[i].iter().zip(&kv[k]).map(|(a, b)| a * b).sum();
                     }
                     for i in 0..k {
                         for j in 0..k {
@@ -433,7 +485,14 @@ impl Rom {
                 }
             }
             Some(samples) => {
-                let res = self.evaluate_sampled(&samples, q, sd, &mut r, kq.as_deref_mut());
+                let res = self.evaluate_sampled(
+                    &samples,
+                    q,
+                    sd,
+                    &mut r,
+                    kq.as_deref_mut(),
+                    g.as_deref_mut(),
+                );
                 self.samples = Some(samples);
                 reaction = res?;
                 if let Some((c, hq, hd)) = &sd.inertia {
@@ -448,6 +507,9 @@ impl Rom {
                                 kq[i * k + j] += c * self.mq[i * k + j];
                             }
                         }
+                        if let Some(g) = g.as_mut() {
+                            g[i] += c * self.mg[i];
+                        }
                     }
                 }
             }
@@ -459,6 +521,7 @@ impl Rom {
         Ok(RedEval {
             r,
             k: kq,
+            g,
             reaction,
         })
     }
@@ -471,6 +534,7 @@ impl Rom {
         sd: &StepData,
         r: &mut [f64],
         mut kq: Option<&mut [f64]>,
+        mut g: Option<&mut [f64]>,
     ) -> Result<f64, EvalError> {
         let k = q.len();
         let sys = &self.muscle.simulation().sys;
@@ -527,6 +591,17 @@ impl Rom {
                         }
                     }
                 }
+                if let Some(g) = g.as_deref_mut() {
+                    for a in 0..24 {
+                        let kl: f64 = (0..24).map(|b| ke[(a, b)] * s.lift[b]).sum();
+                        if kl != 0.0 {
+                            let va = &s.ve[a * k..(a + 1) * k];
+                            for j in 0..k {
+                                g[j] += s.w * va[j] * kl;
+                            }
+                        }
+                    }
+                }
                 for a in 0..24 {
                     let va = &s.ve[a * k..(a + 1) * k];
                     let row = &kv[a * k..(a + 1) * k];
@@ -546,20 +621,21 @@ impl Rom {
     }
 
     /// Reduced residual and tangent at (q, d) under a static load built from the given
-    /// per-line activation (memories set at the current ratios where active): for tests
-    /// of the derivative and of the reduced assembly.
+    /// per-line activation, the memories of active lines set at their ratios at
+    /// (`q_memory`, d): for tests of the derivative and of the reduced assembly.
     pub fn residual_and_tangent(
         &mut self,
         q: &[f64],
         d: f64,
         act: &[f64],
+        q_memory: &[f64],
     ) -> Result<(Vec<f64>, Vec<f64>, f64), EvalError> {
         let r0 = (0..act.len())
             .map(|i| {
                 let sys = self.system();
                 match sys.mesh.lines[i].kind {
                     LineKind::Active { l_opt, .. } if act[i] > 0.0 => {
-                        Some(self.line_length(i, q, d) / l_opt)
+                        Some(self.line_length(i, q_memory, d) / l_opt)
                     }
                     _ => None,
                 }
@@ -581,7 +657,7 @@ impl Rom {
 
     /// One internal step to tendon-end displacement `d` with per-line activation `act`;
     /// `dt` None is a static step. On error the state is unchanged.
-    fn step_internal(&mut self, d: f64, act: &[f64], dt: Option<f64>) -> Result<(), EvalError> {
+    fn step_internal(&mut self, d: f64, act: &[f64], dt: Option<f64>) -> Result<(), String> {
         let k = self.basis.k();
         let old_mem = self.memory.clone();
         let old_hist = self.hist.clone();
@@ -628,6 +704,28 @@ impl Rom {
                 inertia = Some((Houbolt::acc_coef(dt), hz[..k].to_vec(), hz[k]));
             }
         }
+        // Consistent predictor: the linearisation at the converged state under the new
+        // load, q += −K⁻¹ (r(q_n, d_n) + ∂r/∂d Δd).
+        let pred = StepData {
+            d: d0,
+            load: load.clone(),
+            inertia: inertia.clone(),
+        };
+        if d != d0 {
+            if let Ok(e) = self.evaluate(&q0, &pred, true) {
+                let (mut lu, g) = (e.k.unwrap_or_default(), e.g.unwrap_or_default());
+                let mut piv = vec![0; k];
+                if lu_factor(&mut lu, k, &mut piv) {
+                    let mut dq: Vec<f64> = (0..k).map(|i| -(e.r[i] + g[i] * (d - d0))).collect();
+                    lu_solve(&lu, k, &piv, &mut dq);
+                    if dq.iter().all(|v| v.is_finite()) {
+                        for (a, b) in self.q.iter_mut().zip(&dq) {
+                            *a += b;
+                        }
+                    }
+                }
+            }
+        }
         let sd = StepData { d, load, inertia };
         let res = self.solve(&sd);
         match res {
@@ -646,6 +744,7 @@ impl Rom {
                 Ok(())
             }
             Err(e) => {
+                self.q = q0;
                 self.memory = old_mem;
                 self.hist = old_hist;
                 self.muscle.simulation_mut().sys.lambda = old_lambda;
@@ -655,7 +754,7 @@ impl Rom {
     }
 
     /// Newton on q with augmented-Lagrangian volume updates on the evaluated elements.
-    fn solve(&mut self, sd: &StepData) -> Result<Vec<f64>, EvalError> {
+    fn solve(&mut self, sd: &StepData) -> Result<Vec<f64>, String> {
         let mut q = self.q.clone();
         let settings = self.settings.clone();
         for round in 0..=self.max_volume_updates {
@@ -665,10 +764,7 @@ impl Rom {
                 lu: Vec::new(),
                 piv: Vec::new(),
             };
-            let stats = nonlinear::newton(&mut p, &mut q, &settings).map_err(|e| match e {
-                crate::solver::nonlinear::SolveError::Eval(e) => e,
-                _ => EvalError::Singular,
-            })?;
+            let stats = nonlinear::newton(&mut p, &mut q, &settings).map_err(|e| e.to_string())?;
             self.work.iterations += stats.iterations;
             // The solver ends on an evaluation at q, so θ and the reaction are those of q.
             let max_err = self
@@ -686,7 +782,7 @@ impl Rom {
             }
         }
         // Make sure the stored reaction is that of the converged q.
-        self.evaluate(&q, sd, false)?;
+        self.evaluate(&q, sd, false).map_err(|e| format!("{e:?}"))?;
         Ok(q)
     }
 
@@ -725,7 +821,7 @@ impl Rom {
         let zero = vec![0.0; self.memory.len()];
         for s in 1..=n {
             self.step_internal(target * s as f64 / n as f64, &zero, None)
-                .map_err(|e| ModelError::NotConverged(format!("reduced initial equilibrium: {e:?}")))?;
+                .map_err(|e| ModelError::NotConverged(format!("reduced initial equilibrium: {e}")))?;
         }
         let mut z = self.q.clone();
         z.push(self.d);
@@ -761,7 +857,7 @@ impl Rom {
                 Err(e) => {
                     if level >= self.max_cutbacks {
                         return Err(ModelError::NotConverged(format!(
-                            "reduced step t = {t} s, h = {h} s: {e:?}"
+                            "reduced step t = {t} s, h = {h} s: {e}"
                         )));
                     }
                     level += 1;
@@ -841,5 +937,10 @@ impl Problem for RedProblem<'_> {
     }
     fn solve(&mut self, rhs: &mut [f64]) {
         lu_solve(&self.lu, rhs.len(), &self.piv, rhs);
+    }
+    fn observe(&mut self, residual: f64) {
+        if std::env::var_os("ROM_TRACE").is_some() {
+            eprintln!("    |r| = {residual:.3e} (d = {:.3})", self.sd.d);
+        }
     }
 }

@@ -1,0 +1,144 @@
+//! The reduced-order model (src/rom): NNLS against the Kuhn–Tucker conditions, the reduced
+//! tangent against finite differences of the reduced residual, the reduced model with the
+//! full basis against the full model, ECSW with every element at weight 1 against the
+//! projection, and the trained ECSW weights against the training forces.
+
+use myofem::model::{Inputs, ModelConfig, Muscle};
+use myofem::rom::nnls::{nnls, ColMatrix};
+use myofem::rom::train::{
+    build_basis, linear_lifting, max_rel_err, project, random_trajectory, run_full, run_rom,
+    train_ecsw, Rng, Snapshot, Trajectory,
+};
+use myofem::rom::{Basis, Rom, Sampling};
+use myofem::ta::geometry::Divisions;
+
+/// A small mesh (50 hex8) with the default physics and preset.
+fn tiny() -> ModelConfig {
+    ModelConfig {
+        mesh_level: 0,
+        divisions: Some(Divisions {
+            n_s: 4,
+            n_y: 2,
+            n_z: 2,
+            n_t: 1,
+        }),
+        ..ModelConfig::default()
+    }
+}
+
+fn training(cfg: &ModelConfig, seed: u64, secs: f64) -> (Trajectory, Vec<Snapshot>) {
+    let tr = random_trajectory("t", seed, secs, 0.01, (0.298, 0.325), 2);
+    let mut snaps = Vec::new();
+    let r = run_full(cfg, &tr, Some(&mut snaps)).expect("full run");
+    assert!(r.failure.is_none(), "{:?}", r.failure);
+    (tr, snaps)
+}
+
+#[test]
+fn nnls_meets_the_kuhn_tucker_conditions() {
+    let mut rng = Rng::new(7);
+    let (m, n) = (40, 25);
+    let a = ColMatrix {
+        rows: m,
+        cols: (0..n)
+            .map(|_| (0..m).map(|_| rng.range(-1.0, 1.0)).collect())
+            .collect(),
+    };
+    // An exactly representable non-negative solution with zeros: recovered.
+    let xs: Vec<f64> = (0..n)
+        .map(|j| if j % 3 == 0 { 0.0 } else { rng.range(0.1, 2.0) })
+        .collect();
+    let b: Vec<f64> = (0..m)
+        .map(|i| (0..n).map(|j| a.cols[j][i] * xs[j]).sum())
+        .collect();
+    let r = nnls(&a, &b, 0.0, 10 * n);
+    for (x, e) in r.x.iter().zip(&xs) {
+        assert!((x - e).abs() < 1e-8, "{x} vs {e}");
+    }
+    // A right-hand side no non-negative combination reaches: x ≥ 0, the gradient
+    // w = Aᵀ(b − Ax) is zero where x > 0 and ≤ 0 where x = 0.
+    let b2: Vec<f64> = (0..m).map(|_| rng.range(-1.0, 1.0)).collect();
+    let r = nnls(&a, &b2, 0.0, 10 * n);
+    let res: Vec<f64> = (0..m)
+        .map(|i| b2[i] - (0..n).map(|j| a.cols[j][i] * r.x[j]).sum::<f64>())
+        .collect();
+    let mut zeros = 0;
+    for j in 0..n {
+        let w: f64 = a.cols[j].iter().zip(&res).map(|(p, q)| p * q).sum();
+        assert!(r.x[j] >= 0.0);
+        if r.x[j] > 0.0 {
+            assert!(w.abs() < 1e-9, "w = {w} on a positive weight");
+        } else {
+            zeros += 1;
+            assert!(w <= 1e-9, "w = {w} > 0 on a zero weight");
+        }
+    }
+    assert!(zeros > 0, "the constraint must be active somewhere");
+    // The early stop: a loose tolerance ends with fewer columns at that residual.
+    let loose = nnls(&a, &b, 0.3, 10 * n);
+    assert!(loose.reached_tolerance && loose.relative_residual <= 0.3);
+    assert!(loose.x.iter().filter(|v| **v > 0.0).count() < xs.iter().filter(|v| **v > 0.0).count());
+}
+
+fn fd_check(rom: &mut Rom, q: &[f64], d: f64, act: &[f64]) -> f64 {
+    let (_, k, _) = rom.residual_and_tangent(q, d, act, q).expect("evaluation");
+    let n = q.len();
+    let mut worst = 0.0f64;
+    let scale = k.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for j in 0..n {
+        let eps = 1e-6 * (1.0 + q[j].abs());
+        let mut qp = q.to_vec();
+        qp[j] += eps;
+        let mut qm = q.to_vec();
+        qm[j] -= eps;
+        let (rp, _, _) = rom.residual_and_tangent(&qp, d, act, q).expect("evaluation");
+        let (rm, _, _) = rom.residual_and_tangent(&qm, d, act, q).expect("evaluation");
+        for i in 0..n {
+            let fd = (rp[i] - rm[i]) / (2.0 * eps);
+            worst = worst.max((fd - k[i * n + j]).abs() / scale);
+        }
+    }
+    worst
+}
+
+#[test]
+fn reduced_tangent_is_the_derivative_of_the_reduced_residual() {
+    let cfg = tiny();
+    let (_, snaps) = training(&cfg, 3, 0.3);
+    let basis = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 6).unwrap();
+    let ne = Muscle::new(&cfg).unwrap().simulation().sys.mesh.hexes.len();
+    let all = Sampling {
+        elements: (0..ne).collect(),
+        weights: vec![1.0; ne],
+    };
+    for sampling in [None, Some(&all)] {
+        let mut rom = Rom::new(&cfg, basis.clone(), sampling).unwrap();
+        let s = &snaps[snaps.len() - 1];
+        let q = project(&rom, s);
+        let nl = rom.system().mesh.lines.len();
+        // Passive, and active at a = 0.6 (memories at the state's ratios).
+        for a in [0.0, 0.6] {
+            let err = fd_check(&mut rom, &q, s.d, &vec![a; nl]);
+            assert!(err < 1e-5, "a = {a}: tangent vs FD {err:.2e}");
+        }
+    }
+}
+
+/// With the complete basis (k = number of free dofs) the reduced model is the full model:
+/// the same tendon force and fascicle lengths on a random trajectory, to the solver
+/// tolerance.
+#[test]
+fn complete_basis_reproduces_the_full_model() {
+    let cfg = tiny();
+    let tr = random_trajectory("t", 11, 0.15, 0.01, (0.298, 0.325), 2);
+    let full = run_full(&cfg, &tr, None).unwrap();
+    assert!(full.failure.is_none());
+    let m = Muscle::new(&cfg).unwrap();
+    let basis = Basis::complete(&m.simulation().sys, linear_lifting(&cfg).unwrap());
+    let mut rom = Rom::new(&cfg, basis, None).unwrap();
+    let red = run_rom(&mut rom, &tr).unwrap();
+    assert!(red.failure.is_none(), "{:?}", red.failure);
+    let fe = max_rel_err(&red.force, &full.force);
+    let le = max_rel_err(&red.fascicle_sup, &full.fascicle_sup);
+    assert!(fe < 1e-4 && le < 1e-6, "force {fe:.2e}, fascicle {le:.2e}");
+}
