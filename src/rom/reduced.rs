@@ -214,7 +214,12 @@ pub struct Rom {
     mg: Vec<f64>,
     settings: Settings,
     volume_tol: f64,
-    max_volume_updates: usize,
+    /// Augmented-Lagrangian rounds per step on the evaluated elements (default 0: the
+    /// volume penalty alone). The reduced space cannot make every element isochoric, so
+    /// element-wise updates λ_e += κ(Θ_e − 1) accumulate from step to step: on level 0
+    /// the gait cycle's force went to −3200 N with 8 rounds per step, and follows the
+    /// full model with none (`examples/rom_study.rs`, docs/rom/).
+    pub max_volume_updates: usize,
     max_cutbacks: usize,
     integrator: IntegratorKind,
     max_step: f64,
@@ -246,12 +251,7 @@ impl Rom {
         basis: Basis,
         sampling: Option<&Sampling>,
     ) -> Result<Rom, ModelError> {
-        let mut muscle = Muscle::new(cfg)?;
-        if let Some(f) = std::env::var("ROM_KAPPA").ok().and_then(|v| v.parse::<f64>().ok()) {
-            for v in muscle.simulation_mut().sys.vol.iter_mut() {
-                v.kappa *= f;
-            }
-        }
+        let muscle = Muscle::new(cfg)?;
         let sys = &muscle.simulation().sys;
         let tendon_end = sys
             .mesh
@@ -335,7 +335,7 @@ impl Rom {
             mg,
             settings,
             volume_tol,
-            max_volume_updates: 8,
+            max_volume_updates: 0,
             max_cutbacks,
             integrator,
             max_step,
