@@ -3,7 +3,7 @@
 //! full basis against the full model, ECSW with every element at weight 1 against the
 //! projection, and the trained ECSW weights against the training forces.
 
-use myofem::model::{Inputs, ModelConfig, Muscle};
+use myofem::model::{ModelConfig, Muscle};
 use myofem::rom::nnls::{nnls, ColMatrix};
 use myofem::rom::train::{
     build_basis, linear_lifting, max_rel_err, project, random_trajectory, run_full, run_rom,
@@ -141,4 +141,76 @@ fn complete_basis_reproduces_the_full_model() {
     let fe = max_rel_err(&red.force, &full.force);
     let le = max_rel_err(&red.fascicle_sup, &full.fascicle_sup);
     assert!(fe < 1e-4 && le < 1e-6, "force {fe:.2e}, fascicle {le:.2e}");
+}
+
+/// ECSW with every element at weight 1 is the projection: the reduced assembly over the
+/// elements equals Vᵀ of the full assembly (same forces along a random trajectory).
+#[test]
+fn ecsw_with_all_elements_equals_the_projection() {
+    let cfg = tiny();
+    let (_, snaps) = training(&cfg, 5, 0.3);
+    let basis = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 8).unwrap();
+    let ne = Muscle::new(&cfg).unwrap().simulation().sys.mesh.hexes.len();
+    let all = Sampling {
+        elements: (0..ne).collect(),
+        weights: vec![1.0; ne],
+    };
+    let tr = random_trajectory("t", 21, 0.15, 0.01, (0.298, 0.325), 2);
+    let mut proj = Rom::new(&cfg, basis.clone(), None).unwrap();
+    let mut ecsw = Rom::new(&cfg, basis, Some(&all)).unwrap();
+    let a = run_rom(&mut proj, &tr).unwrap();
+    let b = run_rom(&mut ecsw, &tr).unwrap();
+    assert!(a.failure.is_none() && b.failure.is_none());
+    assert_eq!(a.force.len(), tr.inputs.len());
+    let fe = max_rel_err(&b.force, &a.force);
+    let le = max_rel_err(&b.fascicle_deep, &a.fascicle_deep);
+    assert!(fe < 1e-8 && le < 1e-10, "force {fe:.2e}, fascicle {le:.2e}");
+}
+
+/// The trained ECSW weights reproduce the reduced internal forces of the training
+/// snapshots within the NNLS tolerance (each snapshot's force normalised, as trained),
+/// evaluated by the sampled reduced assembly against Vᵀ of the full assembly; the
+/// tendon-end elements are sampled with weight 1, and fewer than all elements are kept.
+#[test]
+fn ecsw_weights_reproduce_the_training_forces() {
+    let cfg = tiny();
+    let (_, snaps) = training(&cfg, 8, 0.4);
+    let basis = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 8).unwrap();
+    let proj0 = Rom::new(&cfg, basis.clone(), None).unwrap();
+    let tol = 1e-2;
+    let train: Vec<Snapshot> = snaps.iter().step_by(2).cloned().collect();
+    let rep = train_ecsw(&proj0, &train, tol);
+    assert!(rep.reached_tolerance, "NNLS residual {}", rep.relative_residual);
+    let ne = proj0.system().mesh.hexes.len();
+    assert!(rep.sampling.elements.len() < ne);
+    assert!(rep.sampling.weights.iter().all(|&w| w > 0.0));
+    let ends = proj0.system().mesh.node_set("tendon_end").unwrap().to_vec();
+    for (e, h) in proj0.system().mesh.hexes.iter().enumerate() {
+        if h.nodes.iter().any(|n| ends.contains(n)) {
+            let i = rep.sampling.elements.iter().position(|&x| x == e);
+            assert_eq!(i.map(|i| rep.sampling.weights[i]), Some(1.0), "element {e}");
+        }
+    }
+    let mut proj = Rom::new(&cfg, basis.clone(), None).unwrap();
+    let mut ecsw = Rom::new(&cfg, basis, Some(&rep.sampling)).unwrap();
+    let mut sum = 0.0;
+    for s in &train {
+        let q = project(&proj, s);
+        let load = myofem::assembly::Load {
+            activation: s.activation.clone(),
+            r0: s.r0.clone(),
+            rate: None,
+            inertia: None,
+        };
+        let rp = proj.reduced_internal_force(&q, s.d, &load).unwrap();
+        let re = ecsw.reduced_internal_force(&q, s.d, &load).unwrap();
+        let n2: f64 = rp.iter().map(|v| v * v).sum();
+        let e2: f64 = rp.iter().zip(&re).map(|(a, b)| (a - b).powi(2)).sum();
+        sum += e2 / n2;
+    }
+    let rel = (sum / train.len() as f64).sqrt();
+    assert!(rel <= tol * (1.0 + 1e-6), "ECSW force error {rel:.3e} > {tol}");
+    // A tighter tolerance samples more elements.
+    let tight = train_ecsw(&proj0, &train, 1e-3);
+    assert!(tight.sampling.elements.len() > rep.sampling.elements.len());
 }

@@ -317,7 +317,9 @@ impl Rom {
             rel_tol: c.solver.rel_tol,
             du_tol: c.solver.du_tol,
             max_iterations: c.solver.max_iterations,
-            full_first_step: std::env::var_os("ROM_FULL_FIRST").is_some(),
+            // From the consistent predictor a full first step can overshoot into a
+            // locked region of the reduced space; a monotone search is safer here.
+            full_first_step: false,
             monotone: true,
             ..Settings::default()
         };
@@ -655,6 +657,25 @@ impl Rom {
         Ok((e.r, e.k.unwrap_or_default(), e.reaction))
     }
 
+    /// Reduced internal force Vᵀ f(ℓ d + V q) under `load` (no inertia) at the current
+    /// multipliers: the quantity ECSW approximates.
+    pub fn reduced_internal_force(
+        &mut self,
+        q: &[f64],
+        d: f64,
+        load: &Load,
+    ) -> Result<Vec<f64>, EvalError> {
+        let sd = StepData {
+            d,
+            load: Load {
+                inertia: None,
+                ..load.clone()
+            },
+            inertia: None,
+        };
+        Ok(self.evaluate(q, &sd, false)?.r)
+    }
+
     /// One internal step to tendon-end displacement `d` with per-line activation `act`;
     /// `dt` None is a static step. On error the state is unchanged.
     fn step_internal(&mut self, d: f64, act: &[f64], dt: Option<f64>) -> Result<(), String> {
@@ -937,10 +958,5 @@ impl Problem for RedProblem<'_> {
     }
     fn solve(&mut self, rhs: &mut [f64]) {
         lu_solve(&self.lu, rhs.len(), &self.piv, rhs);
-    }
-    fn observe(&mut self, residual: f64) {
-        if std::env::var_os("ROM_TRACE").is_some() {
-            eprintln!("    |r| = {residual:.3e} (d = {:.3})", self.sd.d);
-        }
     }
 }

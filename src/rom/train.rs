@@ -363,8 +363,9 @@ pub struct EcswReport {
 }
 
 /// ECSW: for each training snapshot s (projected on the basis) and element e, the
-/// reduced internal force c_es = V_eᵀ f_e(u_s) under the snapshot's static load and
-/// multipliers, each snapshot's block scaled by 1/‖Σ_e c_es‖; the elements on the
+/// reduced internal force c_es = V_eᵀ f_e(u_s) under the snapshot's static load
+/// (activation and memories) with zero volume multipliers, as the reduced model runs
+/// (see `Rom::max_volume_updates`), each snapshot's block scaled by 1/‖Σ_e c_es‖; the elements on the
 /// tendon end get weight 1, the others non-negative weights by NNLS, stopping at
 /// ‖G w − b‖ ≤ `tol` ‖b‖. `rom` must be a projection-only model with the basis.
 pub fn train_ecsw(rom: &Rom, snaps: &[Snapshot], tol: f64) -> EcswReport {
@@ -392,7 +393,7 @@ pub fn train_ecsw(rom: &Rom, snaps: &[Snapshot], tol: f64) -> EcswReport {
         let mut block = vec![vec![0.0; k]; ne];
         for (e, blk) in block.iter_mut().enumerate() {
             let x = sys.element_x(e, &u);
-            if element_force(sys, e, &x, &load, snap.lambda[e], &mut f, None).is_err() {
+            if element_force(sys, e, &x, &load, 0.0, &mut f, None).is_err() {
                 continue;
             }
             let ed = &sys.elem_dofs[e];
