@@ -70,7 +70,9 @@ fn main() {
     let level: u32 = get("--level", "1").parse().expect("--level");
     let n_train: u64 = get("--train", "4").parse().expect("--train");
     let duration: f64 = get("--duration", "1.5").parse().expect("--duration");
-    let test_duration: f64 = get("--test-duration", "1.0").parse().expect("--test-duration");
+    let test_duration: f64 = get("--test-duration", "1.0")
+        .parse()
+        .expect("--test-duration");
     let modes: Vec<usize> = list(&get("--modes", "5,10,20,40"));
     let tols: Vec<f64> = list(&get("--tols", "1e-2,3e-3,1e-3"));
     let ecsw_modes: Vec<usize> = list(&get("--ecsw-modes", "20"));
@@ -96,15 +98,19 @@ fn main() {
 
     // Training on the full model.
     let t0 = Instant::now();
-    let mut snaps: Vec<Snapshot> = passive_snapshots(&cfg, &[0.2926, 0.300, 0.310, 0.320, 0.330, 0.335])
-        .expect("passive snapshots");
+    let mut snaps: Vec<Snapshot> =
+        passive_snapshots(&cfg, &[0.2926, 0.300, 0.310, 0.320, 0.330, 0.335])
+            .expect("passive snapshots");
     let mut train_steps = 0;
     for s in 0..n_train {
         let tr = random_trajectory(&format!("train {s}"), 1000 + s, duration, h, range, nd);
         let r = run_full(&cfg, &tr, Some(&mut snaps)).expect("training run");
         train_steps += r.force.len();
         if let Some(f) = &r.failure {
-            say(format!("  training trajectory {s}: stopped after {} steps: {f}", r.force.len()));
+            say(format!(
+                "  training trajectory {s}: stopped after {} steps: {f}",
+                r.force.len()
+            ));
         }
     }
     let train_wall = t0.elapsed().as_secs_f64();
@@ -128,7 +134,16 @@ fn main() {
 
     // Held-out scenes: random trajectories of other seeds and the gait-like cycle.
     let mut tests: Vec<Trajectory> = (0..2)
-        .map(|s| random_trajectory(&format!("held-out {s}"), 9000 + s, test_duration, h, range, nd))
+        .map(|s| {
+            random_trajectory(
+                &format!("held-out {s}"),
+                9000 + s,
+                test_duration,
+                h,
+                range,
+                nd,
+            )
+        })
         .collect();
     tests.push(Trajectory {
         name: "gait".into(),
@@ -156,10 +171,12 @@ fn main() {
     let run_all = |rom: &mut Rom| -> (Vec<RunTrace>, f64) {
         let runs: Vec<RunTrace> = tests
             .iter()
-            .map(|t| run_rom(rom, t).unwrap_or_else(|e| RunTrace {
-                failure: Some(e.to_string()),
-                ..RunTrace::default()
-            }))
+            .map(|t| {
+                run_rom(rom, t).unwrap_or_else(|e| RunTrace {
+                    failure: Some(e.to_string()),
+                    ..RunTrace::default()
+                })
+            })
             .collect();
         for (r, t) in runs.iter().zip(&tests) {
             if let Some(f) = &r.failure {
@@ -184,7 +201,10 @@ fn main() {
             fascicle_err: le,
             failures: fails,
         });
-        println!("  projection k = {k}: force {fe:.3e}, fascicle {le:.3e}, {:.2} ms/step", ms(w));
+        println!(
+            "  projection k = {k}: force {fe:.3e}, fascicle {le:.3e}, {:.2} ms/step",
+            ms(w)
+        );
     }
     // ECSW training uses every 4th training snapshot.
     let ecsw_snaps: Vec<Snapshot> = snaps.iter().step_by(4).cloned().collect();
@@ -221,13 +241,22 @@ fn main() {
         "{:<11} {:>4} {:>8} {:>9} {:>10} {:>8} {:>10} {:>10} {:>6}",
         "model", "k", "ECSW tol", "elements", "ms/step", "RTF", "F err", "L err", "fails"
     ));
-    let mut csv = String::from("model,k,ecsw_tol,elements,ms_per_step,rtf,force_err,fascicle_err,failures\n");
+    let mut csv =
+        String::from("model,k,ecsw_tol,elements,ms_per_step,rtf,force_err,fascicle_err,failures\n");
     for r in &rows {
         say(format!(
             "{:<11} {:>4} {:>8} {:>9} {:>10.3} {:>8.2} {:>10.2e} {:>10.2e} {:>6}",
             r.kind,
-            if r.k == 0 { "-".into() } else { r.k.to_string() },
-            if r.tol == 0.0 { "-".into() } else { format!("{:.0e}", r.tol) },
+            if r.k == 0 {
+                "-".into()
+            } else {
+                r.k.to_string()
+            },
+            if r.tol == 0.0 {
+                "-".into()
+            } else {
+                format!("{:.0e}", r.tol)
+            },
             r.elements,
             r.ms_per_step,
             r.rtf,
@@ -237,7 +266,15 @@ fn main() {
         ));
         csv.push_str(&format!(
             "{},{},{},{},{},{},{},{},{}\n",
-            r.kind, r.k, r.tol, r.elements, r.ms_per_step, r.rtf, r.force_err, r.fascicle_err, r.failures
+            r.kind,
+            r.k,
+            r.tol,
+            r.elements,
+            r.ms_per_step,
+            r.rtf,
+            r.force_err,
+            r.fascicle_err,
+            r.failures
         ));
     }
     std::fs::write(out.join("rom_study.csv"), csv).expect("csv");

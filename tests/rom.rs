@@ -91,8 +91,12 @@ fn fd_check(rom: &mut Rom, q: &[f64], d: f64, act: &[f64]) -> f64 {
         qp[j] += eps;
         let mut qm = q.to_vec();
         qm[j] -= eps;
-        let (rp, _, _) = rom.residual_and_tangent(&qp, d, act, q).expect("evaluation");
-        let (rm, _, _) = rom.residual_and_tangent(&qm, d, act, q).expect("evaluation");
+        let (rp, _, _) = rom
+            .residual_and_tangent(&qp, d, act, q)
+            .expect("evaluation");
+        let (rm, _, _) = rom
+            .residual_and_tangent(&qm, d, act, q)
+            .expect("evaluation");
         for i in 0..n {
             let fd = (rp[i] - rm[i]) / (2.0 * eps);
             worst = worst.max((fd - k[i * n + j]).abs() / scale);
@@ -180,7 +184,11 @@ fn ecsw_weights_reproduce_the_training_forces() {
     let tol = 1e-2;
     let train: Vec<Snapshot> = snaps.iter().step_by(2).cloned().collect();
     let rep = train_ecsw(&proj0, &train, tol);
-    assert!(rep.reached_tolerance, "NNLS residual {}", rep.relative_residual);
+    assert!(
+        rep.reached_tolerance,
+        "NNLS residual {}",
+        rep.relative_residual
+    );
     let ne = proj0.system().mesh.hexes.len();
     assert!(rep.sampling.elements.len() < ne);
     assert!(rep.sampling.weights.iter().all(|&w| w > 0.0));
@@ -209,7 +217,10 @@ fn ecsw_weights_reproduce_the_training_forces() {
         sum += e2 / n2;
     }
     let rel = (sum / train.len() as f64).sqrt();
-    assert!(rel <= tol * (1.0 + 1e-6), "ECSW force error {rel:.3e} > {tol}");
+    assert!(
+        rel <= tol * (1.0 + 1e-6),
+        "ECSW force error {rel:.3e} > {tol}"
+    );
     // A tighter tolerance samples more elements.
     let tight = train_ecsw(&proj0, &train, 1e-3);
     assert!(tight.sampling.elements.len() > rep.sampling.elements.len());

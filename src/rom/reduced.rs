@@ -50,7 +50,12 @@ impl Basis {
     /// orthonormal in aᵀ M b / m̄): with it the reduced model is the full model.
     pub fn complete(sys: &FeSystem, lift: Vec<f64>) -> Basis {
         let nf = sys.n_free();
-        let mf: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| sys.mass[g / 3]).collect();
+        let mf: Vec<f64> = sys
+            .dofs
+            .free_dofs
+            .iter()
+            .map(|&g| sys.mass[g / 3])
+            .collect();
         let mbar = mf.iter().sum::<f64>() / nf.max(1) as f64;
         let modes = (0..nf)
             .map(|i| {
@@ -266,7 +271,12 @@ impl Rom {
                 "reduced basis does not fit this mesh".into(),
             ));
         }
-        let mf: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| sys.mass[g / 3]).collect();
+        let mf: Vec<f64> = sys
+            .dofs
+            .free_dofs
+            .iter()
+            .map(|&g| sys.mass[g / 3])
+            .collect();
         let mut mq = vec![0.0; k * k];
         let mut mg = vec![0.0; k];
         let lift_f: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| basis.lift[g]).collect();
@@ -414,7 +424,11 @@ impl Rom {
         self.work.evaluations += 1;
         let k = self.basis.k();
         let mut r = vec![0.0; k];
-        let mut kq = if tangent { Some(vec![0.0; k * k]) } else { None };
+        let mut kq = if tangent {
+            Some(vec![0.0; k * k])
+        } else {
+            None
+        };
         let mut g = if tangent { Some(vec![0.0; k]) } else { None };
         let reaction: f64;
         match self.samples.take() {
@@ -434,7 +448,13 @@ impl Rom {
                     .lift
                     .iter()
                     .enumerate()
-                    .map(|(i, l)| if sys.dofs.free_index[i] == u32::MAX { *l } else { 0.0 })
+                    .map(|(i, l)| {
+                        if sys.dofs.free_index[i] == u32::MAX {
+                            *l
+                        } else {
+                            0.0
+                        }
+                    })
                     .collect();
                 sys.evaluate(&u, &load, &mut rf, tangent, tangent.then_some(&presc[..]))
                     .map_err(|e| match e {
@@ -456,8 +476,12 @@ impl Rom {
                     // coupling Vᵀ (K_ff ℓ_f + K_fp ℓ_p) in the same pass (column k).
                     let p = &sys.pattern;
                     let vals = &sys.values;
-                    let lift_f: Vec<f64> =
-                        sys.dofs.free_dofs.iter().map(|&d| self.basis.lift[d]).collect();
+                    let lift_f: Vec<f64> = sys
+                        .dofs
+                        .free_dofs
+                        .iter()
+                        .map(|&d| self.basis.lift[d])
+                        .collect();
                     let mut kv = vec![vec![0.0; nf]; k + 1];
                     kv[k].clone_from(&sys.kfp_du);
                     for c in 0..nf {
@@ -842,7 +866,9 @@ impl Rom {
         let zero = vec![0.0; self.memory.len()];
         for s in 1..=n {
             self.step_internal(target * s as f64 / n as f64, &zero, None)
-                .map_err(|e| ModelError::NotConverged(format!("reduced initial equilibrium: {e}")))?;
+                .map_err(|e| {
+                    ModelError::NotConverged(format!("reduced initial equilibrium: {e}"))
+                })?;
         }
         let mut z = self.q.clone();
         z.push(self.d);
@@ -910,7 +936,9 @@ impl Rom {
             mesh.chains
                 .iter()
                 .position(|c| c.name == name)
-                .map_or(f64::NAN, |c| fascicle_geometry(mesh, &x, c).length_mm * 1e-3)
+                .map_or(f64::NAN, |c| {
+                    fascicle_geometry(mesh, &x, c).length_mm * 1e-3
+                })
         };
         (geo("superficial"), geo("deep"))
     }

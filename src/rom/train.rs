@@ -86,13 +86,8 @@ pub fn random_trajectory(
     }
     let scale = (hi - lo) / (mx - mn).max(1e-12);
     // Optional fast pulse: a raised cosine of amplitude ±3 mm over 20 ms.
-    let pulse = (rng.unit() < 0.5).then(|| {
-        (
-            rng.range(0.1, duration - 0.1),
-            rng.range(-3e-3, 3e-3),
-            0.02,
-        )
-    });
+    let pulse =
+        (rng.unit() < 0.5).then(|| (rng.range(0.1, duration - 0.1), rng.range(-3e-3, 3e-3), 0.02));
     // Activation events.
     let mut act = vec![0.0; n + 1];
     let mut t = rng.range(0.0, 0.1);
@@ -129,7 +124,13 @@ pub fn random_trajectory(
         for (k, dk) in drives.iter_mut().enumerate() {
             if k % 37 == 0 && rng.unit() < 0.5 {
                 cur = (0..n_drives)
-                    .map(|_| if rng.unit() < 0.2 { 0.0 } else { rng.range(0.2, 1.0) })
+                    .map(|_| {
+                        if rng.unit() < 0.2 {
+                            0.0
+                        } else {
+                            rng.range(0.2, 1.0)
+                        }
+                    })
                     .collect();
             }
             dk.clone_from(&cur);
@@ -274,7 +275,11 @@ pub fn passive_snapshots(cfg: &ModelConfig, lengths: &[f64]) -> Result<Vec<Snaps
     let mut m = Muscle::new(cfg)?;
     let mut out = Vec::new();
     for &l in lengths {
-        m.initialize(&Inputs::held(l * 1e3, 0.0, &vec![1.0; m.compartment_names().len()]))?;
+        m.initialize(&Inputs::held(
+            l * 1e3,
+            0.0,
+            &vec![1.0; m.compartment_names().len()],
+        ))?;
         out.push(snapshot_of(&m));
     }
     Ok(out)
@@ -314,15 +319,31 @@ pub fn linear_lifting(cfg: &ModelConfig) -> Result<Vec<f64>, ModelError> {
 }
 
 /// POD basis of `k` modes from the snapshots (the lifting removed first).
-pub fn build_basis(cfg: &ModelConfig, lift: Vec<f64>, snaps: &[Snapshot], k: usize) -> Result<Basis, ModelError> {
+pub fn build_basis(
+    cfg: &ModelConfig,
+    lift: Vec<f64>,
+    snaps: &[Snapshot],
+    k: usize,
+) -> Result<Basis, ModelError> {
     let m = Muscle::new(cfg)?;
     let sys = &m.simulation().sys;
-    let mass: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| sys.mass[g / 3]).collect();
+    let mass: Vec<f64> = sys
+        .dofs
+        .free_dofs
+        .iter()
+        .map(|&g| sys.mass[g / 3])
+        .collect();
     let mbar = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
     let lift_f: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| lift[g]).collect();
     let data: Vec<Vec<f64>> = snaps
         .iter()
-        .map(|s| s.u_free.iter().zip(&lift_f).map(|(u, l)| u - l * s.d).collect())
+        .map(|s| {
+            s.u_free
+                .iter()
+                .zip(&lift_f)
+                .map(|(u, l)| u - l * s.d)
+                .collect()
+        })
         .collect();
     let p = pod(&data, &mass, mbar, k);
     Ok(Basis {
@@ -470,7 +491,10 @@ pub fn train_ecsw(rom: &Rom, snaps: &[Snapshot], tol: f64) -> EcswReport {
 /// error measure), over the common length of the two traces.
 pub fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
     let n = a.len().min(r.len());
-    let scale = r[..n].iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    let scale = r[..n]
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(1e-300);
     a[..n]
         .iter()
         .zip(&r[..n])
