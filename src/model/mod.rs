@@ -162,6 +162,16 @@ impl Muscle {
         &self.sim
     }
 
+    /// Mutable access to the body, inside the crate only: the reduced-order model
+    /// evaluates its residuals on the muscle's own system and state (`crate::rom`).
+    /// Changing the state here bypasses the model's bookkeeping of time and boundary
+    /// conditions, so the cached equilibria and outputs are dropped.
+    pub(crate) fn simulation_mut(&mut self) -> &mut Simulation {
+        self.init_cache.clear();
+        self.cache = None;
+        &mut self.sim
+    }
+
     /// Most continuation stages per sub-step of a step without inertia (12 unless set;
     /// 0 switches the continuation off, which the stress and envelope tools compare
     /// against). The cached initial equilibria were found with the old setting and are
