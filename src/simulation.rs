@@ -97,6 +97,9 @@ pub struct StepReport {
     pub residuals: Vec<f64>,
     /// Continuation stages of sub-steps whose direct solve failed (0: none needed).
     pub continuation_stages: usize,
+    /// Sub-steps solved by the pseudo-transient fallback.
+    #[serde(default)]
+    pub pseudo_transient: usize,
 }
 
 impl StepReport {
@@ -139,6 +142,11 @@ pub struct Simulation {
     /// failed direct solve goes straight to a cut-back). Used by the steps without
     /// inertia (quasi-static and static); Houbolt steps cut back.
     pub continuation_stages: usize,
+    /// Shift scale β of the pseudo-transient relaxation ([`Simulation::relax`]) that
+    /// steps without inertia try when their direct solve fails, before the continuation
+    /// in λ: the first pseudo-inertia is c₀ M with c₀ = β · mean diag K / mean nodal
+    /// mass. 0: off.
+    pub pseudo_transient: f64,
 }
 
 /// Iteration limit and absolute tolerance (N) of an intermediate continuation stage.
@@ -147,6 +155,15 @@ const CONTINUATION_TOL: f64 = 10.0;
 /// Iterations after which a solve that has not reduced ‖R‖ tenfold is abandoned (when
 /// a continuation can take over).
 const DIVERGED_AFTER: usize = 4;
+/// Default shift scale β of [`Simulation::pseudo_transient`].
+const PTC_BETA: f64 = 1e-4;
+/// Most stages of [`Simulation::relax`], and the shift ratio c/c₀ at which it ends.
+const PTC_STAGES: usize = 30;
+const PTC_END: f64 = 1e-6;
+/// ‖R‖ (N) of the step's equations below which the relaxation tries the plain solve.
+const PTC_FINAL: f64 = 1.0;
+/// A relaxation stage is solved to this fraction of the imbalance it starts from.
+const PTC_STAGE_REDUCTION: f64 = 1e-2;
 /// Smallest load increment of the continuation.
 const CONTINUATION_MIN_DLAMBDA: f64 = 1.0 / 64.0;
 
@@ -165,7 +182,7 @@ struct StepProblem<'a> {
 }
 
 impl StepProblem<'_> {
-    fn shift(&self, r: &mut [f64]) {
+    fn shift_residual(&self, r: &mut [f64]) {
         if let Some((s, r0)) = self.offset {
             for (a, b) in r.iter_mut().zip(r0) {
                 *a -= s * b;
@@ -199,7 +216,7 @@ impl Problem for StepProblem<'_> {
         self.sys
             .evaluate(&self.full, self.load, r, false, None)
             .map_err(eval_err)?;
-        self.shift(r);
+        self.shift_residual(r);
         Ok(())
     }
     fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
@@ -208,7 +225,7 @@ impl Problem for StepProblem<'_> {
         self.sys
             .evaluate(&self.full, self.load, r, true, None)
             .map_err(eval_err)?;
-        self.shift(r);
+        self.shift_residual(r);
         self.chol
             .factorize(&self.sys.values)
             .map_err(|_| EvalError::Singular)
@@ -241,6 +258,7 @@ impl Simulation {
             activation: vec![0.0; nl],
             trace: None,
             continuation_stages: 12,
+            pseudo_transient: PTC_BETA,
             sys,
         })
     }
@@ -440,6 +458,20 @@ impl Simulation {
         }
         let lambda_backup = self.sys.lambda.clone();
         let direct = self.solve_from(&start, target, load, &settings, true, None);
+        let direct = match direct {
+            Err(e) if continuation && self.pseudo_transient > 0.0 => {
+                self.sys.lambda = lambda_backup.clone();
+                if let Some(tr) = self.trace.as_mut() {
+                    tr.push(format!("  direct solve failed ({e}): pseudo-transient"));
+                }
+                let held = self.held_load(load, old_mem);
+                self.relax(target, load, &held).map(|(u, mut r)| {
+                    r.pseudo_transient = 1;
+                    (u, r)
+                })
+            }
+            other => other,
+        };
         let res = match direct {
             Err(e) if continuation => {
                 self.sys.lambda = lambda_backup;
@@ -490,12 +522,7 @@ impl Simulation {
         old_mem: &[Memory],
     ) -> Result<(Vec<f64>, StepReport), StepError> {
         let a_old = self.activation.clone();
-        let r0: Vec<Option<f64>> = load
-            .r0
-            .iter()
-            .zip(old_mem)
-            .map(|(n, o)| n.or(o.r0()))
-            .collect();
+        let r0 = Self::path_memory(load, old_mem);
         let stage_load = |lam: f64| Load {
             activation: a_old
                 .iter()
@@ -589,6 +616,163 @@ impl Simulation {
                 residual: f64::NAN,
             })),
         )
+    }
+
+    /// Pseudo-transient relaxation for a step without inertia (quasi-static or static).
+    /// First the step under the held activation (`held`), which carries the prescribed
+    /// increment while the fibres are still stiff; then stages that each solve the
+    /// step's own equations with a pseudo-inertia about the previous stage's state,
+    ///
+    /// ```text
+    /// R(u) + c M (u − u_k) = 0,
+    /// ```
+    ///
+    /// from c₀ = β · mean diag K / mean nodal mass (β = [`Simulation::pseudo_transient`]),
+    /// c reduced after each stage by switched evolution relaxation on the step's own
+    /// residual, c ← c · ‖R(u_{k+1})‖/‖R(u_k)‖ (clamped to [0.05, 0.7]), and raised
+    /// tenfold after a stage that failed. Once ‖R‖ < [`PTC_FINAL`] (or c is negligible)
+    /// the last stage is the plain step solve from the relaxed state with the usual
+    /// tolerances and volume updates, so the result is the exact quasi-static
+    /// equilibrium; if that fails the relaxation goes on to a lower ‖R‖.
+    ///
+    /// Why: after a release only the very soft passive matrix resists along the
+    /// fascicles, and the released equilibrium lies far along that soft mode. Newton,
+    /// linearised there, overshoots into distorted elements from anywhere but very close
+    /// (at |R| ≈ 9 N its first step still jumps to ~7·10⁴ N), and with no inertia a
+    /// shorter time step does not change that. The pseudo-inertia bounds each stage's
+    /// motion, and each stage converges in 2–6 iterations.
+    fn relax(
+        &mut self,
+        target: &[f64],
+        load: &Load,
+        held: &Load,
+    ) -> Result<(Vec<f64>, StepReport), StepError> {
+        let mut rep = StepReport::default();
+        let start = self.u.clone();
+        let mut s = self.settings.clone();
+        s.diverged_after = DIVERGED_AFTER;
+        let (mut u, r) = self.solve_from(&start, target, held, &s, false, None)?;
+        rep.iterations += r.iterations;
+        // Shift scale: the mean tangent diagonal per unit mass (of the held step's last
+        // factorised tangent), times β.
+        let beta = self.pseudo_transient;
+        let (mut kd, mut md) = (0.0, 0.0);
+        for (i, &d) in self.sys.dofs.free_dofs.iter().enumerate() {
+            kd += self.sys.values[self.sys.pattern.col_ptr[i]].abs();
+            md += self.sys.mass[d / 3];
+        }
+        let c0 = beta * kd / md;
+        if let Some(tr) = self.trace.as_mut() {
+            tr.push(format!("  relaxation: c0 = {c0:.3e} (beta {beta})"));
+        }
+        let mut c = c0;
+        let mut stage = self.settings.clone();
+        stage.max_iterations = CONTINUATION_ITERATIONS;
+        let nf = self.sys.n_free();
+        let mut rt = vec![0.0; nf];
+        // ‖R‖ of the step's own equations at the current relaxed state.
+        let mut true_norm = |sys: &mut FeSystem, u: &[f64]| -> Result<f64, StepError> {
+            sys.evaluate(u, load, &mut rt, false, None)
+                .map_err(|e| StepError::Solve(SolveError::Eval(eval_err(e))))?;
+            Ok(rt.iter().map(|v| v * v).sum::<f64>().sqrt())
+        };
+        let mut rn = true_norm(&mut self.sys, &u)?;
+        let mut last_err = None;
+        // ‖R‖ below which the plain solve is tried; lowered after it fails.
+        let mut gate = PTC_FINAL;
+        for _ in 0..PTC_STAGES {
+            let last = c < c0 * PTC_END || rn < gate;
+            let (l, st) = if last {
+                (load.clone(), self.settings.clone())
+            } else {
+                let hist = u.iter().map(|v| -c * v).collect();
+                // Each stage is solved well below the imbalance it relaxes.
+                let mut st = stage.clone();
+                st.abs_tol = st.abs_tol.max(PTC_STAGE_REDUCTION * rn);
+                (
+                    Load {
+                        inertia: Some((c, hist)),
+                        ..load.clone()
+                    },
+                    st,
+                )
+            };
+            let lambda_backup = self.sys.lambda.clone();
+            match self.solve_from(&u, target, &l, &st, last, None) {
+                Ok((full, r)) => {
+                    rep.iterations += r.iterations;
+                    rep.continuation_stages += 1;
+                    if last {
+                        if let Some(tr) = self.trace.as_mut() {
+                            tr.push(format!(
+                                "  relaxation: final solve, {} iterations",
+                                r.iterations
+                            ));
+                        }
+                        rep.volume_updates += r.volume_updates;
+                        rep.max_volume_error = r.max_volume_error;
+                        rep.residuals = r.residuals;
+                        return Ok((full, rep));
+                    }
+                    u = full;
+                    let rn_new = true_norm(&mut self.sys, &u)?;
+                    if let Some(tr) = self.trace.as_mut() {
+                        tr.push(format!(
+                            "  relaxation c = {c:.2e}: {} iterations, |R| {rn:.2e} -> {rn_new:.2e}",
+                            r.iterations
+                        ));
+                    }
+                    // Switched evolution relaxation on the step's own residual.
+                    c *= (rn_new / rn).clamp(0.05, 0.7);
+                    rn = rn_new;
+                }
+                Err(e) => {
+                    if let Some(tr) = self.trace.as_mut() {
+                        tr.push(format!("  relaxation c = {c:.2e} failed: {e}"));
+                    }
+                    self.sys.lambda = lambda_backup;
+                    last_err = Some(e);
+                    if last {
+                        // Not yet in Newton's basin: relax on at the current shift.
+                        c = c.max(c0 * PTC_END * 10.0);
+                        gate = 0.3 * rn.min(gate);
+                    } else {
+                        c *= 10.0;
+                    }
+                    if c > c0 * 1e4 {
+                        break;
+                    }
+                }
+            }
+        }
+        Err(
+            last_err.unwrap_or(StepError::Solve(SolveError::NoConvergence {
+                iterations: rep.iterations,
+                residual: rn,
+            })),
+        )
+    }
+
+    /// Fibre memories along a path from the converged state to the step's load: the new
+    /// r₀ where a fibre has one, else the old one (a released fibre keeps its r₀ while
+    /// its activation fades).
+    fn path_memory(load: &Load, old_mem: &[Memory]) -> Vec<Option<f64>> {
+        load.r0
+            .iter()
+            .zip(old_mem)
+            .map(|(n, o)| n.or(o.r0()))
+            .collect()
+    }
+
+    /// The step's load with the activation of the converged state (and
+    /// [`Simulation::path_memory`]): the equations the converged state nearly solves.
+    fn held_load(&self, load: &Load, old_mem: &[Memory]) -> Load {
+        Load {
+            activation: self.activation.clone(),
+            r0: Self::path_memory(load, old_mem),
+            rate: load.rate.clone(),
+            inertia: load.inertia.clone(),
+        }
     }
 
     /// Predictor and nonlinear solve from the displacement `start` (all dofs) to the
@@ -756,6 +940,7 @@ impl Simulation {
                     rep.iterations += r.iterations;
                     rep.volume_updates += r.volume_updates;
                     rep.continuation_stages += r.continuation_stages;
+                    rep.pseudo_transient += r.pseudo_transient;
                     rep.max_volume_error = rep.max_volume_error.max(r.max_volume_error);
                     rep.residuals = r.residuals;
                     rep.substeps += 1;
