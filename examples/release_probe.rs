@@ -1,6 +1,8 @@
 //! One hard step with the Newton residual history of every attempt printed:
 //! `cargo run --release --example release_probe -- PRESET A_FROM A_TO V H L`
-//! (defaults: fast 0.9 0 0.04 0.01 0.317; the start state as in `myofem envelope`).
+//! (defaults: fast 0.9 0 0.04 0.01 0.317; the start state as in `myofem envelope`);
+//! `--no-continuation` switches off the continuation in λ, `--no-relaxation` the
+//! pseudo-transient relaxation.
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 use myofem::stress::inputs;
@@ -22,6 +24,9 @@ fn main() {
     let mut m = Muscle::new(&ModelConfig::preset(f)).expect("model");
     if !continuation {
         m.simulation_mut().continuation_stages = 0;
+    }
+    if args.iter().any(|a| a == "--no-relaxation") {
+        m.simulation_mut().pseudo_transient = 0.0;
     }
     let t = myofem::envelope::lead_in(&mut m, l, v, a0).expect("start state");
     println!(

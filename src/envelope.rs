@@ -208,6 +208,7 @@ pub fn sweep(
     let mut m = Muscle::new(&cfg)?;
     if !continuation {
         m.simulation_mut().continuation_stages = 0;
+        m.simulation_mut().pseudo_transient = 0.0;
     }
     let mut froms: Vec<f64> = Vec::new();
     for &(a, _) in &grid.jumps {

@@ -60,7 +60,7 @@ commands:
                        only); then random release-while-moving sequences; prints the
                        table, writes DIR/envelope.{txt,csv,json} (default DIR:
                        results/envelope); --no-continuation measures the method without
-                       the within-step continuation
+                       the within-step relaxation and continuation
   bench-kernels        time per assembly, factorisation and solve, Newton iterations per
                        load step, on the default (824 hex8) and finest (6368 hex8) meshes";
 

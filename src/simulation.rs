@@ -447,19 +447,21 @@ impl Simulation {
         old_mem: &[Memory],
         continuation: bool,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
+        // The relaxation replaces inertia by a pseudo-inertia: only for steps without.
+        let relax = continuation && self.pseudo_transient > 0.0 && load.inertia.is_none();
         let continuation = continuation && self.continuation_stages > 0;
         // Work is counted on the solver objects: every factorisation and evaluation.
         let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
         let start = self.u.clone();
         let mut settings = self.settings.clone();
         // With a continuation to fall back on, a wandering iteration is stopped early.
-        if continuation {
+        if continuation || relax {
             settings.diverged_after = settings.diverged_after.min(DIVERGED_AFTER);
         }
         let lambda_backup = self.sys.lambda.clone();
         let direct = self.solve_from(&start, target, load, &settings, true, None);
         let direct = match direct {
-            Err(e) if continuation && self.pseudo_transient > 0.0 => {
+            Err(e) if relax => {
                 self.sys.lambda = lambda_backup.clone();
                 if let Some(tr) = self.trace.as_mut() {
                     tr.push(format!("  direct solve failed ({e}): pseudo-transient"));

@@ -468,6 +468,7 @@ pub fn release_sequence(
     let mut m = Muscle::new(cfg)?;
     if !continuation {
         m.simulation_mut().continuation_stages = 0;
+        m.simulation_mut().pseudo_transient = 0.0;
     }
     let mut seq = ReleaseInputs::new(seed);
     m.initialize(&inputs(&m, seq.length, 0.0, 0.0))?;

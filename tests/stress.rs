@@ -709,11 +709,23 @@ fn the_long_stress_runner_accounts_for_every_step() {
 /// equilibrium has no rate effects, so a passive instance initialised at the same length
 /// gives the same force up to the solver and volume tolerances.
 #[test]
-#[ignore = "known gap: on the 6-layer level 0 of the converged mesh sequence the release ends in a dead end again (|R| = 176 N after the continuation), see README"]
 fn fast_preset_releases_while_lengthening_in_one_10ms_step_onto_the_passive_force() {
+    release_onto_the_passive_force(|_| {});
+}
+
+/// The pseudo-transient relaxation alone (no continuation in λ) gets through the
+/// reported release, onto the same passive force.
+#[test]
+fn the_pseudo_transient_relaxation_alone_solves_the_reported_release() {
+    release_onto_the_passive_force(|m| m.simulation_mut().continuation_stages = 0);
+}
+
+/// The reported release in one step of `fast`, with `setup` applied to the instance.
+fn release_onto_the_passive_force(setup: impl Fn(&mut Muscle)) {
     use myofem::params::Fidelity;
     let cfg = ModelConfig::preset(Fidelity::Fast);
     let mut m = muscle(&cfg);
+    setup(&mut m);
     let (l, v, h) = (0.317, 0.04, 0.01);
     let t = myofem::envelope::lead_in(&mut m, l, v, 0.9).expect("moving active state");
     let active = m.tendon_force();
@@ -730,25 +742,34 @@ fn fast_preset_releases_while_lengthening_in_one_10ms_step_onto_the_passive_forc
         rep.cutbacks, rep.continuation_stages, rep.factorizations
     );
     assert!(active > passive + 100.0, "{active} vs {passive}");
+    assert_eq!(rep.cutbacks, 0, "solved within the step: {rep:?}");
     assert!(
         (released - passive).abs() <= 1e-3 * passive.abs() + 0.05,
         "released {released} N against passive {passive} N"
     );
 }
 
-/// The same without the within-step continuation fails at every step size the importer
-/// tries (down to 1/64 of the step): the measured dead end, kept as a test so that the
-/// remedy is shown to be the continuation and not a change of the case.
+/// The same without the pseudo-transient relaxation fails at every step size the
+/// importer tries (down to 1/64 of the step), with or without the continuation in λ:
+/// the measured dead end, kept as a test so that the remedy is shown to be the
+/// relaxation and not a change of the case.
 #[test]
-fn without_continuation_the_reported_release_is_a_dead_end() {
+fn without_relaxation_the_reported_release_is_a_dead_end() {
     use myofem::params::Fidelity;
-    let mut m = muscle(&ModelConfig::preset(Fidelity::Fast));
-    m.simulation_mut().continuation_stages = 0;
+    for stages in [0, 12] {
+        let mut m = muscle(&ModelConfig::preset(Fidelity::Fast));
+        m.simulation_mut().continuation_stages = stages;
+        m.simulation_mut().pseudo_transient = 0.0;
+        reported_release_is_a_dead_end(&mut m);
+    }
+}
+
+fn reported_release_is_a_dead_end(m: &mut Muscle) {
     let (l, v, h) = (0.317, 0.04, 0.01);
-    let t = myofem::envelope::lead_in(&mut m, l, v, 0.9).expect("moving active state");
+    let t = myofem::envelope::lead_in(m, l, v, 0.9).expect("moving active state");
     let before = m.save_state();
     for k in [0, 3, 6] {
-        let r = step_split(&mut m, t, h, l, v, 0.0, k);
+        let r = step_split(m, t, h, l, v, 0.0, k);
         assert!(
             matches!(r, Err(ModelError::NotConverged(_))),
             "h/{}: {r:?}",
@@ -763,7 +784,6 @@ fn without_continuation_the_reported_release_is_a_dead_end() {
 /// slack range) on the `fast` preset: no discard, no panic, no NaN. The long version
 /// runs in `myofem envelope`.
 #[test]
-#[ignore = "known gap: on the 6-layer level 0, 11 of 32 steps of seed 0x7 were discarded and one not completed after 10 halvings, see README"]
 fn random_release_while_moving_sequences_never_discard() {
     use myofem::params::Fidelity;
     let cfg = ModelConfig::preset(Fidelity::Fast);
