@@ -586,9 +586,7 @@ def test_a_state_taken_right_after_a_step_continues_bit_for_bit_in_another_proce
 
 
 @pytest.mark.parametrize("fidelity, rel", [
-    pytest.param(1, 1e-3, marks=pytest.mark.xfail(
-        reason="known gap: on the 6-layer level 0 of the fast preset the release step is "
-               "discarded again (|R| = 7.5e3 N), see README")),
+    (1, 1e-3),
     (2, 1e-2),
 ])
 def test_release_while_lengthening_runs_through_and_ends_on_the_passive_force(md, fidelity, rel):
