@@ -156,7 +156,7 @@ const CONTINUATION_TOL: f64 = 10.0;
 /// a continuation can take over).
 const DIVERGED_AFTER: usize = 4;
 /// Default shift scale β of [`Simulation::pseudo_transient`].
-const PTC_BETA: f64 = 1e-4;
+const PTC_BETA: f64 = 1e-5;
 /// Most stages of [`Simulation::relax`], and the shift ratio c/c₀ at which it ends.
 const PTC_STAGES: usize = 30;
 const PTC_END: f64 = 1e-6;
@@ -631,7 +631,7 @@ impl Simulation {
     ///
     /// from c₀ = β · mean diag K / mean nodal mass (β = [`Simulation::pseudo_transient`]),
     /// c reduced after each stage by switched evolution relaxation on the step's own
-    /// residual, c ← c · ‖R(u_{k+1})‖/‖R(u_k)‖ (clamped to [0.05, 0.7]), and raised
+    /// residual, c ← c · ‖R(u_{k+1})‖/‖R(u_k)‖ (clamped to [0.05, 0.5]), and raised
     /// tenfold after a stage that failed. Once ‖R‖ < [`PTC_FINAL`] (or c is negligible)
     /// the last stage is the plain step solve from the relaxed state with the usual
     /// tolerances and volume updates, so the result is the exact quasi-static
@@ -725,7 +725,7 @@ impl Simulation {
                         ));
                     }
                     // Switched evolution relaxation on the step's own residual.
-                    c *= (rn_new / rn).clamp(0.05, 0.7);
+                    c *= (rn_new / rn).clamp(0.05, 0.5);
                     rn = rn_new;
                 }
                 Err(e) => {
