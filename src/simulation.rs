@@ -160,6 +160,9 @@ const PTC_BETA: f64 = 1e-5;
 /// Most stages of [`Simulation::relax`], and the shift ratio c/c₀ at which it ends.
 const PTC_STAGES: usize = 30;
 const PTC_END: f64 = 1e-6;
+/// Failed stages after which the relaxation gives up (a step it cannot relax, e.g. a
+/// released muscle on a slack tendon, is left to the continuation and the cut-back).
+const PTC_FAILURES: usize = 4;
 /// ‖R‖ (N) of the step's equations below which the relaxation tries the plain solve.
 const PTC_FINAL: f64 = 1.0;
 /// A relaxation stage is solved to this fraction of the imbalance it starts from.
@@ -682,6 +685,7 @@ impl Simulation {
         let mut last_err = None;
         // ‖R‖ below which the plain solve is tried; lowered after it fails.
         let mut gate = PTC_FINAL;
+        let mut failures = 0usize;
         for _ in 0..PTC_STAGES {
             let last = c < c0 * PTC_END || rn < gate;
             let (l, st) = if last {
@@ -734,6 +738,10 @@ impl Simulation {
                     }
                     self.sys.lambda = lambda_backup;
                     last_err = Some(e);
+                    failures += 1;
+                    if failures > PTC_FAILURES {
+                        break;
+                    }
                     if last {
                         // Not yet in Newton's basin: relax on at the current shift.
                         c = c.max(c0 * PTC_END * 10.0);
