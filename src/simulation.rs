@@ -438,11 +438,12 @@ impl Simulation {
     }
 
     /// Solves the step's equations from the converged state. First directly (predictor,
-    /// then Newton or Broyden); when that fails and `continuation` is set, by
-    /// continuation in a load parameter λ ∈ [0, 1] within the step
-    /// ([`Simulation::continuation`]). Both end on the same
-    /// equations at λ = 1 with the same tolerances, so a step that converges directly
-    /// is solved exactly as before and a continued one agrees within solver tolerance.
+    /// then Newton or Broyden); when that fails and `continuation` is set, for a step
+    /// without inertia by the pseudo-transient relaxation ([`Simulation::relax`]), then
+    /// by continuation in a load parameter λ ∈ [0, 1] within the step
+    /// ([`Simulation::continuation`]). All end on the same equations with the same
+    /// tolerances, so a step that converges directly is solved exactly as before and a
+    /// relaxed or continued one agrees within solver tolerance.
     fn solve_with_load(
         &mut self,
         target: &[f64],
