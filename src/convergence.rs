@@ -189,13 +189,14 @@ pub fn quasi_static(cfg: &ModelConfig) -> ModelConfig {
     c
 }
 
-/// The study's model: without the within-step continuation, since the ramp steps that
-/// fail directly converge after cut-backs to the same equilibria at a quarter of the
-/// factorisations (level 2, +30° MVC from the passive state: 239.101 N either way, 777 against
-/// 2461 factorisations).
+/// The study's model: without the within-step continuation and relaxation, since the
+/// ramp steps that fail directly converge after cut-backs to the same equilibria at a
+/// quarter of the factorisations (level 2, +30° MVC from the passive state: 239.101 N
+/// either way, 777 against 2461 factorisations with the continuation).
 pub fn study_muscle(cfg: &ModelConfig) -> Result<Muscle, ModelError> {
     let mut m = Muscle::new(cfg)?;
     m.set_continuation_stages(0);
+    m.set_pseudo_transient(0.0);
     Ok(m)
 }
 

@@ -430,6 +430,7 @@ pub fn release_sequence(
     let mut m = Muscle::new(cfg)?;
     if !continuation {
         m.set_continuation_stages(0);
+        m.set_pseudo_transient(0.0);
     }
     let mut seq = ReleaseInputs::new(seed);
     m.initialize(&inputs(&m, seq.length, 0.0, 0.0))?;

@@ -182,6 +182,15 @@ impl Muscle {
         self.sim.continuation_stages = stages;
     }
 
+    /// Scale β of the pseudo-transient relaxation of steps without inertia (see
+    /// `Simulation::pseudo_transient`; 0 switches it off, which the stress and envelope
+    /// tools compare against). The cached initial equilibria are dropped.
+    pub fn set_pseudo_transient(&mut self, beta: f64) {
+        self.init_cache.clear();
+        self.cache = None;
+        self.sim.pseudo_transient = beta;
+    }
+
     /// Starts (`true`, with an empty log) or stops recording every step attempt's
     /// residual norms and outcome in `simulation().trace` (diagnostics of hard steps).
     pub fn set_trace(&mut self, on: bool) {
