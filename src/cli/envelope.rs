@@ -167,7 +167,11 @@ pub fn lead_in(m: &mut Muscle, l: f64, v: f64, a: f64) -> Result<f64, String> {
     } else {
         (0.005 / v.abs()).min(0.02)
     };
-    let l0 = l - v * t_move;
+    // The start length stays inside the declared range (l − v·t can round past its end:
+    // 0.340 + 0.3 · 0.005/0.3 = 0.34500000000000003 m).
+    let (lo, hi) = MTU_LENGTH_RANGE;
+    let l0 = (l - v * t_move).clamp(lo, hi);
+    let t_move = if v == 0.0 { 0.0 } else { (l - l0) / v };
     m.initialize(&inputs(m, l0, 0.0, 0.0))
         .map_err(|e| e.to_string())?;
     let mut t = 0.0;
