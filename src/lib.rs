@@ -16,6 +16,7 @@ pub mod material;
 pub mod mesh;
 pub mod model;
 pub mod params;
+pub mod rng;
 pub mod rom;
 pub mod scenes;
 pub mod simulation;

@@ -4,10 +4,11 @@
 //! projection, and the trained ECSW weights against the training forces.
 
 use myofem::model::{ModelConfig, Muscle};
+use myofem::rng::Rng;
 use myofem::rom::nnls::{nnls, ColMatrix};
 use myofem::rom::train::{
     build_basis, linear_lifting, max_rel_err, project, random_trajectory, run_full, run_rom,
-    train_ecsw, Rng, Snapshot, Trajectory,
+    train_ecsw, Snapshot, Trajectory,
 };
 use myofem::rom::{Basis, Rom, Sampling};
 use myofem::ta::geometry::Divisions;

@@ -6,34 +6,10 @@ use std::time::Instant;
 use crate::assembly::Load;
 use crate::element::hex8::Vec24;
 use crate::model::{Inputs, ModelConfig, ModelError, Muscle, OutputSet};
+use crate::rng::Rng;
 use crate::rom::nnls::{nnls, ColMatrix};
 use crate::rom::pod::pod;
 use crate::rom::reduced::{element_force, Basis, Rom, Sampling};
-
-/// xorshift64* generator (fixed seed, same sequence everywhere).
-#[derive(Clone, Debug)]
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.0 = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    /// Uniform in [0, 1).
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.unit()
-    }
-}
 
 /// Inputs at the communication points t_k = k h.
 #[derive(Clone, Debug)]
