@@ -327,6 +327,15 @@ impl FeSystem {
         self.dofs.n_free()
     }
 
+    /// The lumped mass of each free dof (its node's mass), in free-dof order.
+    pub fn free_mass(&self) -> Vec<f64> {
+        self.dofs
+            .free_dofs
+            .iter()
+            .map(|&g| self.mass[g / 3])
+            .collect()
+    }
+
     /// Current nodal positions of element e.
     pub fn element_x(&self, e: usize, u: &[f64]) -> [[f64; 3]; 8] {
         let h = &self.mesh.hexes[e];

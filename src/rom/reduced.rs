@@ -50,12 +50,7 @@ impl Basis {
     /// orthonormal in aᵀ M b / m̄): with it the reduced model is the full model.
     pub fn complete(sys: &FeSystem, lift: Vec<f64>) -> Basis {
         let nf = sys.n_free();
-        let mf: Vec<f64> = sys
-            .dofs
-            .free_dofs
-            .iter()
-            .map(|&g| sys.mass[g / 3])
-            .collect();
+        let mf = sys.free_mass();
         let mbar = mf.iter().sum::<f64>() / nf.max(1) as f64;
         let modes = (0..nf)
             .map(|i| {
@@ -271,12 +266,7 @@ impl Rom {
                 "reduced basis does not fit this mesh".into(),
             ));
         }
-        let mf: Vec<f64> = sys
-            .dofs
-            .free_dofs
-            .iter()
-            .map(|&g| sys.mass[g / 3])
-            .collect();
+        let mf = sys.free_mass();
         let mut mq = vec![0.0; k * k];
         let mut mg = vec![0.0; k];
         let lift_f: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| basis.lift[g]).collect();

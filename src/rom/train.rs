@@ -303,12 +303,7 @@ pub fn build_basis(
 ) -> Result<Basis, ModelError> {
     let m = Muscle::new(cfg)?;
     let sys = &m.simulation().sys;
-    let mass: Vec<f64> = sys
-        .dofs
-        .free_dofs
-        .iter()
-        .map(|&g| sys.mass[g / 3])
-        .collect();
+    let mass = sys.free_mass();
     let mbar = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
     let lift_f: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| lift[g]).collect();
     let data: Vec<Vec<f64>> = snaps
