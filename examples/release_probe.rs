@@ -4,7 +4,8 @@
 //! `--no-continuation` switches off the continuation in λ, `--no-relaxation` the
 //! pseudo-transient relaxation, `--no-passive-start` the start of a failed release
 //! from the nearest kept passive equilibrium; `--beta B` sets the relaxation's shift
-//! scale β; `--max-step S` the largest internal step (s).
+//! scale β; `--max-step S` the largest internal step (s); `--step-tol T` the local error
+//! tolerance of the internal steps (mm, `time.tolerance`).
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
@@ -36,6 +37,9 @@ fn main() {
     let mut cfg = ModelConfig::preset(f);
     if let Some(i) = args.iter().position(|a| a == "--max-step") {
         cfg.time.max_step = args[i + 1].parse().expect("--max-step: seconds");
+    }
+    if let Some(i) = args.iter().position(|a| a == "--step-tol") {
+        cfg.time.tolerance = args[i + 1].parse().expect("--step-tol: mm");
     }
     let mut m = Muscle::new(&cfg).expect("model");
     if !continuation {

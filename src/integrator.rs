@@ -68,6 +68,22 @@ impl History {
         self.dt = dt;
     }
 
+    /// The quadratic through the three levels, evaluated a step `h` ahead (at t + h):
+    /// the predictor of the step-size control (its difference from the converged u₊ is
+    /// h³ d³u/dt³ to leading order).
+    pub fn extrapolate(&self, h: f64) -> Vec<f64> {
+        let t = -h / self.dt;
+        let w = [
+            (t - 1.0) * (t - 2.0) / 2.0,
+            -t * (t - 2.0),
+            t * (t - 1.0) / 2.0,
+        ];
+        let [u0, u1, u2] = &self.levels;
+        (0..u0.len())
+            .map(|i| w[0] * u0[i] + w[1] * u1[i] + w[2] * u2[i])
+            .collect()
+    }
+
     /// Pushes the new converged level u₊.
     pub fn push(&mut self, u: &[f64]) {
         self.levels.rotate_right(1);

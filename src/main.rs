@@ -27,6 +27,8 @@ commands:
       --solver S       newton | broyden (default newton)
       --integrator I   houbolt | quasistatic (default houbolt)
       --max-step S     largest internal time step in s (default 0.005)
+      --step-tol MM    local error tolerance of the internal Houbolt steps in mm
+                       (time.tolerance; 0: fixed steps)
       --abs-tol N      absolute residual tolerance in N (default 0.001)
       --json FILE      also write the results as JSON
       --vtu DIR        also write VTU files (passive states, every step of the a = 1
@@ -34,7 +36,8 @@ commands:
       --config FILE    start from a ModelConfig JSON file (see resources/default_config.json)
                        Whatever the order of the options: --config is the base,
                        --fidelity replaces the preset's fields of it, and --level,
-                       --solver, --integrator, --max-step, --abs-tol override both.
+                       --solver, --integrator, --max-step, --step-tol, --abs-tol override
+                       both.
   bench [--runs N] [--scenes paper,gait,step] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
                        DIR/bench.json (default DIR: results/bench)
@@ -67,12 +70,13 @@ commands:
 /// Model configuration from the common command-line options. The order of the options
 /// does not matter: the `--config` file (or the default configuration) is the base, a
 /// `--fidelity` preset is applied to it, then `--level`, `--solver`, `--integrator`,
-/// `--max-step` and `--abs-tol`.
+/// `--max-step`, `--step-tol` and `--abs-tol`.
 fn config_from(args: &[String]) -> CliResult<(myofem::model::ModelConfig, Vec<(String, String)>)> {
     use myofem::params::{Fidelity, IntegratorKind, SolverKind};
     let (mut file, mut fidelity, mut level, mut solver, mut integrator) =
         (None, None, None, None, None);
-    let (mut max_step, mut abs_tol): (Option<f64>, Option<f64>) = (None, None);
+    let (mut max_step, mut abs_tol, mut step_tol): (Option<f64>, Option<f64>, Option<f64>) =
+        (None, None, None);
     let mut rest = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -91,6 +95,9 @@ fn config_from(args: &[String]) -> CliResult<(myofem::model::ModelConfig, Vec<(S
                 max_step = Some(val()?.parse().map_err(|e| format!("--max-step: {e}"))?)
             }
             "--abs-tol" => abs_tol = Some(val()?.parse().map_err(|e| format!("--abs-tol: {e}"))?),
+            "--step-tol" => {
+                step_tol = Some(val()?.parse().map_err(|e| format!("--step-tol: {e}"))?)
+            }
             "--solver" => {
                 solver = Some(
                     val()?
@@ -130,6 +137,9 @@ fn config_from(args: &[String]) -> CliResult<(myofem::model::ModelConfig, Vec<(S
     }
     if let Some(h) = max_step {
         cfg.time.max_step = h;
+    }
+    if let Some(t) = step_tol {
+        cfg.time.tolerance = t;
     }
     if let Some(t) = abs_tol {
         cfg.solver.abs_tol = t;

@@ -182,6 +182,8 @@ pub struct Preset {
     pub max_step: f64,
     /// Absolute residual tolerance (N).
     pub abs_tol: f64,
+    /// Local error tolerance of the internal steps (mm; 0: fixed steps).
+    pub step_tol: f64,
 }
 
 impl Fidelity {
@@ -195,6 +197,7 @@ impl Fidelity {
                 integrator: IntegratorKind::QuasiStatic,
                 max_step: 0.01,
                 abs_tol: 1e-3,
+                step_tol: 0.0,
             },
             Fidelity::Default => Preset {
                 mesh_level: 1,
@@ -202,6 +205,7 @@ impl Fidelity {
                 integrator: IntegratorKind::Houbolt,
                 max_step: 0.005,
                 abs_tol: 1e-3,
+                step_tol: 0.0,
             },
             Fidelity::Reference => Preset {
                 mesh_level: 2,
@@ -209,6 +213,7 @@ impl Fidelity {
                 integrator: IntegratorKind::Houbolt,
                 max_step: 0.0025,
                 abs_tol: 1e-6,
+                step_tol: 0.0,
             },
         }
     }
@@ -266,6 +271,11 @@ pub struct Time {
     pub integrator: IntegratorKind,
     /// Largest internal time step (s).
     pub max_step: f64,
+    /// Local error tolerance of the internal Houbolt steps (mm): the largest difference
+    /// between a step's free displacements and their quadratic extrapolation from the
+    /// history (≈ h³ |d³u/dt³|). 0: fixed steps of `max_step` (at most; equal steps per
+    /// communication step). Quasi-static steps ignore it.
+    pub tolerance: f64,
 }
 
 impl Default for Time {
@@ -273,11 +283,13 @@ impl Default for Time {
         let Preset {
             integrator,
             max_step,
+            step_tol,
             ..
         } = Fidelity::Default.preset();
         Time {
             integrator,
             max_step,
+            tolerance: step_tol,
         }
     }
 }

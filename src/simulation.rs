@@ -103,6 +103,10 @@ pub struct StepReport {
     /// Sub-steps (releases) solved from a kept passive equilibrium.
     #[serde(default)]
     pub passive_start: usize,
+    /// Converged sub-steps rejected by the error control (their local error estimate
+    /// was above the tolerance) and repeated with a shorter step.
+    #[serde(default)]
+    pub rejected: usize,
 }
 
 impl StepReport {
@@ -119,6 +123,7 @@ impl StepReport {
         self.continuation_stages += r.continuation_stages;
         self.pseudo_transient += r.pseudo_transient;
         self.passive_start += r.passive_start;
+        self.rejected += r.rejected;
         self.max_volume_error = self.max_volume_error.max(r.max_volume_error);
         self.residuals = r.residuals;
     }
@@ -138,6 +143,11 @@ pub struct BodyState {
     pub lambda: Vec<f64>,
     /// Per-line activation of the converged state.
     pub activation: Vec<f64>,
+    /// The step the error control proposes for the next internal step (s; 0: none yet,
+    /// the first one is the largest step). Part of the state, so that a restored state
+    /// repeats the same internal steps.
+    #[serde(default)]
+    pub next_step: f64,
 }
 
 pub struct Simulation {
@@ -175,6 +185,11 @@ pub struct Simulation {
     /// Whether a release whose direct solve failed tries the kept passive equilibria
     /// (`true` unless switched off to measure the method without them).
     pub passive_starts: bool,
+    /// Local error tolerance of the internal Houbolt steps (mm; 0: fixed steps), see
+    /// [`Simulation::advance`].
+    pub step_tol: f64,
+    /// The step proposed for the next internal step (s; 0: none, start at the largest).
+    pub next_step: f64,
 }
 
 /// A converged passive equilibrium: the prescribed values it was solved for, its
@@ -306,6 +321,8 @@ impl Simulation {
             pseudo_transient: PTC_BETA,
             passive: Vec::new(),
             passive_starts: true,
+            step_tol: 0.0,
+            next_step: 0.0,
             sys,
         })
     }
@@ -317,6 +334,7 @@ impl Simulation {
             memory: self.memory.iter().map(|m| m.0).collect(),
             lambda: self.sys.lambda.clone(),
             activation: self.activation.clone(),
+            next_step: self.next_step,
         }
     }
 
@@ -344,6 +362,7 @@ impl Simulation {
         }
         self.sys.lambda.clone_from(&s.lambda);
         self.activation.clone_from(&s.activation);
+        self.next_step = s.next_step;
         Ok(())
     }
 
@@ -1072,6 +1091,9 @@ impl Simulation {
     /// Advances over `[t0, t1]` in sub-steps of at most `max_dt`, prescribed values from
     /// `bc(t, out)` and per-line activation `act`; a failed sub-step is retried as two
     /// halves, up to `max_cutbacks` times. On error the state is that at `t0`.
+    ///
+    /// With a local error tolerance (`step_tol` > 0) Houbolt steps are chosen by the error
+    /// control instead ([`Simulation::advance_controlled`]).
     pub fn advance(
         &mut self,
         t0: f64,
@@ -1081,6 +1103,9 @@ impl Simulation {
         mode: Mode,
         max_dt: f64,
     ) -> Result<StepReport, StepError> {
+        if self.step_tol > 0.0 && matches!(mode, Mode::Houbolt { .. }) {
+            return self.advance_controlled(t0, t1, bc, act, mode, max_dt);
+        }
         let backup = self.state();
         // Factorisations and evaluations are counted on the solver objects (as in
         // `solve_with_load`), so that the work of failed attempts (cut-backs) is included.
@@ -1133,6 +1158,108 @@ impl Simulation {
                 }
             }
         }
+        rep.factorizations = (self.chol.factorizations - f0) as usize;
+        rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
+        Ok(rep)
+    }
+
+    /// The local error estimate of the converged step against its prediction (mm): the
+    /// root mean square over the free displacements.
+    fn step_error(&self, predicted: &[f64]) -> f64 {
+        let free = &self.sys.dofs.free_dofs;
+        let sq: f64 = free
+            .iter()
+            .map(|&d| (self.u[d] - predicted[d]).powi(2))
+            .sum();
+        (sq / free.len().max(1) as f64).sqrt()
+    }
+
+    /// [`Simulation::advance`] with error-controlled Houbolt steps. The predictor is the
+    /// quadratic through the three history levels; its difference from the converged
+    /// step, the largest over the free displacements,
+    ///
+    /// ```text
+    /// e = max_i |u₊,i − u_pred,i| ≈ h³ |d³u_i/dt³|,
+    /// ```
+    ///
+    /// is held below `step_tol` (mm): a converged step with e > tol is rejected and
+    /// repeated shorter, and the next step is h · clamp(0.9 (tol/e)^(1/3), 0.2, 2), at
+    /// most `max_dt` and at least `max_dt / 2^max_cutbacks` (a step at that floor is
+    /// accepted whatever its estimate). Inside `[t0, t1]` the steps are equal, the fewest
+    /// that are not longer than the proposed one, so that the interval ends on a step;
+    /// the proposal carries over to the next interval (and is part of the state), so the
+    /// internal steps do not follow the communication step. A step that does not
+    /// converge is halved as in the fixed-step scheme, with the within-step continuation
+    /// after its first failure. On error the state is that at `t0`.
+    pub fn advance_controlled(
+        &mut self,
+        t0: f64,
+        t1: f64,
+        bc: &dyn Fn(f64, &mut [f64]),
+        act: &[f64],
+        mode: Mode,
+        max_dt: f64,
+    ) -> Result<StepReport, StepError> {
+        let backup = self.state();
+        let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
+        let mut rep = StepReport::default();
+        let tol = self.step_tol;
+        let h_min = max_dt / (1u64 << self.max_cutbacks.min(30)) as f64;
+        let mut h_ctrl = if self.next_step > 0.0 {
+            self.next_step.clamp(h_min, max_dt)
+        } else {
+            max_dt
+        };
+        let mut target = vec![0.0; self.u.len()];
+        let mut t = t0;
+        let mut failures = 0usize;
+        let end = 1e-12 * (t1 - t0).max(1e-300);
+        while t < t1 - end {
+            let rest = t1 - t;
+            let n = (rest / h_ctrl * (1.0 - 1e-9)).ceil().max(1.0);
+            let h = rest / n;
+            let te = if n == 1.0 { t1 } else { t + h };
+            bc(te, &mut target);
+            let predicted = self.hist.extrapolate(h);
+            let before = self.state();
+            if let Some(tr) = self.trace.as_mut() {
+                tr.push(format!("sub-step {t:.5} -> {te:.5} s (h = {h:.2e} s)"));
+            }
+            match self.step_with(&target, act, mode.with_dt(h), failures >= 1) {
+                Ok(r) => {
+                    let e = self.step_error(&predicted);
+                    let factor = if e > 0.0 {
+                        (0.9 * (tol / e).cbrt()).clamp(0.2, 2.0)
+                    } else {
+                        2.0
+                    };
+                    if let Some(tr) = self.trace.as_mut() {
+                        tr.push(format!("  error estimate {e:.2e} mm (tolerance {tol:.1e})"));
+                    }
+                    if e > tol && h > h_min * (1.0 + 1e-9) {
+                        self.set_state(&before).expect("own state");
+                        rep.rejected += 1;
+                        h_ctrl = (h * factor).max(h_min);
+                        continue;
+                    }
+                    rep.accumulate(r);
+                    rep.substeps += 1;
+                    t = te;
+                    failures = 0;
+                    h_ctrl = (h * factor).clamp(h_min, max_dt);
+                }
+                Err(e) => {
+                    failures += 1;
+                    if failures > self.max_cutbacks || h <= h_min * (1.0 + 1e-9) {
+                        self.set_state(&backup).expect("own state");
+                        return Err(e);
+                    }
+                    rep.cutbacks += 1;
+                    h_ctrl = (0.5 * h).max(h_min);
+                }
+            }
+        }
+        self.next_step = h_ctrl;
         rep.factorizations = (self.chol.factorizations - f0) as usize;
         rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
         Ok(rep)

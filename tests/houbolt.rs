@@ -106,3 +106,50 @@ fn houbolt_velocity_and_acceleration_coefficients_are_exact_for_cubics() {
     assert!((ov - 3.0).abs() < 0.15, "velocity order {ov}");
     assert!((oa - 2.0).abs() < 0.15, "acceleration order {oa}");
 }
+
+/// The predictor of the step-size control: the quadratic through the three levels,
+/// extrapolated a step ahead, is exact for quadratics whatever the new step, and on the
+/// oscillator its difference from the Houbolt solution falls as h³ (halving the step
+/// divides it by ≈ 8), the scaling the controller's exponent 1/3 assumes.
+#[test]
+fn the_step_control_predictor_is_exact_for_quadratics_and_its_error_scales_as_h_cubed() {
+    let q = |t: f64| 1.5 - 0.7 * t + 2.25 * t * t;
+    let dt = 0.01;
+    let mut h = History::at_rest(&[0.0], dt);
+    h.levels = [
+        [q(0.0)].to_vec(),
+        [q(-dt)].to_vec(),
+        [q(-2.0 * dt)].to_vec(),
+    ];
+    for step in [0.003, 0.01, 0.027] {
+        let p = h.extrapolate(step)[0];
+        assert!(
+            (p - q(step)).abs() < 1e-12,
+            "h = {step}: {p} vs {}",
+            q(step)
+        );
+    }
+    // The oscillator, 0.3 s from rest with constant steps, then one more step: the
+    // difference between the extrapolation and the solved step.
+    let estimate = |dt: f64| {
+        let mut h = History::at_rest(&[0.0], dt);
+        let n = (0.3 / dt).round() as usize;
+        let mut last = 0.0;
+        for k in 1..=n + 1 {
+            let tn = k as f64 * dt;
+            let predicted = h.extrapolate(dt)[0];
+            let u = (tn - Houbolt::acc_hist(&h, 0)) / (Houbolt::acc_coef(dt) + W * W);
+            h.push(&[u]);
+            last = (u - predicted).abs();
+        }
+        last
+    };
+    let e: Vec<f64> = [0.004, 0.002, 0.001]
+        .iter()
+        .map(|&dt| estimate(dt))
+        .collect();
+    for w in e.windows(2) {
+        let ratio = w[0] / w[1];
+        assert!(ratio > 6.0 && ratio < 10.0, "ratio {ratio} from {e:?}");
+    }
+}

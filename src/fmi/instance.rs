@@ -160,7 +160,8 @@ impl Instance {
     }
 
     /// `fmi2SetupExperiment` with checked arguments: the start time becomes the current
-    /// time, the tolerance rescales the solver tolerances.
+    /// time, the tolerance rescales the solver tolerances and the internal steps' local
+    /// error tolerance.
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>, tolerance: Option<f64>) {
         self.start_time = start;
         self.time = start;
@@ -168,8 +169,12 @@ impl Instance {
         self.set_tolerance(tolerance);
         self.event(&format!(
             "fmi2SetupExperiment: start {start} s, stop {:?}, tolerance {:?}: \
-             solver.abs_tol = {:e} N, solver.rel_tol = {:e}",
-            self.stop_time, self.tolerance, self.config.solver.abs_tol, self.config.solver.rel_tol
+             solver.abs_tol = {:e} N, solver.rel_tol = {:e}, time.tolerance = {:e} mm",
+            self.stop_time,
+            self.tolerance,
+            self.config.solver.abs_tol,
+            self.config.solver.rel_tol,
+            self.config.time.tolerance
         ));
     }
 

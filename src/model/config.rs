@@ -68,6 +68,7 @@ impl ModelConfig {
         self.solver.kind = p.solver;
         self.time.integrator = p.integrator;
         self.time.max_step = p.max_step;
+        self.time.tolerance = p.step_tol;
         self.solver.abs_tol = p.abs_tol;
     }
 
@@ -100,6 +101,12 @@ impl ModelConfig {
                     "{name} = {v} must be finite and > 0"
                 )));
             }
+        }
+        let tol = self.time.tolerance;
+        if !(tol.is_finite() && (0.0..=10.0).contains(&tol)) {
+            return Err(ModelError::InvalidParameter(format!(
+                "time.tolerance = {tol} mm must lie in [0, 10] (0: fixed internal steps)"
+            )));
         }
         let s = &self.solver;
         let at_most_one = [

@@ -134,6 +134,7 @@ impl Muscle {
         };
         sim.volume_tol = cfg.solver.volume_tol;
         sim.max_cutbacks = cfg.solver.max_cutbacks;
+        sim.step_tol = cfg.time.tolerance;
         let initial = sim.state();
         Ok(Muscle {
             cfg: cfg.clone(),

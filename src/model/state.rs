@@ -6,7 +6,7 @@ use crate::codec::{self, CodecError, Content, Writer};
 use crate::simulation::{BodyState, StepReport};
 
 /// Layout version of the muscle state payload (`crate::codec`, content `Muscle`).
-const MUSCLE_STATE_VERSION: u32 = 3;
+const MUSCLE_STATE_VERSION: u32 = 4;
 
 impl Muscle {
     /// Serialises the complete dynamic state (bit-exact round trip) in the crate's state
@@ -21,6 +21,7 @@ impl Muscle {
         for l in &st.hist.levels {
             w.vec(l);
         }
+        w.f64(st.next_step);
         w.u64(st.memory.len() as u64);
         // A flag and a value per fibre: no NaN stands for a missing memory.
         for m in &st.memory {
@@ -65,6 +66,7 @@ impl Muscle {
         let u = r.vec()?;
         let dt = r.f64()?;
         let levels = [r.vec()?, r.vec()?, r.vec()?];
+        let next_step = r.f64()?;
         let nm = r.u64()? as usize;
         if nm != self.sim.memory.len() {
             return Err(StateReadError::OtherMesh);
@@ -98,7 +100,7 @@ impl Muscle {
                 .into_iter()
                 .chain(&levels)
                 .all(|v| v.iter().all(|x| x.is_finite()));
-        if !all_finite || dt <= 0.0 {
+        if !all_finite || dt <= 0.0 || !(next_step.is_finite() && next_step >= 0.0) {
             return Err(StateReadError::NonFinite);
         }
         let st = BodyState {
@@ -107,6 +109,7 @@ impl Muscle {
             memory,
             lambda,
             activation,
+            next_step,
         };
         self.sim
             .set_state(&st)

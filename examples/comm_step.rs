@@ -1,0 +1,117 @@
+//! Communication-step dependence of the gait cycle, split into its two causes: the
+//! importer's sampling of the inputs, and the internal time step.
+//!
+//! `cargo run --release --example comm_step -- [PRESET] [MAX_STEP_MS[:TOL_MM] ...]`
+//!
+//! `TOL_MM` sets `time.tolerance` (the local error tolerance of the internal steps, mm;
+//! 0 or absent: fixed steps of at most `MAX_STEP_MS`).
+//!
+//! For each internal step it runs the gait-like cycle (1 s) three ways and compares the
+//! tendon force on the 10 ms grid:
+//! - `10 ms`: communication every 10 ms, inputs sampled there (activation held, the tendon
+//!   end moved at the sampled velocity);
+//! - `1 ms, same signal`: communication every 1 ms with exactly the 10 ms run's input signal
+//!   (the activation of the last 10 ms sample, the length on its ramp): any difference is
+//!   the internal stepping;
+//! - `1 ms, resampled`: communication every 1 ms with the inputs sampled every 1 ms: the
+//!   difference adds the importer's input sampling.
+//!
+//! Errors are the largest difference over the cycle relative to the peak force.
+
+use myofem::model::{Inputs, ModelConfig, Muscle};
+use myofem::params::Fidelity;
+use myofem::scenes::gait_inputs;
+
+fn run(cfg: &ModelConfig, h: f64, n: usize, u: &dyn Fn(f64) -> Inputs) -> (Vec<f64>, f64, u64) {
+    let mut counts = [0usize; 3];
+    let mut m = Muscle::new(cfg).expect("model");
+    m.initialize(&u(0.0)).expect("initial equilibrium");
+    let mut f = Vec::with_capacity(n);
+    let mut facts = 0u64;
+    let t0 = std::time::Instant::now();
+    for k in 0..n {
+        let t = k as f64 * h;
+        m.step(t, h, &u(t)).expect("step");
+        let r = m.last_report();
+        facts += r.factorizations as u64;
+        counts[0] += r.substeps;
+        counts[1] += r.rejected;
+        counts[2] += r.cutbacks;
+        f.push(m.tendon_force());
+    }
+    if std::env::var_os("COMM_STEP_COUNTS").is_some() {
+        eprintln!(
+            "  h = {h} s: {} internal steps, {} rejected, {} cut-backs, {facts} factorisations",
+            counts[0], counts[1], counts[2]
+        );
+    }
+    (f, t0.elapsed().as_secs_f64(), facts)
+}
+
+fn main() {
+    let a: Vec<String> = std::env::args().skip(1).collect();
+    let preset = a.first().map(|s| s.as_str()).unwrap_or("default");
+    let fid: Fidelity = preset.parse().expect("preset: fast, default or reference");
+    let base = ModelConfig::preset(fid);
+    let steps: Vec<(f64, f64)> = if a.len() > 1 {
+        a[1..]
+            .iter()
+            .map(|s| {
+                let (h, tol) = s.split_once(':').unwrap_or((s, "0"));
+                (
+                    h.parse::<f64>().expect("max step (ms)") * 1e-3,
+                    tol.parse::<f64>().expect("tolerance (mm)"),
+                )
+            })
+            .collect()
+    } else {
+        vec![(base.time.max_step, base.time.tolerance)]
+    };
+    let held = |t: f64| {
+        let k = (t / 0.01 + 1e-9).floor();
+        let tk = k * 0.01;
+        let mut u = gait_inputs(tk);
+        u.mtu_length += u.mtu_velocity * (t - tk);
+        u
+    };
+    println!(
+        "preset {preset}: gait cycle 1 s, tendon force; differences relative to the peak force"
+    );
+    println!(
+        "{:>12} {:>9} {:>10} {:>10} {:>8} {:>16} {:>16} {:>10}",
+        "max_step_ms",
+        "tol_mm",
+        "peak_N",
+        "wall10_s",
+        "facts10",
+        "1ms_same_signal",
+        "1ms_resampled",
+        "wall1_s"
+    );
+    for &(ms, tol) in &steps {
+        let mut cfg = base.clone();
+        cfg.time.max_step = ms;
+        cfg.time.tolerance = tol;
+        let (f10, w10, n10) = run(&cfg, 0.01, 100, &gait_inputs);
+        let (f1s, w1, _) = run(&cfg, 0.001, 1000, &held);
+        let (f1r, _, _) = run(&cfg, 0.001, 1000, &gait_inputs);
+        let peak = f10.iter().cloned().fold(0.0, f64::max);
+        let d = |g: &[f64]| {
+            (0..100)
+                .map(|k| (f10[k] - g[10 * k + 9]).abs())
+                .fold(0.0, f64::max)
+                / peak
+        };
+        println!(
+            "{:>12.3} {:>9.0e} {:>10.2} {:>10.2} {:>8} {:>15.3}% {:>15.3}% {:>10.2}",
+            ms * 1e3,
+            tol,
+            peak,
+            w10,
+            n10,
+            100.0 * d(&f1s),
+            100.0 * d(&f1r),
+            w1
+        );
+    }
+}
