@@ -156,11 +156,18 @@ named_enum!(
 /// One switch for the cost/accuracy trade-off. A preset sets these fields of the model
 /// configuration and no others (geometry, materials and the other solver settings stay):
 ///
-/// | preset      | `mesh_level`  | `solver.kind` | `time.integrator` | `time.max_step` | `solver.abs_tol` |
-/// |-------------|---------------|---------------|-------------------|-----------------|------------------|
-/// | `fast`      | 0 (230 hex8)  | Newton        | quasi-static      | 10 ms           | 1e-3 N           |
-/// | `default`   | 1 (824 hex8)  | Newton        | Houbolt           | 5 ms            | 1e-3 N           |
-/// | `reference` | 2 (1612 hex8) | Newton        | Houbolt           | 2.5 ms          | 1e-6 N           |
+/// | preset      | `mesh_level`  | `solver.kind` | `time.integrator` | `time.max_step` | `time.tolerance` | `solver.abs_tol` |
+/// |-------------|---------------|---------------|-------------------|-----------------|------------------|------------------|
+/// | `fast`      | 0 (230 hex8)  | Newton        | quasi-static      | 10 ms           | – (fixed)        | 1e-3 N           |
+/// | `default`   | 1 (824 hex8)  | Newton        | Houbolt           | 5 ms            | 0.03 mm          | 1e-3 N           |
+/// | `reference` | 2 (1612 hex8) | Newton        | Houbolt           | 2.5 ms          | 0 (fixed)        | 1e-6 N           |
+///
+/// `default`'s local error tolerance is the largest of 1, 0.3, 0.1, 0.03 mm at which the
+/// gait-like cycle communicated every 10 ms and every 1 ms (the same input signal) agree
+/// within 0.5 % in tendon force (`cargo run --release --example comm_step -- default
+/// 5:1 5:0.3 5:0.1 5:0.03`: 1.36 / 0.90 / 0.90 / 0.23 %, fixed 5 ms steps 2.14 %), at
+/// about twice the factorisations of fixed steps. `reference` keeps fixed 2.5 ms steps:
+/// its accuracy figures are measured against it.
 ///
 /// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -205,7 +212,7 @@ impl Fidelity {
                 integrator: IntegratorKind::Houbolt,
                 max_step: 0.005,
                 abs_tol: 1e-3,
-                step_tol: 0.0,
+                step_tol: 0.03,
             },
             Fidelity::Reference => Preset {
                 mesh_level: 2,
@@ -224,8 +231,8 @@ impl Fidelity {
     pub fn describe(self) -> String {
         let p = self.preset();
         format!(
-            "mesh.level {}, solver.method {}, integrator {}, time.max_step {} s, solver.abs_tol {:e} N",
-            p.mesh_level, p.solver, p.integrator, p.max_step, p.abs_tol
+            "mesh.level {}, solver.method {}, integrator {}, time.max_step {} s, time.tolerance {} mm, solver.abs_tol {:e} N",
+            p.mesh_level, p.solver, p.integrator, p.max_step, p.step_tol, p.abs_tol
         )
     }
 }

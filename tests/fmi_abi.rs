@@ -1139,6 +1139,10 @@ fn setup_experiment_tolerance_scales_the_solver_tolerances() {
     assert_eq!(s, OK, "{}", f.log.dump());
     unsafe { assert_eq!(fmi2EnterInitializationMode(f.c), OK) };
     assert_eq!(f.real(vr::SOLVER_ABS_TOL), d.abs_tol);
+    assert_eq!(
+        f.real(vr::TIME_TOLERANCE),
+        myofem::model::ModelConfig::default().time.tolerance
+    );
     assert_eq!(f.real(vr::SOLVER_REL_TOL), d.rel_tol);
     // Ten times tighter: both ten times smaller.
     let (f, s) = setup_with_tolerance(DEFAULT_TOLERANCE / 10.0);
@@ -1147,7 +1151,12 @@ fn setup_experiment_tolerance_scales_the_solver_tolerances() {
     let rel = |a: f64, b: f64| (a - b).abs() / b;
     assert!(rel(f.real(vr::SOLVER_ABS_TOL), d.abs_tol / 10.0) < 1e-12);
     assert!(rel(f.real(vr::SOLVER_REL_TOL), d.rel_tol / 10.0) < 1e-12);
+    // The internal steps' local error tolerance too (the default preset has one).
+    let step_tol = myofem::model::ModelConfig::default().time.tolerance;
+    assert!(step_tol > 0.0);
+    assert!(rel(f.real(vr::TIME_TOLERANCE), step_tol / 10.0) < 1e-12);
     assert!(f.log.has("solver.abs_tol = 1e-4 N"), "{}", f.log.dump());
+    assert!(f.log.has("time.tolerance = 3e-3 mm"), "{}", f.log.dump());
     // An explicit parameter wins over the tolerance, whatever the order.
     assert_eq!(f.set_real(vr::SOLVER_ABS_TOL, 0.5), OK);
     assert_eq!(f.real(vr::SOLVER_ABS_TOL), 0.5);
