@@ -139,10 +139,13 @@ fn main() {
     let ecsw_sup = get("--ecsw-sup", "1") != "0";
     let out = std::path::PathBuf::from(get("--out", "results/rom"));
     std::fs::create_dir_all(&out).expect("output directory");
-    let cfg = ModelConfig {
+    // Fixed internal steps: the reduced model takes fixed steps of time.max_step, and the
+    // full model it is trained on and compared with must take the same ones.
+    let mut cfg = ModelConfig {
         mesh_level: level,
         ..ModelConfig::default()
     };
+    cfg.time.tolerance = 0.0;
     let h = 0.01;
     let range = (0.296, 0.330);
     let nd = 2;

@@ -13,9 +13,11 @@ use myofem::rom::train::{
 use myofem::rom::{Basis, Rom, Sampling};
 use myofem::ta::geometry::Divisions;
 
-/// A small mesh (50 hex8) with the default physics and preset.
+/// A small mesh (50 hex8) with the default physics and preset, on fixed internal steps
+/// (the reduced model takes fixed steps of `time.max_step`; the full model it is compared
+/// with must take the same ones, not error-controlled ones).
 fn tiny() -> ModelConfig {
-    ModelConfig {
+    let mut c = ModelConfig {
         mesh_level: 0,
         divisions: Some(Divisions {
             n_s: 4,
@@ -24,7 +26,9 @@ fn tiny() -> ModelConfig {
             n_t: 1,
         }),
         ..ModelConfig::default()
-    }
+    };
+    c.time.tolerance = 0.0;
+    c
 }
 
 fn training(cfg: &ModelConfig, seed: u64, secs: f64) -> (Trajectory, Vec<Snapshot>) {

@@ -60,7 +60,7 @@ impl ModelConfig {
     }
 
     /// Sets the fields of the preset `f` (mesh level, solver, integrator, internal step,
-    /// absolute tolerance) and records `f`; everything else is kept.
+    /// local error tolerance, absolute tolerance) and records `f`; everything else is kept.
     pub fn apply_fidelity(&mut self, f: Fidelity) {
         let p = f.preset();
         self.fidelity = f;
