@@ -5,7 +5,9 @@
 //! pseudo-transient relaxation, `--no-passive-start` the start of a failed release
 //! from the nearest kept passive equilibrium; `--beta B` sets the relaxation's shift
 //! scale β; `--max-step S` the largest internal step (s); `--step-tol T` the local error
-//! tolerance of the internal steps (mm, `time.tolerance`).
+//! tolerance of the internal steps (mm, `time.tolerance`); `--v0 V` the maximal
+//! shortening velocity (optimal lengths per second: a large one makes the force–velocity
+//! factor ≈ 1, a diagnostic of how much the factor is behind a failure).
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
@@ -37,6 +39,9 @@ fn main() {
     let mut cfg = ModelConfig::preset(f);
     if let Some(i) = args.iter().position(|a| a == "--max-step") {
         cfg.time.max_step = args[i + 1].parse().expect("--max-step: seconds");
+    }
+    if let Some(i) = args.iter().position(|a| a == "--v0") {
+        cfg.materials.v0_per_lopt = args[i + 1].parse().expect("--v0: l_opt/s");
     }
     if let Some(i) = args.iter().position(|a| a == "--step-tol") {
         cfg.time.tolerance = args[i + 1].parse().expect("--step-tol: mm");

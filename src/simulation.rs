@@ -107,6 +107,10 @@ pub struct StepReport {
     /// was above the tolerance) and repeated with a shorter step.
     #[serde(default)]
     pub rejected: usize,
+    /// Intervals whose error-controlled steps failed and that were solved again from
+    /// their start on fixed steps.
+    #[serde(default)]
+    pub fixed_fallback: usize,
 }
 
 impl StepReport {
@@ -124,6 +128,7 @@ impl StepReport {
         self.pseudo_transient += r.pseudo_transient;
         self.passive_start += r.passive_start;
         self.rejected += r.rejected;
+        self.fixed_fallback += r.fixed_fallback;
         self.max_volume_error = self.max_volume_error.max(r.max_volume_error);
         self.residuals = r.residuals;
     }
@@ -1093,7 +1098,8 @@ impl Simulation {
     /// halves, up to `max_cutbacks` times. On error the state is that at `t0`.
     ///
     /// With a local error tolerance (`step_tol` > 0) Houbolt steps are chosen by the error
-    /// control instead ([`Simulation::advance_controlled`]).
+    /// control instead ([`Simulation::advance_controlled`]); if that fails, the interval
+    /// is repeated from its start on fixed steps (`StepReport::fixed_fallback`).
     pub fn advance(
         &mut self,
         t0: f64,
@@ -1104,8 +1110,40 @@ impl Simulation {
         max_dt: f64,
     ) -> Result<StepReport, StepError> {
         if self.step_tol > 0.0 && matches!(mode, Mode::Houbolt { .. }) {
-            return self.advance_controlled(t0, t1, bc, act, mode, max_dt);
+            let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
+            match self.advance_controlled(t0, t1, bc, act, mode, max_dt) {
+                Ok(rep) => return Ok(rep),
+                Err(e) => {
+                    // The safety net: the interval again from its start on fixed steps
+                    // (which take another path through a hard transient). The work of
+                    // both attempts is counted.
+                    if let Some(tr) = self.trace.as_mut() {
+                        tr.push(format!(
+                            "error-controlled steps failed ({e}): the interval on fixed steps"
+                        ));
+                    }
+                    let mut rep = self.advance_fixed(t0, t1, bc, act, mode, max_dt)?;
+                    rep.fixed_fallback = 1;
+                    rep.factorizations = (self.chol.factorizations - f0) as usize;
+                    rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
+                    self.next_step = 0.0;
+                    return Ok(rep);
+                }
+            }
         }
+        self.advance_fixed(t0, t1, bc, act, mode, max_dt)
+    }
+
+    /// [`Simulation::advance`] on fixed steps.
+    fn advance_fixed(
+        &mut self,
+        t0: f64,
+        t1: f64,
+        bc: &dyn Fn(f64, &mut [f64]),
+        act: &[f64],
+        mode: Mode,
+        max_dt: f64,
+    ) -> Result<StepReport, StepError> {
         let backup = self.state();
         // Factorisations and evaluations are counted on the solver objects (as in
         // `solve_with_load`), so that the work of failed attempts (cut-backs) is included.
@@ -1213,9 +1251,12 @@ impl Simulation {
         let mut target = vec![0.0; self.u.len()];
         let mut t = t0;
         let mut failures = 0usize;
+        // After a step fails to converge, the rest of the interval stays below it.
+        let mut cap = max_dt;
         let end = 1e-12 * (t1 - t0).max(1e-300);
         while t < t1 - end {
             let rest = t1 - t;
+            h_ctrl = h_ctrl.min(cap);
             let n = (rest / h_ctrl * (1.0 - 1e-9)).ceil().max(1.0);
             let h = rest / n;
             let te = if n == 1.0 { t1 } else { t + h };
@@ -1256,6 +1297,7 @@ impl Simulation {
                     }
                     rep.cutbacks += 1;
                     h_ctrl = (0.5 * h).max(h_min);
+                    cap = h_ctrl;
                 }
             }
         }

@@ -653,11 +653,13 @@ fn starved_solver_reports_not_converged_keeps_state_and_the_interval_succeeds_on
     );
 }
 
-/// A communication step of exactly k internal steps takes k sub-steps, whatever the
-/// rounding of t + h − t (0.07 + 0.01 − 0.07 ≠ 0.01 in floating point).
+/// On fixed internal steps, a communication step of exactly k internal steps takes k
+/// sub-steps, whatever the rounding of t + h − t (0.07 + 0.01 − 0.07 ≠ 0.01 in floating
+/// point).
 #[test]
 fn a_step_of_two_internal_steps_takes_two_sub_steps() {
-    let cfg = config();
+    let mut cfg = config();
+    cfg.time.tolerance = 0.0;
     let mut m = muscle(&cfg);
     let l = l_at(10.0);
     m.initialize(&inputs(&m, l, 0.0, 0.0)).unwrap();
