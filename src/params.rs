@@ -158,16 +158,18 @@ named_enum!(
 ///
 /// | preset      | `mesh_level`  | `solver.kind` | `time.integrator` | `time.max_step` | `time.tolerance` | `solver.abs_tol` |
 /// |-------------|---------------|---------------|-------------------|-----------------|------------------|------------------|
-/// | `fast`      | 0 (230 hex8)  | Newton        | quasi-static      | 10 ms           | – (fixed)        | 1e-3 N           |
-/// | `default`   | 1 (824 hex8)  | Newton        | Houbolt           | 5 ms            | 0.03 mm          | 1e-3 N           |
-/// | `reference` | 2 (1612 hex8) | Newton        | Houbolt           | 2.5 ms          | 0 (fixed)        | 1e-6 N           |
+/// | `fast`      | 0 (230 hex8)  | Newton        | quasi-static      | 10 ms           | 0 (fixed steps)  | 1e-3 N           |
+/// | `default`   | 1 (824 hex8)  | Newton        | Houbolt           | 5 ms            | 0 (fixed steps)  | 1e-3 N           |
+/// | `reference` | 2 (1612 hex8) | Newton        | Houbolt           | 2.5 ms          | 0 (fixed steps)  | 1e-6 N           |
 ///
-/// `default`'s local error tolerance is the largest of 1, 0.3, 0.1, 0.03 mm at which the
-/// gait-like cycle communicated every 10 ms and every 1 ms (the same input signal) agree
-/// within 0.5 % in tendon force (`cargo run --release --example comm_step -- default
-/// 5:1 5:0.3 5:0.1 5:0.03`: 1.36 / 0.90 / 0.90 / 0.23 %, fixed 5 ms steps 2.14 %), at
-/// about twice the factorisations of fixed steps. `reference` keeps fixed 2.5 ms steps:
-/// its accuracy figures are measured against it.
+/// The error-controlled internal steps (`time.tolerance` > 0) are not a preset's yet: with
+/// 0.03 mm the gait-like cycle communicated every 10 ms and every 1 ms (the same input
+/// signal) agrees within 0.23 % in tendon force instead of 2.14 % (`cargo run --release
+/// --example comm_step -- default 5:0 5:0.3 5:0.1 5:0.03`: 2.14 / 1.36 / 0.90 / 0.23 %),
+/// at about twice the factorisations; but after a release the muscle then rings on its
+/// tendon (±5 N at ≈ 20 Hz for more than 200 ms at 321 mm), which the fixed 5 ms steps
+/// damp numerically within 20 ms: the model has no tissue viscosity, and the resolved
+/// solution shows it. A sourced passive damping comes first.
 ///
 /// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -212,7 +214,7 @@ impl Fidelity {
                 integrator: IntegratorKind::Houbolt,
                 max_step: 0.005,
                 abs_tol: 1e-3,
-                step_tol: 0.03,
+                step_tol: 0.0,
             },
             Fidelity::Reference => Preset {
                 mesh_level: 2,

@@ -1151,12 +1151,12 @@ fn setup_experiment_tolerance_scales_the_solver_tolerances() {
     let rel = |a: f64, b: f64| (a - b).abs() / b;
     assert!(rel(f.real(vr::SOLVER_ABS_TOL), d.abs_tol / 10.0) < 1e-12);
     assert!(rel(f.real(vr::SOLVER_REL_TOL), d.rel_tol / 10.0) < 1e-12);
-    // The internal steps' local error tolerance too (the default preset has one).
-    let step_tol = myofem::model::ModelConfig::default().time.tolerance;
-    assert!(step_tol > 0.0);
-    assert!(rel(f.real(vr::TIME_TOLERANCE), step_tol / 10.0) < 1e-12);
+    // The internal steps' local error tolerance is scaled too: the preset's 0 (fixed
+    // steps) stays 0, whatever the experiment's tolerance.
+    assert_eq!(myofem::model::ModelConfig::default().time.tolerance, 0.0);
+    assert_eq!(f.real(vr::TIME_TOLERANCE), 0.0);
     assert!(f.log.has("solver.abs_tol = 1e-4 N"), "{}", f.log.dump());
-    assert!(f.log.has("time.tolerance = 3e-3 mm"), "{}", f.log.dump());
+    assert!(f.log.has("time.tolerance = 0e0 mm"), "{}", f.log.dump());
     // An explicit parameter wins over the tolerance, whatever the order.
     assert_eq!(f.set_real(vr::SOLVER_ABS_TOL, 0.5), OK);
     assert_eq!(f.real(vr::SOLVER_ABS_TOL), 0.5);

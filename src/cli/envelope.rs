@@ -131,6 +131,12 @@ pub struct CaseRow {
     pub pseudo_transient: u64,
     #[serde(default)]
     pub passive_starts: u64,
+    /// Steps rejected by the local error control, and intervals that fell back from it to
+    /// fixed steps.
+    #[serde(default)]
+    pub rejected: u64,
+    #[serde(default)]
+    pub fixed_fallback: u64,
     /// Discards the master saw before the interval was done.
     pub discards: u64,
     /// Factorisations and wall time of the whole interval, failed attempts included.
@@ -251,6 +257,8 @@ pub fn sweep(
                     continuation_stages: 0,
                     pseudo_transient: 0,
                     passive_starts: 0,
+                    rejected: 0,
+                    fixed_fallback: 0,
                     discards: 0,
                     factorizations: 0,
                     wall_s: 0.0,
@@ -305,6 +313,8 @@ pub fn sweep(
                                 r.continuation_stages = rep.continuation_stages as u64;
                                 r.pseudo_transient = rep.pseudo_transient as u64;
                                 r.passive_starts = rep.passive_start as u64;
+                                r.rejected = rep.rejected as u64;
+                                r.fixed_fallback = rep.fixed_fallback as u64;
                                 r.outcome = if rep.cutbacks > 0 {
                                     Outcome::Cutback
                                 } else if rep.continuation_stages > 0
