@@ -17,9 +17,9 @@ use std::time::Instant;
 use myofem::model::{ModelConfig, Muscle};
 use myofem::rom::reduced::element_force_vol;
 use myofem::rom::train::{
-    best_approximation, build_basis, linear_lifting, max_rel_err, mixed_basis, passive_snapshots,
-    pressure_basis, random_trajectory, read_cache, run_full, run_rom, train_ecsw, write_cache,
-    RunTrace, Snapshot, Trajectory,
+    best_approximation, build_basis, full_substeps, linear_lifting, max_rel_err, mixed_basis,
+    passive_snapshots, pressure_basis, random_trajectory, read_cache, run_full, run_rom_planned,
+    train_ecsw, write_cache, RunTrace, Snapshot, Trajectory,
 };
 use myofem::rom::Rom;
 use myofem::scenes::gait_inputs;
@@ -30,6 +30,8 @@ fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
 
 struct Row {
     kind: String,
+    /// Internal sub-steps of the reduced runs: "own" or "full" (the full model's).
+    substeps: String,
     k: usize,
     kp: usize,
     sup: bool,
@@ -40,11 +42,12 @@ struct Row {
     force_err: f64,
     fascicle_err: f64,
     hyper_force_err: f64,
-    var_force_err: f64,
-    hyper_var_force_err: f64,
+    /// The tendon-end element reaction of the reduced states (diagnostic).
+    react_force_err: f64,
+    hyper_react_force_err: f64,
     /// Largest error indicator over the scenes, each relative to the scene's max |F|.
     indicator: f64,
-    /// Fractions of steps above 1 % (reaction, variational).
+    /// Fractions of steps above 1 % (output force, element reaction).
     above: (f64, f64),
     volume_error: f64,
     volume_share: f64,
@@ -73,8 +76,8 @@ fn errors(runs: &[RunTrace], full: &[RunTrace]) -> (f64, f64, usize) {
 }
 
 /// Fraction of the communication steps of all scenes at which |F − F_full| exceeds 1 %
-/// of the scene's max |F_full|, for the reaction and for the variational force (missing
-/// steps of a failed run count as exceeding).
+/// of the scene's max |F_full|, for the output force and for the element reaction
+/// (missing steps of a failed run count as exceeding).
 fn steps_above_1pc(runs: &[RunTrace], full: &[RunTrace]) -> (f64, f64) {
     let (mut n, mut a, mut b) = (0usize, 0usize, 0usize);
     for (r, f) in runs.iter().zip(full) {
@@ -87,27 +90,22 @@ fn steps_above_1pc(runs: &[RunTrace], full: &[RunTrace]) -> (f64, f64) {
             n += 1;
             let above = |x: Option<&f64>| x.is_none_or(|x| (x - ff).abs() > 0.01 * fmax);
             a += usize::from(above(r.force.get(i)));
-            b += usize::from(above(r.force_variational.get(i)));
+            b += usize::from(above(r.force_reaction.get(i)));
         }
     }
     let n = n.max(1) as f64;
     (a as f64 / n, b as f64 / n)
 }
 
-/// Worst-case error of the runs' variational tendon force against the references'
-/// force (`ref_var`: against their variational force).
-fn var_errors(runs: &[RunTrace], refs: &[RunTrace], ref_var: bool) -> f64 {
+/// Worst-case error of the runs' element reaction against the references' (the full
+/// model's output, or a reduced run's reaction).
+fn reaction_errors(runs: &[RunTrace], refs: &[RunTrace]) -> f64 {
     let mut fe = 0.0f64;
     for (r, f) in runs.iter().zip(refs) {
-        if r.force_variational.is_empty() {
+        if r.force_reaction.is_empty() {
             return f64::INFINITY;
         }
-        let reference = if ref_var {
-            &f.force_variational
-        } else {
-            &f.force
-        };
-        fe = fe.max(max_rel_err(&r.force_variational, reference));
+        fe = fe.max(max_rel_err(&r.force_reaction, &f.force_reaction));
     }
     fe
 }
@@ -257,10 +255,36 @@ fn main() {
             (per, full)
         }
     };
+    // The caches must come from the current full model: the first steps of the first
+    // training trajectory and of the first held-out scene are run again.
+    let verify: usize = get("--verify", "5").parse().expect("--verify");
+    if verify > 0 {
+        let tr0 = random_trajectory("train 0", 1000, duration, h, range, nd);
+        let a = cache_mismatch(&cfg, &tr0, verify, &snaps[6..]);
+        let b = cache_mismatch(&cfg, &tests[0], verify, &held_snaps[0]);
+        say(format!(
+            "cache check: the first {verify} steps of training trajectory 0 and of {} re-run on the full model differ from the cached states by {a:.1e} and {b:.1e} (relative to the largest displacement)",
+            tests[0].name
+        ));
+        assert!(
+            a <= 1e-9 && b <= 1e-9,
+            "the cached full-model runs in {} do not match the current model: delete train.bin and heldout.bin there",
+            out.display()
+        );
+    }
     if args.iter().any(|a| a == "--train-only") {
         println!("training and held-out runs cached in {}", out.display());
         return;
     }
+    // `--rom-max-step S`: the reduced models' largest internal step (s), in place of the
+    // preset's (the full model keeps its own).
+    let rom_cfg = {
+        let mut c = cfg.clone();
+        if let Ok(s) = get("--rom-max-step", "").parse::<f64>() {
+            c.time.max_step = s;
+        }
+        c
+    };
     let steps: usize = full.iter().map(|f| f.force.len()).sum();
     let full_wall: f64 = full.iter().map(|f| f.step_wall_s).sum();
     let ms = |w: f64| 1e3 * w / steps as f64;
@@ -345,8 +369,12 @@ fn main() {
         return;
     }
     let full_vol = full_volume_error(&held_snaps, sys);
+    let steps_csv = std::cell::RefCell::new(String::from(
+        "model,substeps,k,kp,supremizers,ecsw_tol,scene,step,t,activation,mtu_length,force_full,force,force_reaction,fascicle_sup_full,fascicle_sup,fascicle_deep_full,fascicle_deep\n",
+    ));
     let mut rows = vec![Row {
         kind: "full".into(),
+        substeps: "own".into(),
         k: 0,
         kp: 0,
         sup: false,
@@ -357,19 +385,91 @@ fn main() {
         force_err: 0.0,
         fascicle_err: 0.0,
         hyper_force_err: 0.0,
-        var_force_err: 0.0,
-        hyper_var_force_err: 0.0,
+        react_force_err: 0.0,
+        hyper_react_force_err: 0.0,
         indicator: 0.0,
         above: (0.0, 0.0),
         volume_error: full_vol.0,
         volume_share: full_vol.1,
         failures: full.iter().filter(|f| f.failure.is_some()).count(),
     }];
-    let run_all = |rom: &mut Rom| -> (Vec<RunTrace>, f64) {
+    // `--init projected`: every reduced run starts from the full model's initial
+    // equilibrium of its scene projected on the bases, not from its own equilibrium.
+    let projected_init = get("--init", "own") == "projected";
+    // `--substeps own,full`: the reduced runs are made with their own internal steps
+    // (`own`, the preset's 5 ms, halved on a failure of the reduced Newton) and/or on the
+    // sub-steps the full model took on the same communication step, cut-backs included
+    // (`full`; computed once and kept in OUT/heldout_substeps.txt: one line per scene and
+    // step, the lengths in s). Each variant gives its own rows.
+    let variants: Vec<String> = get("--substeps", "own")
+        .split(',')
+        .map(|v| v.trim().to_string())
+        .collect();
+    assert!(
+        variants.iter().all(|v| v == "own" || v == "full"),
+        "--substeps takes own and/or full"
+    );
+    let plans: Option<Vec<Vec<Vec<f64>>>> = variants.iter().any(|v| v == "full").then(|| {
+        let path = out.join("heldout_substeps.txt");
+        let parse = |text: &str| -> Option<Vec<Vec<Vec<f64>>>> {
+            let mut per = vec![Vec::new(); tests.len()];
+            for line in text.lines() {
+                let mut it = line.split(',');
+                let scene: usize = it.next()?.parse().ok()?;
+                let steps: Vec<f64> = it
+                    .next()?
+                    .split(';')
+                    .map(|v| v.parse().ok())
+                    .collect::<Option<_>>()?;
+                per.get_mut(scene)?.push(steps);
+            }
+            per.iter()
+                .zip(&tests)
+                .all(|(p, t)| p.len() == t.inputs.len())
+                .then_some(per)
+        };
+        if let Some(p) = std::fs::read_to_string(&path)
+            .ok()
+            .as_deref()
+            .and_then(parse)
+        {
+            return p;
+        }
+        let t0 = Instant::now();
+        let per: Vec<Vec<Vec<f64>>> = tests
+            .iter()
+            .map(|t| full_substeps(&cfg, t).expect("full sub-steps"))
+            .collect();
+        let mut text = String::new();
+        for (i, p) in per.iter().enumerate() {
+            for steps in p {
+                let v: Vec<String> = steps.iter().map(|x| format!("{x:e}")).collect();
+                text.push_str(&format!("{i},{}\n", v.join(";")));
+            }
+        }
+        std::fs::write(&path, text).expect("sub-step file");
+        println!(
+            "full-model sub-steps of the held-out scenes in {:.1} s",
+            t0.elapsed().as_secs_f64()
+        );
+        per
+    });
+    if let Some(p) = &plans {
+        let n: usize = p.iter().flatten().map(|s| s.len()).sum();
+        let cut = p.iter().flatten().filter(|s| s.len() > 2).count();
+        say(format!(
+            "the full model's sub-steps on the held-out scenes: {n} in {steps} communication steps, {cut} of which were cut back (more than 2 sub-steps)"
+        ));
+    }
+    let run_all = |rom: &mut Rom, on_full: bool| -> (Vec<RunTrace>, f64) {
         let runs: Vec<RunTrace> = tests
             .iter()
-            .map(|t| {
-                run_rom(rom, t).unwrap_or_else(|e| RunTrace {
+            .zip(&held_snaps)
+            .enumerate()
+            .map(|(i, (t, hs))| {
+                let start = projected_init.then(|| &hs[0]);
+                let plan = plans.as_ref().filter(|_| on_full).map(|p| &p[i][..]);
+                run_rom_planned(rom, t, start, plan).unwrap_or_else(|e| RunTrace {
                     failure: Some(e.to_string()),
                     ..RunTrace::default()
                 })
@@ -383,7 +483,8 @@ fn main() {
         let w = runs.iter().map(|r| r.step_wall_s).sum();
         (runs, w)
     };
-    let row_of = |kind: &str,
+    let row_of = |variant: &str,
+                  kind: &str,
                   k: usize,
                   kp: usize,
                   sup: bool,
@@ -393,10 +494,31 @@ fn main() {
                   w: f64,
                   reference: Option<&[RunTrace]>|
      -> Row {
+        // Per-step outputs of every run against the full model (OUT/rom_steps.csv).
+        let mut sc = steps_csv.borrow_mut();
+        for (i, ((r, f), t)) in runs.iter().zip(&full).zip(&tests).enumerate() {
+            for (j, u) in t.inputs.iter().enumerate().take(r.force.len()) {
+                sc.push_str(&format!(
+                    "{kind},{variant},{k},{kp},{},{tol},{i},{j},{},{},{},{},{},{},{},{},{},{}\n",
+                    sup as u8,
+                    (j + 1) as f64 * h,
+                    u.activation,
+                    u.mtu_length,
+                    f.force[j],
+                    r.force[j],
+                    r.force_reaction[j],
+                    f.fascicle_sup[j],
+                    r.fascicle_sup[j],
+                    f.fascicle_deep[j],
+                    r.fascicle_deep[j]
+                ));
+            }
+        }
+        drop(sc);
         let (fe, le, fails) = errors(runs, &full);
         let hyper = reference.map_or(0.0, |r| errors(runs, r).0);
-        let var_force_err = var_errors(runs, &full, false);
-        let hyper_var_force_err = reference.map_or(0.0, |r| var_errors(runs, r, true));
+        let react_force_err = reaction_errors(runs, &full);
+        let hyper_react_force_err = reference.map_or(0.0, |r| reaction_errors(runs, r));
         let indicator = runs
             .iter()
             .zip(&full)
@@ -416,6 +538,7 @@ fn main() {
         };
         let row = Row {
             kind: kind.into(),
+            substeps: variant.into(),
             k,
             kp,
             sup,
@@ -426,8 +549,8 @@ fn main() {
             force_err: fe,
             fascicle_err: le,
             hyper_force_err: hyper,
-            var_force_err,
-            hyper_var_force_err,
+            react_force_err,
+            hyper_react_force_err,
             indicator,
             above: steps_above_1pc(runs, &full),
             volume_error: fold(&|r| &r.volume_error),
@@ -435,88 +558,99 @@ fn main() {
             failures: fails,
         };
         println!(
-            "  {kind} k = {k}, kp = {kp}, sup {sup}, tol {tol:e}: force {fe:.3e} (vs projection {hyper:.3e}), variational force {var_force_err:.3e} (vs projection {hyper_var_force_err:.3e}), fascicle {le:.3e}, indicator {indicator:.2e}, max|Θ−1| {:.2e}, vol share {:.2e}, {:.2} ms/step",
+            "  {kind} ({variant} sub-steps) k = {k}, kp = {kp}, sup {sup}, tol {tol:e}: force {fe:.3e} (vs projection {hyper:.3e}), element reaction {react_force_err:.3e} (vs projection {hyper_react_force_err:.3e}), fascicle {le:.3e}, indicator {indicator:.2e}, max|Θ−1| {:.2e}, vol share {:.2e}, {:.2} ms/step",
             row.volume_error, row.volume_share, row.ms_per_step
         );
         row
     };
 
-    // 2. The penalty form (the first stage), projection only.
-    for &k in &modes {
-        let mut rom = Rom::new(&cfg, basis.truncated(k), None).expect("rom");
-        let (runs, w) = run_all(&mut rom);
-        rows.push(row_of("penalty", k, 0, false, 0.0, ne, &runs, w, None));
-    }
-    // 3. The mixed form, projection only (every element), without and with supremizers.
-    let mut mixed_runs = Vec::new();
-    for &k in &mixed_modes {
-        for &kp in &kps {
-            for &sup in &sups {
+    for variant in &variants {
+        let on_full = variant == "full";
+        let variant = variant.as_str();
+        // 2. The penalty form (the first stage), projection only.
+        for &k in &modes {
+            let mut rom = Rom::new(&rom_cfg, basis.truncated(k), None).expect("rom");
+            let (runs, w) = run_all(&mut rom, on_full);
+            rows.push(row_of(
+                variant, "penalty", k, 0, false, 0.0, ne, &runs, w, None,
+            ));
+        }
+        // 3. The mixed form, projection only (every element), without and with supremizers.
+        let mut mixed_runs = Vec::new();
+        for &k in &mixed_modes {
+            for &kp in &kps {
+                for &sup in &sups {
+                    let b = mixed_basis(
+                        sys,
+                        &basis.truncated(k),
+                        &pmodes[..kp.min(pmodes.len())],
+                        sup,
+                    );
+                    let kk = b.k();
+                    let mut rom = Rom::new(&rom_cfg, b, None).expect("rom");
+                    let (runs, w) = run_all(&mut rom, on_full);
+                    rows.push(row_of(
+                        variant, "mixed", kk, kp, sup, 0.0, ne, &runs, w, None,
+                    ));
+                    mixed_runs.push(((k, kp, sup), runs));
+                }
+            }
+        }
+        // 4. Mixed ECSW, trained on every 4th training snapshot; the hyper-reduction error is
+        //    against the mixed projection of the same bases.
+        let ecsw_snaps: Vec<Snapshot> = snaps.iter().step_by(4).cloned().collect();
+        for &k in &ecsw_modes {
+            for &kp in &ecsw_kp {
                 let b = mixed_basis(
                     sys,
                     &basis.truncated(k),
                     &pmodes[..kp.min(pmodes.len())],
-                    sup,
+                    ecsw_sup,
                 );
                 let kk = b.k();
-                let mut rom = Rom::new(&cfg, b, None).expect("rom");
-                let (runs, w) = run_all(&mut rom);
-                rows.push(row_of("mixed", kk, kp, sup, 0.0, ne, &runs, w, None));
-                mixed_runs.push(((k, kp, sup), runs));
-            }
-        }
-    }
-    // 4. Mixed ECSW, trained on every 4th training snapshot; the hyper-reduction error is
-    //    against the mixed projection of the same bases.
-    let ecsw_snaps: Vec<Snapshot> = snaps.iter().step_by(4).cloned().collect();
-    for &k in &ecsw_modes {
-        for &kp in &ecsw_kp {
-            let b = mixed_basis(
-                sys,
-                &basis.truncated(k),
-                &pmodes[..kp.min(pmodes.len())],
-                ecsw_sup,
-            );
-            let kk = b.k();
-            let reference = match mixed_runs.iter().find(|(key, _)| *key == (k, kp, ecsw_sup)) {
-                Some((_, r)) => r.clone(),
-                None => {
-                    let mut rom = Rom::new(&cfg, b.clone(), None).expect("rom");
-                    let (runs, w) = run_all(&mut rom);
-                    rows.push(row_of("mixed", kk, kp, ecsw_sup, 0.0, ne, &runs, w, None));
-                    runs
+                let reference = match mixed_runs.iter().find(|(key, _)| *key == (k, kp, ecsw_sup)) {
+                    Some((_, r)) => r.clone(),
+                    None => {
+                        let mut rom = Rom::new(&rom_cfg, b.clone(), None).expect("rom");
+                        let (runs, w) = run_all(&mut rom, on_full);
+                        rows.push(row_of(
+                            variant, "mixed", kk, kp, ecsw_sup, 0.0, ne, &runs, w, None,
+                        ));
+                        runs
+                    }
+                };
+                let proj = Rom::new(&rom_cfg, b.clone(), None).expect("rom");
+                for &tol in &tols {
+                    let rep = train_ecsw(&proj, &ecsw_snaps, tol);
+                    println!(
+                        "  ECSW k = {kk}, kp = {kp}, tol {tol:e}: {} elements ({} fixed), NNLS residual {:.2e} in {} iterations, {:.1} s",
+                        rep.sampling.elements.len(), rep.fixed, rep.relative_residual, rep.iterations, rep.wall_s
+                    );
+                    let mut rom = Rom::new(&rom_cfg, b.clone(), Some(&rep.sampling)).expect("rom");
+                    let (runs, w) = run_all(&mut rom, on_full);
+                    rows.push(row_of(
+                        variant,
+                        "mixed-ecsw",
+                        kk,
+                        kp,
+                        ecsw_sup,
+                        tol,
+                        rep.sampling.elements.len(),
+                        &runs,
+                        w,
+                        Some(&reference),
+                    ));
                 }
-            };
-            let proj = Rom::new(&cfg, b.clone(), None).expect("rom");
-            for &tol in &tols {
-                let rep = train_ecsw(&proj, &ecsw_snaps, tol);
-                println!(
-                    "  ECSW k = {kk}, kp = {kp}, tol {tol:e}: {} elements ({} fixed), NNLS residual {:.2e} in {} iterations, {:.1} s",
-                    rep.sampling.elements.len(), rep.fixed, rep.relative_residual, rep.iterations, rep.wall_s
-                );
-                let mut rom = Rom::new(&cfg, b.clone(), Some(&rep.sampling)).expect("rom");
-                let (runs, w) = run_all(&mut rom);
-                rows.push(row_of(
-                    "mixed-ecsw",
-                    kk,
-                    kp,
-                    ecsw_sup,
-                    tol,
-                    rep.sampling.elements.len(),
-                    &runs,
-                    w,
-                    Some(&reference),
-                ));
             }
         }
     }
-    say("\nreduced runs against the full model on the same inputs (k counts the displacement modes with any supremizers; F hyper is the ECSW run against the projection of the same bases; F >1% and Fvar >1% are the fractions of all steps at which the error exceeds 1 % of the scene's max |F|; max|Θ−1| over all elements and steps; vol share = max over steps of |Σ U_vol| / Σ |U| of the element strain energy):".into());
+    say("\nreduced runs against the full model on the same inputs (k counts the displacement modes with any supremizers; F is the reduced model's tendon-force output, the variationally consistent ℓᵀ(f + M ü); F react is the x-reaction of its tendon-end elements, the full model's way of reading the force, a diagnostic; substeps own: the reduced model's own internal steps, full: the full model's sub-steps of the same step, cut-backs included; F hyper is the ECSW run against the projection of the same bases and sub-steps; F >1% and Freact >1% are the fractions of all steps at which the error exceeds 1 % of the scene's max |F|; max|Θ−1| over all elements and steps; vol share = max over steps of |Σ U_vol| / Σ |U| of the element strain energy):".into());
     say(format!(
-        "{:<11} {:>4} {:>4} {:>4} {:>8} {:>9} {:>10} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>6}",
-        "model", "k", "kp", "sup", "ECSW tol", "elements", "ms/step", "RTF", "F err", "Fvar err", "L err", "F hyper", "Fvar hyper", "F >1%", "Fvar >1%", "indicator", "max|Θ−1|", "vol share", "fails"
+        "{:<11} {:>8} {:>4} {:>4} {:>4} {:>8} {:>9} {:>10} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>6}",
+        "model", "substeps", "k", "kp", "sup", "ECSW tol", "elements", "ms/step", "RTF", "F err", "Freact err", "L err", "F hyper", "Freact hyp", "F >1%", "Freact>1%", "indicator", "max|Θ−1|", "vol share", "fails"
     ));
     let mut csv = String::from(
-        "model,k,kp,supremizers,ecsw_tol,elements,ms_per_step,rtf,force_err,var_force_err,fascicle_err,hyper_force_err,hyper_var_force_err,steps_force_above_1pc,steps_var_force_above_1pc,indicator,max_volume_error,volume_share,failures\n",
+        "model,substeps,k,kp,supremizers,ecsw_tol,elements,ms_per_step,rtf,force_err,reaction_force_err,fascicle_err,hyper_force_err,hyper_reaction_force_err,steps_force_above_1pc,steps_reaction_force_above_1pc,indicator,max_volume_error,volume_share,failures\n",
     );
     let dash = |v: usize| {
         if v == 0 {
@@ -527,8 +661,9 @@ fn main() {
     };
     for r in &rows {
         say(format!(
-            "{:<11} {:>4} {:>4} {:>4} {:>8} {:>9} {:>10.3} {:>8.2} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8.3} {:>8.3} {:>10.2e} {:>10.2e} {:>10.2e} {:>6}",
+            "{:<11} {:>8} {:>4} {:>4} {:>4} {:>8} {:>9} {:>10.3} {:>8.2} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8.3} {:>8.3} {:>10.2e} {:>10.2e} {:>10.2e} {:>6}",
             r.kind,
+            r.substeps,
             dash(r.k),
             dash(r.kp),
             if r.kp == 0 { "-" } else if r.sup { "yes" } else { "no" },
@@ -541,10 +676,10 @@ fn main() {
             r.ms_per_step,
             r.rtf,
             r.force_err,
-            r.var_force_err,
+            r.react_force_err,
             r.fascicle_err,
             r.hyper_force_err,
-            r.hyper_var_force_err,
+            r.hyper_react_force_err,
             r.above.0,
             r.above.1,
             r.indicator,
@@ -553,8 +688,9 @@ fn main() {
             r.failures
         ));
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.kind,
+            r.substeps,
             r.k,
             r.kp,
             r.sup as u8,
@@ -563,10 +699,10 @@ fn main() {
             r.ms_per_step,
             r.rtf,
             r.force_err,
-            r.var_force_err,
+            r.react_force_err,
             r.fascicle_err,
             r.hyper_force_err,
-            r.hyper_var_force_err,
+            r.hyper_react_force_err,
             r.above.0,
             r.above.1,
             r.indicator,
@@ -584,6 +720,7 @@ fn main() {
     }
     std::fs::write(out.join("rom_study.csv"), csv).expect("csv");
     std::fs::write(out.join("rom_best.csv"), bcsv).expect("csv");
+    std::fs::write(out.join("rom_steps.csv"), steps_csv.into_inner()).expect("csv");
     let mut f = std::fs::File::create(out.join("rom_study.txt")).expect("txt");
     f.write_all(log.as_bytes()).expect("txt");
     println!(
@@ -629,6 +766,34 @@ fn full_volume_error(scenes: &[Vec<Snapshot>], sys: &myofem::assembly::FeSystem)
         share = share.max(uv.abs() / ut.max(1e-300));
     }
     (m, share)
+}
+
+/// Re-runs the first `n` steps of `traj` on the full model and returns the largest
+/// difference from the cached snapshots (the initial state and the steps) relative to
+/// the largest cached displacement: a cache written by another version of the full model
+/// shows up here.
+fn cache_mismatch(cfg: &ModelConfig, traj: &Trajectory, n: usize, cached: &[Snapshot]) -> f64 {
+    let short = Trajectory {
+        inputs: traj.inputs.iter().take(n).cloned().collect(),
+        ..traj.clone()
+    };
+    let mut now = Vec::new();
+    if run_full(cfg, &short, Some(&mut now)).is_err() || cached.len() < now.len() {
+        return f64::INFINITY;
+    }
+    let mut scale = 0.0f64;
+    let mut diff = 0.0f64;
+    for (a, b) in now.iter().zip(cached) {
+        if a.u_free.len() != b.u_free.len() {
+            return f64::INFINITY;
+        }
+        for (x, y) in a.u_free.iter().zip(&b.u_free) {
+            scale = scale.max(y.abs());
+            diff = diff.max((x - y).abs());
+        }
+        diff = diff.max((a.d - b.d).abs());
+    }
+    diff / scale.max(1e-300)
 }
 
 fn basis_elements(cfg: &ModelConfig) -> usize {

@@ -7,8 +7,9 @@ use myofem::model::{ModelConfig, Muscle};
 use myofem::rng::Rng;
 use myofem::rom::nnls::{nnls, ColMatrix};
 use myofem::rom::train::{
-    build_basis, linear_lifting, max_rel_err, mixed_basis, pressure_basis, project,
-    project_pressure, random_trajectory, run_full, run_rom, train_ecsw, Snapshot, Trajectory,
+    build_basis, full_substeps, linear_lifting, max_rel_err, mixed_basis, pressure_basis, project,
+    project_pressure, random_trajectory, run_full, run_rom, run_rom_planned, train_ecsw, Snapshot,
+    Trajectory,
 };
 use myofem::rom::{Basis, Rom, Sampling};
 use myofem::ta::geometry::Divisions;
@@ -353,9 +354,200 @@ fn mixed_form_removes_the_penalty_locking_on_isometric_holds() {
         assert!(a.failure.is_none() && b.failure.is_none());
         let f = *full.force.last().unwrap();
         assert!(f > 100.0, "an active state: {f} N");
-        let ep = (a.force.last().unwrap() - f).abs() / f;
+        // The locking shows in the element pressures κ(Θ − 1), which the tendon-end
+        // reaction reads; the variational output of the penalty form is much closer.
+        let ep = (a.force_reaction.last().unwrap() - f).abs() / f;
         let em = (b.force.last().unwrap() - f).abs() / f;
+        let emr = (b.force_reaction.last().unwrap() - f).abs() / f;
+        println!("L = {l_mm} mm: mixed {em:.2e} (reaction {emr:.2e}), penalty reaction {ep:.2e}");
         assert!(em < goal, "L = {l_mm} mm: mixed form {em:.2e} off");
-        assert!(ep > goal, "L = {l_mm} mm: penalty form only {ep:.2e} off");
+        assert!(
+            emr < goal,
+            "L = {l_mm} mm: mixed form's reaction {emr:.2e} off"
+        );
+        assert!(
+            ep > goal,
+            "L = {l_mm} mm: penalty form's reaction only {ep:.2e} off"
+        );
     }
+}
+
+/// The tendon-force output ℓᵀ f is the derivative of the reduced Lagrangian with respect
+/// to the tendon-end displacement d, and the reduced residual rows are its derivatives
+/// with respect to (q, π): their mixed second derivatives agree (Maxwell–Betti),
+/// ∂F/∂z_j = ∂r_j/∂d, both by central differences, for the mixed form on every element
+/// and on a weighted half of them, in a passive state (the active fibre force with its
+/// memory is not derived from a potential). The element reaction, a local force, does
+/// not have this property.
+#[test]
+fn tendon_force_is_the_d_derivative_of_the_reduced_energy() {
+    let cfg = tiny();
+    let (_, snaps) = training(&cfg, 3, 0.3);
+    let disp = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 6).unwrap();
+    let m = Muscle::new(&cfg).unwrap();
+    let sys = &m.simulation().sys;
+    let (pmodes, _) = pressure_basis(sys, &snaps, 4);
+    let ne = sys.mesh.hexes.len();
+    let half = Sampling {
+        elements: (0..ne).step_by(2).collect(),
+        weights: vec![1.7; ne.div_ceil(2)],
+    };
+    let basis = mixed_basis(sys, &disp, &pmodes, true);
+    let k = basis.k();
+    for sampling in [None, Some(&half)] {
+        let mut rom = Rom::new(&cfg, basis.clone(), sampling).unwrap();
+        let s = &snaps[snaps.len() - 1];
+        let mut z = project(&rom, s);
+        z.extend(project_pressure(sys, &basis.pressure, &s.pressure));
+        let nl = rom.system().mesh.lines.len();
+        for a in [0.0] {
+            let act = vec![a; nl];
+            let n = z.len();
+            // ∂r/∂d.
+            let ed = 1e-4;
+            let (rp, _, _) = rom.residual_and_tangent(&z, s.d + ed, &act, &z).unwrap();
+            let (rm, _, _) = rom.residual_and_tangent(&z, s.d - ed, &act, &z).unwrap();
+            let mut worst = [0.0f64; 2];
+            let mut scale = [0.0f64; 2];
+            let mut react_worst = 0.0f64;
+            for j in 0..n {
+                let eps = 1e-6 * (1.0 + z[j].abs());
+                let mut zp = z.clone();
+                zp[j] += eps;
+                let mut zm = z.clone();
+                zm[j] -= eps;
+                let (_, _, fp) = rom.residual_and_tangent(&zp, s.d, &act, &z).unwrap();
+                let (_, _, fm) = rom.residual_and_tangent(&zm, s.d, &act, &z).unwrap();
+                let df = (fp - fm) / (2.0 * eps);
+                let dr = (rp[j] - rm[j]) / (2.0 * ed);
+                let b = usize::from(j >= k);
+                worst[b] = worst[b].max((df - dr).abs());
+                scale[b] = scale[b].max(dr.abs());
+                // The same for the element reaction (projection mode: evaluated on the
+                // lifted state's tendon-end elements).
+                rom.residual_and_tangent(&zp, s.d, &act, &z).unwrap();
+                let rp_ = rom.tendon_force_reaction();
+                rom.residual_and_tangent(&zm, s.d, &act, &z).unwrap();
+                let rm_ = rom.tendon_force_reaction();
+                react_worst = react_worst.max(((rp_ - rm_) / (2.0 * eps) - dr).abs());
+            }
+            for b in 0..2 {
+                assert!(scale[b] > 0.0);
+                let rel = worst[b] / scale[b];
+                assert!(
+                    rel < 1e-4,
+                    "sampling {}, a = {a}, block {b}: ∂F/∂z vs ∂r/∂d {rel:.2e}",
+                    sampling.is_some()
+                );
+            }
+            let rel = react_worst / scale[0].max(scale[1]);
+            assert!(
+                rel > 1e-2,
+                "the element reaction is not the energy derivative: {rel:.2e}"
+            );
+        }
+    }
+}
+
+/// Planned internal sub-steps: the default plan (two of 5 ms per 10 ms step) reproduces
+/// `Rom::step` (to rounding), a plan that does not sum to the step is refused without
+/// changing the state, and halving the sub-steps (5, 2.5, 1.25 ms) converges in time:
+/// the difference between successive refinements shrinks.
+#[test]
+fn planned_substeps_reproduce_the_step_and_converge_in_time() {
+    let cfg = tiny();
+    let (_, snaps) = training(&cfg, 3, 0.3);
+    let disp = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 6).unwrap();
+    let m = Muscle::new(&cfg).unwrap();
+    let sys = &m.simulation().sys;
+    let (pmodes, _) = pressure_basis(sys, &snaps, 3);
+    let basis = mixed_basis(sys, &disp, &pmodes, true);
+    let tr = random_trajectory("t", 17, 0.2, 0.01, (0.298, 0.325), 2);
+    let mut rom = Rom::new(&cfg, basis, None).unwrap();
+    let own = run_rom(&mut rom, &tr).unwrap();
+    let planned = |n: usize, rom: &mut Rom| {
+        let plan = vec![vec![0.01 / n as f64; n]; tr.inputs.len()];
+        run_rom_planned(rom, &tr, None, Some(&plan)).unwrap()
+    };
+    let two = planned(2, &mut rom);
+    assert!(own.failure.is_none() && two.failure.is_none());
+    // The same sub-steps; the ends differ by rounding (t + 5 ms + 5 ms against the sums).
+    assert!(max_rel_err(&two.force, &own.force) < 1e-12);
+    rom.initialize(&tr.inputs[0]).unwrap();
+    let before = rom.tendon_force();
+    assert!(rom
+        .step_planned(0.0, 0.01, &tr.inputs[0], Some(&[0.004, 0.004]))
+        .is_err());
+    assert_eq!(rom.tendon_force(), before);
+    let four = planned(4, &mut rom);
+    let eight = planned(8, &mut rom);
+    let d1 = max_rel_err(&two.force, &four.force);
+    let d2 = max_rel_err(&four.force, &eight.force);
+    println!("time refinement: 5 → 2.5 ms {d1:.2e}, 2.5 → 1.25 ms {d2:.2e}");
+    assert!(d1 > 1e-6, "the sub-steps must matter: {d1:.2e}");
+    assert!(
+        d2 < 0.7 * d1,
+        "no convergence in time: {d1:.2e} then {d2:.2e}"
+    );
+}
+
+/// The full model's accepted sub-steps as read from its trace: on a full model whose
+/// Newton is limited to 5 iterations (it cuts back at an activation jump), every step's
+/// sub-steps sum to the step and are the nominal 5 ms over powers of 2, and the jump's
+/// step has more than two. The reduced model follows such a plan: on it, a mixed reduced
+/// model differs from its own run only from the cut-back step on.
+#[test]
+fn full_model_substeps_are_read_and_followed() {
+    let cfg = tiny();
+    let mut hard = tiny();
+    hard.solver.max_iterations = 5;
+    // Isometric at 310 mm, the activation jumping 0 → 1 at the third step.
+    let nd = Muscle::new(&cfg).unwrap().compartment_names().len();
+    let tr = Trajectory {
+        name: "jump".into(),
+        h: 0.01,
+        inputs: (0..4)
+            .map(|k| {
+                myofem::model::Inputs::held(310.0, if k >= 2 { 1.0 } else { 0.0 }, &vec![1.0; nd])
+            })
+            .collect(),
+    };
+    let plan = full_substeps(&hard, &tr).unwrap();
+    assert_eq!(plan.len(), tr.inputs.len());
+    for p in &plan {
+        assert!((p.iter().sum::<f64>() - 0.01).abs() < 1e-12, "{p:?}");
+        for &h in &p[..p.len() - 1] {
+            let j = (0.005 / h).log2();
+            assert!((j - j.round()).abs() < 1e-9 && j >= -1e-9, "{p:?}");
+        }
+    }
+    println!("sub-steps: {plan:?}");
+    assert_eq!(
+        plan[0],
+        vec![0.005, 0.005],
+        "a passive hold needs no cut-back"
+    );
+    assert!(plan[2].len() > 2, "the jump must cut back: {:?}", plan[2]);
+    let (_, snaps) = training(&cfg, 3, 0.3);
+    let disp = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 6).unwrap();
+    let m = Muscle::new(&cfg).unwrap();
+    let sys = &m.simulation().sys;
+    let (pmodes, _) = pressure_basis(sys, &snaps, 3);
+    let mut rom = Rom::new(&cfg, mixed_basis(sys, &disp, &pmodes, true), None).unwrap();
+    let on_plan = run_rom_planned(&mut rom, &tr, None, Some(&plan)).unwrap();
+    let own = run_rom(&mut rom, &tr).unwrap();
+    assert!(on_plan.failure.is_none() && own.failure.is_none());
+    let fmax = own.force.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let d: Vec<f64> = own
+        .force
+        .iter()
+        .zip(&on_plan.force)
+        .map(|(a, b)| (a - b).abs() / fmax)
+        .collect();
+    println!("own vs planned, per step: {d:?}");
+    assert!(d[0] < 1e-12 && d[1] < 1e-12, "{d:?}");
+    assert!(
+        d[2] > 1e-4,
+        "the planned sub-steps must change the jump's step: {d:?}"
+    );
 }

@@ -251,7 +251,6 @@ struct RedEval {
     k: Option<Vec<f64>>,
     /// With the tangent: ∂r/∂d, the coupling to the tendon-end displacement.
     g: Option<Vec<f64>>,
-    reaction: f64,
 }
 
 /// The reduced muscle. It owns a full [`Muscle`] for the mesh, the materials and the
@@ -641,12 +640,7 @@ impl Rom {
         }
         self.reaction = reaction;
         self.reaction_var = reaction_var;
-        Ok(RedEval {
-            r,
-            k: kq,
-            g,
-            reaction,
-        })
+        Ok(RedEval { r, k: kq, g })
     }
 
     /// ECSW sums over the sampled elements; returns the tendon-end reaction and the
@@ -804,7 +798,8 @@ impl Rom {
 
     /// Reduced residual and tangent at (q, d) under a static load built from the given
     /// per-line activation, the memories of active lines set at their ratios at
-    /// (`q_memory`, d): for tests of the derivative and of the reduced assembly.
+    /// (`q_memory`, d): for tests of the derivative and of the reduced assembly. Returns
+    /// (r, the tangent, the tendon-force output [`Rom::tendon_force`] at that state).
     pub fn residual_and_tangent(
         &mut self,
         q: &[f64],
@@ -834,7 +829,7 @@ impl Rom {
             inertia: None,
         };
         let e = self.evaluate(q, &sd, true)?;
-        Ok((e.r, e.k.unwrap_or_default(), e.reaction))
+        Ok((e.r, e.k.unwrap_or_default(), self.reaction_var))
     }
 
     /// Reduced internal force Vᵀ f(ℓ d + V q) under `load` (no inertia) at the current
@@ -1047,11 +1042,75 @@ impl Rom {
         Ok(())
     }
 
+    /// [`Rom::initialize`], then the state replaced by the given reduced coordinates
+    /// (q, and π in the mixed form) at the same tendon-end displacement, at rest: e.g.
+    /// the full model's initial equilibrium projected on the bases, in place of the
+    /// reduced model's own equilibrium (a study of the start of a scene).
+    pub fn initialize_at(&mut self, u: &Inputs, q: &[f64], pi: &[f64]) -> Result<(), ModelError> {
+        if q.len() != self.basis.k() || pi.len() != self.basis.kp() {
+            return Err(ModelError::InvalidParameter(format!(
+                "initial reduced state of {} + {} coordinates, the bases have {} + {}",
+                q.len(),
+                pi.len(),
+                self.basis.k(),
+                self.basis.kp()
+            )));
+        }
+        self.initialize(u)?;
+        let (q0, pi0) = (std::mem::take(&mut self.q), std::mem::take(&mut self.pi));
+        self.q = q.to_vec();
+        self.pi = pi.to_vec();
+        let mut z = self.q.clone();
+        z.push(self.d);
+        let sd = StepData {
+            d: self.d,
+            load: Load {
+                activation: self.activation.clone(),
+                r0: self.memory.iter().map(|m| m.r0()).collect(),
+                rate: None,
+                inertia: None,
+            },
+            inertia: None,
+        };
+        let zq: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
+        if let Err(e) = self.evaluate(&zq, &sd, false) {
+            self.q = q0;
+            self.pi = pi0;
+            return Err(ModelError::NotConverged(format!(
+                "given initial reduced state: {e:?}"
+            )));
+        }
+        self.hist = History::at_rest(&z, self.max_step);
+        Ok(())
+    }
+
     /// Advances from t to t + h as [`Muscle::step`] does (tendon end along
     /// L(t) + v (τ − t), a mismatch at t blended out, internal steps of at most
     /// `time.max_step`, halving on failure).
     pub fn step(&mut self, t: f64, h: f64, u: &Inputs) -> Result<(), ModelError> {
+        self.step_planned(t, h, u, None)
+    }
+
+    /// [`Rom::step`] on given internal sub-steps (their lengths, summing to `h`), e.g. the
+    /// ones the full model took on the same step, cut-backs included (a study of the time
+    /// discretisation's share of the error); a failed planned sub-step is halved as in
+    /// [`Rom::step`]. `None` is [`Rom::step`].
+    pub fn step_planned(
+        &mut self,
+        t: f64,
+        h: f64,
+        u: &Inputs,
+        plan: Option<&[f64]>,
+    ) -> Result<(), ModelError> {
         self.muscle.check_inputs(u)?;
+        if let Some(p) = plan {
+            let total: f64 = p.iter().sum();
+            if p.iter().any(|v| !(v.is_finite() && *v > 0.0)) || (total - h).abs() > 1e-9 * h {
+                return Err(ModelError::InvalidInput(format!(
+                    "planned sub-steps sum to {total} s, the step is {h} s"
+                )));
+            }
+        }
         let act = self.line_activation(u);
         let (l0, v) = (u.mtu_length * 1e3 - self.l_ref_mm, u.mtu_velocity * 1e3);
         let gap = self.bc_mm - l0;
@@ -1060,11 +1119,38 @@ impl Rom {
         let dt = h / n as f64;
         let (mut tau, mut hh, mut level) = (t, dt, 0usize);
         let t1 = t + h;
+        // Planned sub-step ends (the last one is t1).
+        let mut ends = plan.map(|p| {
+            let mut acc = t;
+            let mut e: Vec<f64> = p
+                .iter()
+                .map(|v| {
+                    acc += v;
+                    acc
+                })
+                .collect();
+            if let Some(l) = e.last_mut() {
+                *l = t1;
+            }
+            e.into_iter().rev().collect::<Vec<f64>>()
+        });
         while tau < t1 - 1e-12 * h {
-            let te = (tau + hh).min(t1);
+            let te = match ends.as_ref().and_then(|e| e.last()) {
+                Some(&end) => tau + (end - tau) / (1u64 << level) as f64,
+                None => (tau + hh).min(t1),
+            };
             match self.step_internal(bc(te), &act, Some(te - tau)) {
                 Ok(()) => {
                     tau = te;
+                    if let Some(e) = ends.as_mut() {
+                        if e.last().is_some_and(|&end| te >= end - 1e-12 * h) {
+                            e.pop();
+                            level = 0;
+                        } else {
+                            level = level.saturating_sub(1);
+                        }
+                        continue;
+                    }
                     if level > 0 && hh < dt {
                         hh = (2.0 * hh).min(dt);
                         level -= 1;
@@ -1086,19 +1172,23 @@ impl Rom {
         Ok(())
     }
 
-    /// Tendon force (N) of the converged state: the x-reaction of the tendon-end
-    /// elements, as the full model's output.
+    /// Tendon force (N) of the converged state, the reduced model's output: the
+    /// variationally consistent force ℓᵀ(f + M ü), the derivative of the reduced energy
+    /// (and the inertia's virtual work) with respect to the tendon-end displacement, ℓ
+    /// the lifting over all dofs. At an equilibrium of the full model it equals the full
+    /// model's output, the x-reaction of the tendon-end elements (ℓ is 1 on the
+    /// tendon-end dofs and the free residual vanishes); in the reduced space it weighs the
+    /// whole residual instead of the two tendon-end elements alone, and is the more
+    /// accurate of the two (docs/rom/README.md).
     pub fn tendon_force(&self) -> f64 {
-        self.reaction
+        self.reaction_var
     }
 
-    /// The variationally consistent tendon force ℓᵀ(f + M ü) of the converged state:
-    /// the derivative of the reduced energy with respect to the tendon-end displacement
-    /// (ℓ the lifting, over all dofs). Equal to [`Rom::tendon_force`] at an equilibrium
-    /// of the full model; in the reduced space it weighs the whole residual instead of
-    /// the tendon-end elements alone. Reported by the study, not used as the output.
-    pub fn tendon_force_variational(&self) -> f64 {
-        self.reaction_var
+    /// The x-reaction of the tendon-end elements at the converged state, evaluated as
+    /// the full model evaluates its output (a diagnostic: a local stress of the reduced
+    /// state, less accurate than [`Rom::tendon_force`]).
+    pub fn tendon_force_reaction(&self) -> f64 {
+        self.reaction
     }
 
     /// Fascicle lengths (m), superficial and deep, of the converged state.

@@ -169,8 +169,9 @@ pub struct RunTrace {
     /// of the element strain energy ([`Rom::volume_diagnostics`]).
     pub volume_error: Vec<f64>,
     pub volume_share: Vec<f64>,
-    /// Reduced runs: [`Rom::tendon_force_variational`] per step.
-    pub force_variational: Vec<f64>,
+    /// The x-reaction of the tendon-end elements per step: the full model's output (the
+    /// same as `force`), the reduced model's diagnostic [`Rom::tendon_force_reaction`].
+    pub force_reaction: Vec<f64>,
     /// Reduced runs: [`Rom::full_residual_norm`] every [`INDICATOR_EVERY`] steps (N).
     pub indicator: Vec<f64>,
     /// Error that ended the run early, if any.
@@ -226,6 +227,7 @@ pub fn run_full(
             break;
         }
         let o = m.outputs_selected(sel);
+        tr.force_reaction.push(o.tendon_force);
         tr.push(
             o.tendon_force,
             o.fascicle_superficial_length,
@@ -238,17 +240,98 @@ pub fn run_full(
     Ok(tr)
 }
 
+/// The internal sub-steps the full model takes on `traj`: per communication step, the
+/// lengths (s) of its accepted sub-steps, cut-backs included (read from the simulation's
+/// step trace: an attempt is accepted when the next one starts later, or it is the
+/// step's last; lengths are snapped to the nominal step over a power of 2).
+pub fn full_substeps(cfg: &ModelConfig, traj: &Trajectory) -> Result<Vec<Vec<f64>>, ModelError> {
+    let mut m = Muscle::new(cfg)?;
+    m.initialize(&traj.inputs[0])?;
+    let nominal = {
+        let n = ((traj.h / cfg.time.max_step) * (1.0 - 1e-9))
+            .ceil()
+            .max(1.0);
+        traj.h / n
+    };
+    let mut out = Vec::new();
+    for (k, u) in traj.inputs.iter().enumerate() {
+        m.set_trace(true);
+        m.step(k as f64 * traj.h, traj.h, u)?;
+        let lines = m.simulation().trace.clone().unwrap_or_default();
+        // (start, length) of every attempt.
+        let attempts: Vec<(f64, f64)> = lines
+            .iter()
+            .filter_map(|l| {
+                let rest = l.strip_prefix("sub-step ")?;
+                let start: f64 = rest.split_whitespace().next()?.parse().ok()?;
+                let h: f64 = rest
+                    .split("(h = ")
+                    .nth(1)?
+                    .trim_end_matches(" s)")
+                    .parse()
+                    .ok()?;
+                Some((start, h))
+            })
+            .collect();
+        let mut steps = Vec::new();
+        for (i, &(start, h)) in attempts.iter().enumerate() {
+            let accepted = attempts
+                .get(i + 1)
+                .is_none_or(|&(next, _)| next > start + 1e-7);
+            if accepted {
+                let j = (nominal / h).log2().round().max(0.0);
+                steps.push(nominal / 2f64.powi(j as i32));
+            }
+        }
+        // The last sub-step ends the interval (it may be a remainder).
+        let sum: f64 = steps.iter().sum();
+        if let Some(l) = steps.last_mut() {
+            *l += traj.h - sum;
+        }
+        out.push(steps);
+    }
+    Ok(out)
+}
+
 /// Communication steps between two evaluations of the error indicator in [`run_rom`].
 pub const INDICATOR_EVERY: usize = 10;
 
 /// Runs the reduced model on `traj`.
 pub fn run_rom(rom: &mut Rom, traj: &Trajectory) -> Result<RunTrace, ModelError> {
-    rom.initialize(&traj.inputs[0])?;
+    run_rom_from(rom, traj, None)
+}
+
+/// [`run_rom`] from the reduced model's own initial equilibrium (`start` None), or from
+/// the full-model state `start` (the scene's initial equilibrium) projected on the bases.
+pub fn run_rom_from(
+    rom: &mut Rom,
+    traj: &Trajectory,
+    start: Option<&Snapshot>,
+) -> Result<RunTrace, ModelError> {
+    run_rom_planned(rom, traj, start, None)
+}
+
+/// [`run_rom_from`] on planned internal sub-steps per communication step (e.g. those of
+/// [`full_substeps`]; see [`Rom::step_planned`]).
+pub fn run_rom_planned(
+    rom: &mut Rom,
+    traj: &Trajectory,
+    start: Option<&Snapshot>,
+    plan: Option<&[Vec<f64>]>,
+) -> Result<RunTrace, ModelError> {
+    match start {
+        None => rom.initialize(&traj.inputs[0])?,
+        Some(s) => {
+            let q = project(rom, s);
+            let pi = project_pressure(rom.system(), &rom.basis().pressure, &s.pressure);
+            rom.initialize_at(&traj.inputs[0], &q, &pi)?;
+        }
+    }
     let mut tr = RunTrace::default();
     for (k, u) in traj.inputs.iter().enumerate() {
         let t = k as f64 * traj.h;
         let t0 = Instant::now();
-        let r = rom.step(t, traj.h, u);
+        let r = rom.step_planned(t, traj.h, u, plan.and_then(|p| p.get(k)).map(|p| &p[..]));
         let f = rom.tendon_force();
         tr.step_wall_s += t0.elapsed().as_secs_f64();
         if let Err(e) = r {
@@ -262,7 +345,7 @@ pub fn run_rom(rom: &mut Rom, traj: &Trajectory) -> Result<RunTrace, ModelError>
         let (th, share) = rom.volume_diagnostics();
         tr.volume_error.push(th);
         tr.volume_share.push(share);
-        tr.force_variational.push(rom.tendon_force_variational());
+        tr.force_reaction.push(rom.tendon_force_reaction());
         if k % INDICATOR_EVERY == INDICATOR_EVERY - 1 {
             tr.indicator
                 .push(rom.full_residual_norm().unwrap_or(f64::INFINITY));
@@ -726,6 +809,7 @@ pub fn read_cache(path: &std::path::Path) -> Option<(Vec<Snapshot>, Vec<RunTrace
         let step_wall_s = r.get()?;
         let failed = r.get()? != 0.0;
         traces.push(RunTrace {
+            force_reaction: force.clone(),
             force,
             fascicle_sup,
             fascicle_deep,
