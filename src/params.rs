@@ -167,9 +167,10 @@ named_enum!(
 /// signal) agrees within 0.23 % in tendon force instead of 2.14 % (`cargo run --release
 /// --example comm_step -- default 5:0 5:0.3 5:0.1 5:0.03`: 2.14 / 1.36 / 0.90 / 0.23 %),
 /// at about twice the factorisations; but after a release the muscle then rings on its
-/// tendon (±5 N at ≈ 20 Hz for more than 200 ms at 321 mm), which the fixed 5 ms steps
-/// damp numerically within 20 ms: the model has no tissue viscosity, and the resolved
-/// solution shows it. A sourced passive damping comes first.
+/// tendon (±5 N at ≈ 70 Hz, still ±4 N 200 ms later; `examples/release_ringing.py`,
+/// `docs/bench/release_ringing.png`), which the fixed 5 ms steps damp numerically within
+/// 20 ms: the model has no tissue viscosity, and the resolved solution shows it. A
+/// sourced passive damping comes first.
 ///
 /// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
