@@ -2,8 +2,13 @@
 scene, with the targets drawn in (real time and 10x real time at 1 % and 5 % force error
 for the gait cycle, 10 000x faster than the paper's 5 h for the protocol).
 
-    .venv/bin/python examples/plot_bench.py results/bench/bench.csv results/bench/pareto.png
+    .venv/bin/python examples/plot_bench.py results/bench/bench.csv results/bench/pareto.png [docs/bench/millard.json]
+
+With the OpenSim Millard2012 run of `examples/millard_bench.py` (its JSON) the gait panel
+also marks the Millard muscle's wall time on the same cycle: a vertical line, since its
+force is another model's and has no error against the reference.
 """
+import json
 import csv
 import math
 import sys
@@ -18,7 +23,12 @@ from matplotlib.ticker import NullFormatter  # noqa: E402
 MARKERS = "osD^vP*Xhp<>"
 
 
-def main(src: str, dst: str) -> None:
+def main(src: str, dst: str, millard: str = "") -> None:
+    millard_s = None
+    if millard:
+        doc = json.load(open(millard))
+        row = next(r for r in doc["rows"] if r["model"].startswith("OpenSim"))
+        millard_s = row["wall_median_s"]
     rows = [r for r in csv.DictReader(open(src)) if math.isfinite(float(r["force_error"]))]
     scenes = defaultdict(list)
     for r in rows:
@@ -36,6 +46,8 @@ def main(src: str, dst: str) -> None:
             duration = float(rs[0]["realtime_factor"]) * float(rs[0]["wall_median_s"])
             vlines = [(duration, "real time"), (duration / 10, "10x real time")]
             hlines = [(0.01, "1 %"), (0.05, "5 %")]
+            if millard_s is not None:
+                vlines.append((millard_s, "OpenSim Millard2012"))
         if scene.startswith("paper"):
             vlines = [(5 * 3600 / 10_000, "paper's 5 h / 10 000")]
         for x, label in vlines:
@@ -63,4 +75,4 @@ def main(src: str, dst: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    main(*sys.argv[1:4])

@@ -281,10 +281,10 @@ pub struct Time {
     pub integrator: IntegratorKind,
     /// Largest internal time step (s).
     pub max_step: f64,
-    /// Local error tolerance of the internal Houbolt steps (mm): the largest difference
-    /// between a step's free displacements and their quadratic extrapolation from the
-    /// history (≈ h³ |d³u/dt³|). 0: fixed steps of `max_step` (at most; equal steps per
-    /// communication step). Quasi-static steps ignore it.
+    /// Local error tolerance of the internal Houbolt steps (mm): the root mean square
+    /// over the free displacements of a step's difference from their quadratic
+    /// extrapolation from the history (≈ h³ |d³u/dt³|). 0: fixed steps of `max_step` (at
+    /// most; equal steps per communication step). Quasi-static steps ignore it.
     pub tolerance: f64,
 }
 

@@ -1214,13 +1214,15 @@ impl Simulation {
 
     /// [`Simulation::advance`] with error-controlled Houbolt steps. The predictor is the
     /// quadratic through the three history levels; its difference from the converged
-    /// step, the largest over the free displacements,
+    /// step, the root mean square over the n free displacements,
     ///
     /// ```text
-    /// e = max_i |u₊,i − u_pred,i| ≈ h³ |d³u_i/dt³|,
+    /// e = ( Σ_i (u₊,i − u_pred,i)² / n )^½ ≈ h³ |d³u/dt³|_rms,
     /// ```
     ///
-    /// is held below `step_tol` (mm): a converged step with e > tol is rejected and
+    /// is held below `step_tol` (mm) (the largest entry instead would follow local
+    /// high-frequency element modes and the displacement noise of the volume tolerance,
+    /// which no step resolves): a converged step with e > tol is rejected and
     /// repeated shorter, and the next step is h · clamp(0.9 (tol/e)^(1/3), 0.2, 2), at
     /// most `max_dt` and at least `max_dt / 2^max_cutbacks` (a step at that floor is
     /// accepted whatever its estimate). Inside `[t0, t1]` the steps are equal, the fewest
@@ -1228,7 +1230,8 @@ impl Simulation {
     /// the proposal carries over to the next interval (and is part of the state), so the
     /// internal steps do not follow the communication step. A step that does not
     /// converge is halved as in the fixed-step scheme, with the within-step continuation
-    /// after its first failure. On error the state is that at `t0`.
+    /// after its first failure, and the rest of the interval then stays below it. On
+    /// error the state is that at `t0`.
     pub fn advance_controlled(
         &mut self,
         t0: f64,

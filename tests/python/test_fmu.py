@@ -628,3 +628,35 @@ def test_release_while_lengthening_runs_through_and_ends_on_the_passive_force(md
     )["tendon.force"][-1]
     assert active > passive + 50.0, (active, passive)
     assert f[-1] == pytest.approx(passive, rel=rel, abs=0.05), (f[-1], passive)
+
+
+def test_error_controlled_internal_steps_make_the_force_independent_of_the_communication_step():
+    """`time.tolerance` through fmpy (level 0, Houbolt, internal steps of at most 5 ms):
+    an activation step 0 -> 0.6 communicated every 10 ms and every 1 ms with the same
+    input signal. On fixed steps the internal step follows the communication step and the
+    forces at the 10 ms points differ; with the error control the steps follow the
+    response, and the difference must fall below a quarter of it and below 0.5 %."""
+    t = np.array([0.0, 0.05])
+    signal = np.array(
+        [(x, 0.31, 0.0, 0.6) for x in t],
+        dtype=[("time", float), ("mtu.length", float), ("mtu.velocity", float), ("activation", float)],
+    )
+
+    def force(tol, interval):
+        res = simulate_fmu(
+            str(FMU), stop_time=0.05, output_interval=interval, input=signal,
+            start_values={"mesh.level": 0, "integrator": 1, "time.max_step": 0.005, "time.tolerance": tol},
+            output=["tendon.force", "time.tolerance"],
+        )
+        assert np.all(res["time.tolerance"] == tol)
+        keep = np.isclose(np.round(res["time"] / 0.01) * 0.01, res["time"], atol=1e-9)
+        return res["tendon.force"][keep]
+
+    def gap(a, b):
+        assert len(a) == len(b) == 6
+        return np.max(np.abs(a - b)) / np.max(np.abs(a))
+
+    fixed = gap(force(0.0, 0.01), force(0.0, 0.001))
+    controlled = gap(force(0.01, 0.01), force(0.01, 0.001))
+    assert fixed > 0.005, fixed
+    assert controlled < 0.25 * fixed and controlled < 0.005, (controlled, fixed)
