@@ -32,6 +32,19 @@ fn tiny() -> ModelConfig {
     c
 }
 
+/// The level-0 mixed basis of the energy and sub-step tests: six displacement modes from a
+/// 0.3 s training run (seed 3), `pressure_modes` pressure modes and their supremizers; with
+/// the muscle whose system it was built on and the training snapshots.
+fn tiny_mixed(cfg: &ModelConfig, pressure_modes: usize) -> (Muscle, Vec<Snapshot>, Basis) {
+    let (_, snaps) = training(cfg, 3, 0.3);
+    let disp = build_basis(cfg, linear_lifting(cfg).unwrap(), &snaps, 6).unwrap();
+    let m = Muscle::new(cfg).unwrap();
+    let sys = &m.simulation().sys;
+    let (pmodes, _) = pressure_basis(sys, &snaps, pressure_modes);
+    let basis = mixed_basis(sys, &disp, &pmodes, true);
+    (m, snaps, basis)
+}
+
 fn training(cfg: &ModelConfig, seed: u64, secs: f64) -> (Trajectory, Vec<Snapshot>) {
     let tr = random_trajectory("t", seed, secs, 0.01, (0.298, 0.325), 2);
     let mut snaps = Vec::new();
@@ -386,17 +399,13 @@ fn mixed_form_removes_the_penalty_locking_on_isometric_holds() {
 #[test]
 fn tendon_force_is_the_d_derivative_of_the_reduced_energy() {
     let cfg = tiny();
-    let (_, snaps) = training(&cfg, 3, 0.3);
-    let disp = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 6).unwrap();
-    let m = Muscle::new(&cfg).unwrap();
+    let (m, snaps, basis) = tiny_mixed(&cfg, 4);
     let sys = &m.simulation().sys;
-    let (pmodes, _) = pressure_basis(sys, &snaps, 4);
     let ne = sys.mesh.hexes.len();
     let half = Sampling {
         elements: (0..ne).step_by(2).collect(),
         weights: vec![1.7; ne.div_ceil(2)],
     };
-    let basis = mixed_basis(sys, &disp, &pmodes, true);
     let k = basis.k();
     for sampling in [None, Some(&half)] {
         let mut rom = Rom::new(&cfg, basis.clone(), sampling).unwrap();
@@ -460,12 +469,7 @@ fn tendon_force_is_the_d_derivative_of_the_reduced_energy() {
 #[test]
 fn planned_substeps_reproduce_the_step_and_converge_in_time() {
     let cfg = tiny();
-    let (_, snaps) = training(&cfg, 3, 0.3);
-    let disp = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 6).unwrap();
-    let m = Muscle::new(&cfg).unwrap();
-    let sys = &m.simulation().sys;
-    let (pmodes, _) = pressure_basis(sys, &snaps, 3);
-    let basis = mixed_basis(sys, &disp, &pmodes, true);
+    let (_, _, basis) = tiny_mixed(&cfg, 3);
     let tr = random_trajectory("t", 17, 0.2, 0.01, (0.298, 0.325), 2);
     let mut rom = Rom::new(&cfg, basis, None).unwrap();
     let own = run_rom(&mut rom, &tr).unwrap();
@@ -532,12 +536,8 @@ fn full_model_substeps_are_read_and_followed() {
         "a passive hold needs no cut-back"
     );
     assert!(plan[2].len() > 2, "the jump must cut back: {:?}", plan[2]);
-    let (_, snaps) = training(&cfg, 3, 0.3);
-    let disp = build_basis(&cfg, linear_lifting(&cfg).unwrap(), &snaps, 6).unwrap();
-    let m = Muscle::new(&cfg).unwrap();
-    let sys = &m.simulation().sys;
-    let (pmodes, _) = pressure_basis(sys, &snaps, 3);
-    let mut rom = Rom::new(&cfg, mixed_basis(sys, &disp, &pmodes, true), None).unwrap();
+    let (_, _, basis) = tiny_mixed(&cfg, 3);
+    let mut rom = Rom::new(&cfg, basis, None).unwrap();
     let on_plan = run_rom_planned(&mut rom, &tr, None, Some(&plan)).unwrap();
     let own = run_rom(&mut rom, &tr).unwrap();
     assert!(on_plan.failure.is_none() && own.failure.is_none());
