@@ -527,7 +527,7 @@ impl Simulation {
         let passive_start = continuation && self.passive_starts && load.inertia.is_none();
         let continuation = continuation && self.continuation_stages > 0;
         // Work is counted on the solver objects: every factorisation and evaluation.
-        let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
+        let work = self.work();
         let start = self.u.clone();
         let mut settings = self.settings.clone();
         // With a continuation to fall back on, a wandering iteration is stopped early.
@@ -568,8 +568,7 @@ impl Simulation {
             other => other,
         };
         let (full, mut rep) = res?;
-        rep.factorizations = (self.chol.factorizations - f0) as usize;
-        rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
+        self.count_work_since(work, &mut rep);
         Ok((full, rep))
     }
 
@@ -1110,7 +1109,7 @@ impl Simulation {
         max_dt: f64,
     ) -> Result<StepReport, StepError> {
         if self.step_tol > 0.0 && matches!(mode, Mode::Houbolt { .. }) {
-            let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
+            let work = self.work();
             match self.advance_controlled(t0, t1, bc, act, mode, max_dt) {
                 Ok(rep) => return Ok(rep),
                 Err(e) => {
@@ -1124,8 +1123,7 @@ impl Simulation {
                     }
                     let mut rep = self.advance_fixed(t0, t1, bc, act, mode, max_dt)?;
                     rep.fixed_fallback = 1;
-                    rep.factorizations = (self.chol.factorizations - f0) as usize;
-                    rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
+                    self.count_work_since(work, &mut rep);
                     self.next_step = 0.0;
                     return Ok(rep);
                 }
@@ -1147,7 +1145,7 @@ impl Simulation {
         let backup = self.state();
         // Factorisations and evaluations are counted on the solver objects (as in
         // `solve_with_load`), so that the work of failed attempts (cut-backs) is included.
-        let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
+        let work = self.work();
         let mut rep = StepReport::default();
         // The tolerance keeps t1 − t0 = k·max_dt (up to rounding) at k sub-steps, not k + 1.
         let n = ((t1 - t0) / max_dt * (1.0 - 1e-9)).ceil().max(1.0) as usize;
@@ -1159,12 +1157,7 @@ impl Simulation {
         while t < t1 - 1e-12 * (t1 - t0).max(1e-300) {
             let te = (t + h).min(t1);
             bc(te, &mut target);
-            if let Some(tr) = self.trace.as_mut() {
-                tr.push(format!(
-                    "sub-step {t:.5} -> {te:.5} s (h = {:.2e} s)",
-                    te - t
-                ));
-            }
+            self.trace_substep(t, te);
             // A Houbolt sub-step that has failed once is retried, halved, with the
             // within-step continuation: an activation jump on a mesh with many fibre
             // segments in series can defeat every halving (the jump is not made smaller
@@ -1196,9 +1189,31 @@ impl Simulation {
                 }
             }
         }
-        rep.factorizations = (self.chol.factorizations - f0) as usize;
-        rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
+        self.count_work_since(work, &mut rep);
         Ok(rep)
+    }
+
+    /// The solver objects' work counters (factorisations, residual evaluations): every
+    /// attempt is counted there, failed ones included.
+    fn work(&self) -> (u64, u64) {
+        (self.chol.factorizations, self.sys.evaluations)
+    }
+
+    /// Sets `rep`'s work counts to the work done since `start` (a [`Simulation::work`]).
+    fn count_work_since(&self, start: (u64, u64), rep: &mut StepReport) {
+        rep.factorizations = (self.chol.factorizations - start.0) as usize;
+        rep.residual_evaluations = (self.sys.evaluations - start.1) as usize;
+    }
+
+    /// Appends the trace line of an internal step attempt from `t` to `te` (the format
+    /// the reduced model's tools read back).
+    fn trace_substep(&mut self, t: f64, te: f64) {
+        if let Some(tr) = self.trace.as_mut() {
+            tr.push(format!(
+                "sub-step {t:.5} -> {te:.5} s (h = {:.2e} s)",
+                te - t
+            ));
+        }
     }
 
     /// The local error estimate of the converged step against its prediction (mm): the
@@ -1242,7 +1257,7 @@ impl Simulation {
         max_dt: f64,
     ) -> Result<StepReport, StepError> {
         let backup = self.state();
-        let (f0, e0) = (self.chol.factorizations, self.sys.evaluations);
+        let work = self.work();
         let mut rep = StepReport::default();
         let tol = self.step_tol;
         let h_min = max_dt / (1u64 << self.max_cutbacks.min(30)) as f64;
@@ -1266,9 +1281,7 @@ impl Simulation {
             bc(te, &mut target);
             let predicted = self.hist.extrapolate(h);
             let before = self.state();
-            if let Some(tr) = self.trace.as_mut() {
-                tr.push(format!("sub-step {t:.5} -> {te:.5} s (h = {h:.2e} s)"));
-            }
+            self.trace_substep(t, te);
             match self.step_with(&target, act, mode.with_dt(h), failures >= 1) {
                 Ok(r) => {
                     let e = self.step_error(&predicted);
@@ -1305,8 +1318,7 @@ impl Simulation {
             }
         }
         self.next_step = h_ctrl;
-        rep.factorizations = (self.chol.factorizations - f0) as usize;
-        rep.residual_evaluations = (self.sys.evaluations - e0) as usize;
+        self.count_work_since(work, &mut rep);
         Ok(rep)
     }
 }
