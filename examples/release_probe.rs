@@ -9,7 +9,8 @@
 //! shortening velocity (optimal lengths per second: a large one makes the force–velocity
 //! factor ≈ 1, a diagnostic of how much the factor is behind a failure); `--confinement C`
 //! what holds the belly besides its origins (`geometry.confinement`: none, fascia,
-//! compartment).
+//! compartment); `--residual-ls` Newton's line search on ‖R‖ instead of the step's
+//! potential (the earlier method).
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
@@ -62,6 +63,9 @@ fn main() {
     }
     if let Some(i) = args.iter().position(|a| a == "--beta") {
         m.set_pseudo_transient(args[i + 1].parse().expect("--beta: a number"));
+    }
+    if args.iter().any(|a| a == "--residual-ls") {
+        m.set_energy_line_search(false);
     }
     if args.iter().any(|a| a == "--no-passive-start") {
         m.set_passive_starts(false);

@@ -202,6 +202,14 @@ impl Muscle {
         self.sim.passive_starts = on;
     }
 
+    /// Whether Newton's line search works on the step's potential (`true`) or on ‖R‖
+    /// (see `Settings::energy_line_search`). The cached initial equilibria are dropped.
+    pub fn set_energy_line_search(&mut self, on: bool) {
+        self.init_cache.clear();
+        self.cache = None;
+        self.sim.settings.energy_line_search = on;
+    }
+
     /// Starts (`true`, with an empty log) or stops recording every step attempt's
     /// residual norms and outcome in `simulation().trace` (diagnostics of hard steps).
     pub fn set_trace(&mut self, on: bool) {

@@ -1,4 +1,5 @@
-//! Full Newton with a backtracking line search, and Broyden's secant method reusing one
+//! Full Newton with a line search on the step's potential (or a backtracking one on ‖R‖),
+//! and Broyden's secant method reusing one
 //! factorisation with rank-one updates of the inverse, falling back to a fresh
 //! factorisation (a Newton step) when the secant direction stalls.
 
@@ -67,7 +68,8 @@ pub struct Settings {
     /// Take the first Newton step in full whenever it is admissible (no inverted
     /// element, finite residual). From a converged state it is the linearised response
     /// to the load increment, typically far better than the residual norm says (the
-    /// force–velocity factor makes ‖R‖ a poor merit far from equilibrium).
+    /// force–velocity factor makes ‖R‖ a poor merit far from equilibrium). Only with
+    /// the line search on ‖R‖: the one on the potential judges the first step too.
     pub full_first_step: bool,
     /// Give up (`NoConvergence`) when ‖R‖ is still above ‖R₀‖/10 after this many
     /// iterations: an iteration that has not gained an order of magnitude by then is
@@ -76,6 +78,10 @@ pub struct Settings {
     /// Monotone line search (Armijo against the current ‖R‖) after the first step,
     /// instead of the non-monotone one.
     pub monotone: bool,
+    /// Line search on the step's potential instead of ‖R‖ ([`energy_line_search`]):
+    /// for problems whose residual is the gradient of a potential and whose tangent is
+    /// symmetric positive definite (the factorisation is a Cholesky one).
+    pub energy_line_search: bool,
 }
 
 impl Default for Settings {
@@ -89,6 +95,7 @@ impl Default for Settings {
             full_first_step: true,
             diverged_after: usize::MAX,
             monotone: false,
+            energy_line_search: true,
         }
     }
 }
@@ -182,6 +189,84 @@ fn line_search<P: Problem>(
     Some((alpha, tn))
 }
 
+/// Line search on the potential Π whose gradient is the residual (Matthies & Strang
+/// 1979; Crisfield 1991, §9.3): along the Newton direction d, the slope of Π is
+/// `s(α) = dᵀ R(u + α d)`, with `s(0) = −dᵀ K d < 0` for a positive definite tangent.
+/// The full step is taken when the slope has fallen to at most half its starting size
+/// (|s(1)| ≤ ½ |s(0)|) or is still negative (Π still falls: no extrapolation beyond the
+/// Newton step); otherwise the zero of s in the bracket is found by safeguarded
+/// regula falsi, to the same tolerance. Inadmissible points (inverted elements, NaN)
+/// halve the bracket from above. ‖R‖ may grow: unlike ‖R‖, Π is a merit function whose
+/// descent the Newton direction always guarantees, also where a strongly nonlinear law
+/// saturates (the force–velocity factor at short steps, 1 − tanh of a large argument)
+/// and ‖R‖ only creeps or cycles.
+///
+/// Returns (α, ‖R‖) and leaves `u` and `r` at the accepted point; `None` when d is not
+/// a descent direction of Π (s(0) ≥ 0) or no admissible point was found.
+fn energy_line_search<P: Problem>(
+    p: &mut P,
+    u: &mut [f64],
+    d: &[f64],
+    r: &mut [f64],
+    trial: &mut [f64],
+    rt: &mut [f64],
+) -> Option<(f64, f64)> {
+    let s0 = dot(d, r);
+    if s0.is_nan() || s0 >= 0.0 {
+        return None;
+    }
+    let (mut lo, mut s_lo) = (0.0f64, s0);
+    let mut hi: Option<(f64, f64)> = None;
+    let mut alpha = 1.0f64;
+    let mut accepted = None;
+    for _ in 0..ENERGY_SEARCH_EVALUATIONS {
+        for i in 0..u.len() {
+            trial[i] = u[i] + alpha * d[i];
+        }
+        let ok = p.residual(trial, rt).is_ok() && rt.iter().all(|v| v.is_finite());
+        if !ok {
+            // Too far: shrink from above (no slope known there).
+            alpha = lo + 0.5 * (alpha - lo);
+            continue;
+        }
+        let s = dot(d, rt);
+        if s.abs() <= 0.5 * s0.abs() || (s < 0.0 && hi.is_none()) {
+            accepted = Some(alpha);
+            break;
+        }
+        if s < 0.0 {
+            (lo, s_lo) = (alpha, s);
+        } else {
+            hi = Some((alpha, s));
+        }
+        let (a_hi, s_hi) = hi.expect("a bracket once s > 0");
+        // Regula falsi, kept inside the middle 80 % of the bracket.
+        let guess = lo - s_lo * (a_hi - lo) / (s_hi - s_lo);
+        let w = a_hi - lo;
+        alpha = guess.clamp(lo + 0.1 * w, a_hi - 0.1 * w);
+    }
+    let alpha = match accepted {
+        Some(a) => a,
+        // The budget ran out inside a bracket: the last lower end (Π below its start).
+        None if lo > 0.0 => {
+            for i in 0..u.len() {
+                trial[i] = u[i] + lo * d[i];
+            }
+            p.residual(trial, rt).ok()?;
+            lo
+        }
+        None => return None,
+    };
+    for i in 0..u.len() {
+        u[i] += alpha * d[i];
+    }
+    r.copy_from_slice(rt);
+    Some((alpha, norm(r)))
+}
+
+/// Residual evaluations one [`energy_line_search`] may spend.
+const ENERGY_SEARCH_EVALUATIONS: usize = 10;
+
 /// Work vectors (r, d, trial, r_trial), stats and ‖R₀‖ of a solve, or `Err(stats)` when
 /// the starting point already satisfies the absolute tolerance.
 type Workspace = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Stats, f64);
@@ -229,8 +314,16 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         } else {
             reference(&st.residuals)
         };
-        let (alpha, tn) = line_search(p, u, &d, &mut r, rn, rref, &mut trial, &mut rt)
-            .ok_or(SolveError::LineSearch { residual: rn })?;
+        let searched = if s.energy_line_search {
+            energy_line_search(p, u, &d, &mut r, &mut trial, &mut rt)
+        } else {
+            None
+        };
+        let (alpha, tn) = match searched {
+            Some(found) => found,
+            None => line_search(p, u, &d, &mut r, rn, rref, &mut trial, &mut rt)
+                .ok_or(SolveError::LineSearch { residual: rn })?,
+        };
         rn = tn;
         st.residuals.push(rn);
         p.observe(rn);
