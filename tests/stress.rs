@@ -1,5 +1,6 @@
-//! Numerical-stability stress tests of the `Muscle` co-simulation model on the coarse
-//! mesh (level 0): activation jumps, fast stretch and shortening, communication steps
+//! Numerical-stability stress tests of the `Muscle` co-simulation model, mostly on the
+//! coarse mesh (level 0; the release cases of issue 14 also on the `default` and
+//! `reference` presets): activation jumps, fast stretch and shortening, communication steps
 //! over four decades, the whole accepted length range, random input sequences, and the
 //! discard-and-retry contract (on `Err` the state is exactly that at the start).
 //!
@@ -898,4 +899,43 @@ fn random_release_while_moving_sequences_never_discard_on_the_default_preset() {
     println!("{}: {} ({:.1} s)", row.check, row.detail, row.wall_s);
     assert!(row.failure.is_none(), "{row:?}");
     assert_eq!(row.steps, row.ok, "discarded steps: {row:?}");
+}
+
+/// The dead end of `reference` (level 2, Houbolt, 2.5 ms internal steps) on the envelope
+/// map: activation 0.9 → 0.1 within one 10 ms step, isometric at 318 mm. With Newton's
+/// line search on ‖R‖ it failed at every internal step size down to 39 µs (‖R‖ 8.5 N
+/// after 1092 factorisations: the iteration crept and cycled where the force–velocity
+/// factor saturates); with the line search on the step's potential it converges within
+/// the communication step. The released force lies between the passive force at that
+/// length and the active force it starts from, and holding a = 0.1 it stays there.
+#[test]
+fn reference_partial_release_at_318_mm_converges_in_one_10ms_step() {
+    use myofem::params::Fidelity;
+    let cfg = ModelConfig::preset(Fidelity::Reference);
+    let (l, h) = (0.318, 0.01);
+    let mut m = muscle(&cfg);
+    let t = cli::envelope::lead_in(&mut m, l, 0.0, 0.9).expect("active start state");
+    let active = m.tendon_force();
+    let r = m.step(t, h, &inputs(&m, l, 0.0, 0.1));
+    assert!(r.is_ok(), "release 0.9 → 0.1 at {l} m: {r:?}");
+    let rep = m.last_report().clone();
+    let released = m.tendon_force();
+    assert_finite_outputs(&mut m, "after the release");
+    let r = m.step(t + h, h, &inputs(&m, l, 0.0, 0.1));
+    assert!(r.is_ok(), "the step after the release: {r:?}");
+    let held = m.tendon_force();
+    let mut p = muscle(&cfg);
+    p.initialize(&inputs(&p, l, 0.0, 0.0)).unwrap();
+    let passive = p.tendon_force();
+    println!(
+        "reference 0.9 → 0.1 at {l} m: {active:.1} N → {released:.1} N → {held:.1} N \
+         (passive {passive:.1} N); {} cut-backs, {} factorisations",
+        rep.cutbacks, rep.factorizations
+    );
+    for f in [released, held] {
+        assert!(
+            f > passive + 1.0 && f < active - 50.0,
+            "{f} N outside ({passive}, {active}) N"
+        );
+    }
 }

@@ -476,7 +476,181 @@ pub fn broyden<P: Problem>(
 
 #[cfg(test)]
 mod tests {
-    use super::stagnates;
+    use super::*;
+
+    /// Fibres in series, node 0 held and the free end pulled by `f`: fibre i carries
+    /// `N_i(e) = F_i tanh(e/ε) + c e` at elongation e, the saturating law of the
+    /// force–velocity factor at short steps (ε the elongation at which it saturates).
+    /// The residual is the gradient of `Π = Σ F_i ε ln cosh(e_i/ε) + ½ c e_i² − f x_n`.
+    struct Chain {
+        strength: Vec<f64>,
+        eps: f64,
+        c: f64,
+        f: f64,
+        factor: Option<nalgebra::linalg::Cholesky<f64, nalgebra::Dyn>>,
+        factorizations: usize,
+    }
+
+    impl Chain {
+        fn elongation(u: &[f64], i: usize) -> f64 {
+            u[i] - if i == 0 { 0.0 } else { u[i - 1] }
+        }
+        fn force(&self, i: usize, e: f64) -> (f64, f64) {
+            let t = (e / self.eps).tanh();
+            (
+                self.strength[i] * t + self.c * e,
+                self.strength[i] * (1.0 - t * t) / self.eps + self.c,
+            )
+        }
+        fn potential(&self, u: &[f64]) -> f64 {
+            let e = |i| Self::elongation(u, i);
+            (0..u.len())
+                .map(|i| {
+                    let x = e(i) / self.eps;
+                    // ln cosh x, stable for large |x|.
+                    let lc = x.abs() + (-2.0 * x.abs()).exp().ln_1p() - std::f64::consts::LN_2;
+                    self.strength[i] * self.eps * lc + 0.5 * self.c * e(i) * e(i)
+                })
+                .sum::<f64>()
+                - self.f * u[u.len() - 1]
+        }
+    }
+
+    impl Problem for Chain {
+        fn n(&self) -> usize {
+            self.strength.len()
+        }
+        fn residual(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+            let n = u.len();
+            r.fill(0.0);
+            for i in 0..n {
+                let (t, _) = self.force(i, Self::elongation(u, i));
+                r[i] += t;
+                if i > 0 {
+                    r[i - 1] -= t;
+                }
+            }
+            r[n - 1] -= self.f;
+            Ok(())
+        }
+        fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+            self.residual(u, r)?;
+            let n = u.len();
+            let mut k = nalgebra::DMatrix::zeros(n, n);
+            for i in 0..n {
+                let (_, kt) = self.force(i, Self::elongation(u, i));
+                k[(i, i)] += kt;
+                if i > 0 {
+                    k[(i - 1, i - 1)] += kt;
+                    k[(i - 1, i)] -= kt;
+                    k[(i, i - 1)] -= kt;
+                }
+            }
+            self.factor = Some(k.cholesky().ok_or(EvalError::Singular)?);
+            self.factorizations += 1;
+            Ok(())
+        }
+        fn solve(&mut self, rhs: &mut [f64]) {
+            let v = nalgebra::DVector::from_column_slice(rhs);
+            let x = self.factor.as_ref().expect("factorised").solve(&v);
+            rhs.copy_from_slice(x.as_slice());
+        }
+    }
+
+    /// The chain in equilibrium under 0.95 (the weakest fibre, F = 0.9, far along its
+    /// saturated branch), then unloaded to 0.5: a release, as of an activation drop.
+    fn released_chain() -> (Chain, Vec<f64>) {
+        let mut p = Chain {
+            strength: vec![1.0, 1.3, 0.9, 1.6, 1.1, 1.2],
+            eps: 0.01,
+            c: 1e-3,
+            f: 0.95,
+            factor: None,
+            factorizations: 0,
+        };
+        let mut u = vec![0.0; p.n()];
+        let s = Settings {
+            abs_tol: 1e-10,
+            max_iterations: 100,
+            ..Settings::default()
+        };
+        newton(&mut p, &mut u, &s).expect("the loaded chain");
+        p.f = 0.5;
+        (p, u)
+    }
+
+    /// On the released saturating chain, Newton with the line search on the potential
+    /// converges from the loaded state, Π never rises between iterates, and the result
+    /// is the equilibrium of the chain (every fibre carries f).
+    #[test]
+    fn the_potential_line_search_solves_a_released_saturating_chain_lowering_the_potential() {
+        let (mut p, start) = released_chain();
+        let settings = Settings {
+            abs_tol: 1e-10,
+            max_iterations: 40,
+            ..Settings::default()
+        };
+        assert!(settings.energy_line_search, "the default");
+        let mut u = start.clone();
+        // The potential at each iterate: re-run the iteration one step at a time.
+        let mut pis = vec![p.potential(&u)];
+        let mut total = 0;
+        loop {
+            let one = Settings {
+                max_iterations: 1,
+                ..settings.clone()
+            };
+            match newton(&mut p, &mut u, &one) {
+                Ok(_) => {
+                    pis.push(p.potential(&u));
+                    break;
+                }
+                Err(SolveError::NoConvergence { .. }) => pis.push(p.potential(&u)),
+                Err(e) => panic!("{e}"),
+            }
+            total += 1;
+            assert!(total < settings.max_iterations, "no convergence: Π {pis:?}");
+        }
+        for w in pis.windows(2) {
+            assert!(w[1] <= w[0] + 1e-12, "Π rose: {pis:?}");
+        }
+        for i in 0..p.n() {
+            let (t, _) = p.force(i, Chain::elongation(&u, i));
+            assert!((t - p.f).abs() < 1e-9, "fibre {i} carries {t}, not {}", p.f);
+        }
+        // The same from the start in one call, within the iteration limit.
+        let mut v = start;
+        let st = newton(&mut p, &mut v, &settings).expect("converges");
+        println!(
+            "potential line search: {} iterations, |R| {:?}",
+            st.iterations, st.residuals
+        );
+    }
+
+    /// The line search on ‖R‖ on the same release and budget, for comparison (the
+    /// earlier method): it reaches the equilibrium only in more iterations or not at all
+    /// (here ‖R‖ creeps and the stagnation rule stops it).
+    #[test]
+    fn on_the_released_chain_the_residual_line_search_needs_more_iterations() {
+        let budget = 40;
+        let run = |energy: bool| {
+            let (mut p, mut u) = released_chain();
+            let s = Settings {
+                abs_tol: 1e-10,
+                max_iterations: budget,
+                energy_line_search: energy,
+                ..Settings::default()
+            };
+            newton(&mut p, &mut u, &s).map(|st| st.iterations)
+        };
+        let energy = run(true).expect("the potential line search converges");
+        let residual = run(false);
+        println!("iterations: potential {energy}, residual {residual:?}");
+        assert!(
+            residual.as_ref().map_or(true, |&k| k > energy),
+            "residual line search {residual:?} vs potential {energy}"
+        );
+    }
 
     #[test]
     fn stagnation_is_no_halving_within_the_window() {
