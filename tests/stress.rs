@@ -912,7 +912,7 @@ fn random_release_while_moving_sequences_never_discard_on_the_default_preset() {
 fn reference_partial_release_at_318_mm_converges_in_one_10ms_step() {
     use myofem::params::Fidelity;
     let cfg = ModelConfig::preset(Fidelity::Reference);
-    let (l, h) = (318.0e-3, 0.01); // m, s
+    let (l, h) = (f64::from(318u32) * 1e-3, 0.01); // m, s (318 mm)
     let mut m = muscle(&cfg);
     let t = cli::envelope::lead_in(&mut m, l, 0.0, 0.9).expect("active start state");
     let active = m.tendon_force();
