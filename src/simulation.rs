@@ -527,6 +527,30 @@ impl Simulation {
         old_mem: &[Memory],
         continuation: bool,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
+        // The line search on the potential is used on steps with inertia (Houbolt), where
+        // it removed the `reference` dead end and cut the dearest `default` releases 3–4×.
+        // On steps without (quasi-static, static) the one on ‖R‖ is kept: over the `fast`
+        // envelope map the potential's was dearer in total (38 047 against 33 326
+        // factorisations), the dearer cases all on the slack tendon at 285 mm: there its
+        // first step lands at a lower Π but a 10³× larger ‖R‖ (stiff volumetric modes),
+        // and the relaxation's stages, whose 8-iteration limit was set for the ‖R‖
+        // search, are stopped while converging (`release_probe fast 0 0.5 0 0.01 0.285`).
+        // (The relaxation's pseudo-inertia does not count: the step's own load decides.)
+        let keep = self.settings.energy_line_search;
+        self.settings.energy_line_search &= load.inertia.is_some();
+        let res = self.solve_with_load_searched(target, load, old_mem, continuation);
+        self.settings.energy_line_search = keep;
+        res
+    }
+
+    /// [`Simulation::solve_with_load`] with the line search already chosen.
+    fn solve_with_load_searched(
+        &mut self,
+        target: &[f64],
+        load: &Load,
+        old_mem: &[Memory],
+        continuation: bool,
+    ) -> Result<(Vec<f64>, StepReport), StepError> {
         // The relaxation replaces inertia by a pseudo-inertia: only for steps without.
         let relax = continuation && self.pseudo_transient > 0.0 && load.inertia.is_none();
         let passive_start = continuation && self.passive_starts && load.inertia.is_none();
