@@ -55,7 +55,7 @@ commands:
                        and, with .venv present, DIR/convergence.png (default DIR:
                        docs/convergence)
   envelope [--presets fast,default,reference] [--reduced P,..] [--tiny P,..] [--no-continuation]
-           [--random-steps N (2000)] [--seed S] [--out DIR]
+           [--residual-search] [--random-steps N (2000)] [--seed S] [--out DIR]
                        stability map: one step with an activation change (0 → a, a → 0,
                        0.9 → 0.1) over lengths, MTU velocities −1…1 m/s and steps 1–20 ms,
                        per preset (those in --reduced, default: default, on a smaller
@@ -63,7 +63,8 @@ commands:
                        only); then random release-while-moving sequences; prints the
                        table, writes DIR/envelope.{txt,csv,json} (default DIR:
                        results/envelope); --no-continuation measures the method without
-                       the within-step relaxation and continuation
+                       the within-step relaxation and continuation, --residual-search
+                       with Newton's line search on |R| on every step (the earlier one)
   bench-kernels        time per assembly, factorisation and solve, Newton iterations per
                        load step, on the default (824 hex8) and finest (6368 hex8) meshes";
 
@@ -480,6 +481,7 @@ fn envelope(args: &[String]) -> CliResult<()> {
     let mut reduced = vec![Fidelity::Default];
     let mut tiny = vec![Fidelity::Reference];
     let (mut continuation, mut out) = (true, PathBuf::from("results/envelope"));
+    let mut potential_search = true;
     let (mut n, mut seed) = (2000usize, 0x5EED_1234_u64);
     let list = |v: String| -> Result<Vec<Fidelity>, String> {
         v.split(',')
@@ -495,6 +497,7 @@ fn envelope(args: &[String]) -> CliResult<()> {
             "--reduced" => reduced = list(val()?)?,
             "--tiny" => tiny = list(val()?)?,
             "--no-continuation" => continuation = false,
+            "--residual-search" => potential_search = false,
             "--random-steps" => n = val()?.parse().map_err(|e| format!("--random-steps: {e}"))?,
             "--seed" => seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
             "--out" => out = val()?.into(),
@@ -517,8 +520,14 @@ fn envelope(args: &[String]) -> CliResult<()> {
         };
         let t0 = std::time::Instant::now();
         rows.extend(
-            sweep(p, &grid, continuation, &mut progress_bar_owned(p.name()))
-                .map_err(|e| e.to_string())?,
+            sweep(
+                p,
+                &grid,
+                continuation,
+                potential_search,
+                &mut progress_bar_owned(p.name()),
+            )
+            .map_err(|e| e.to_string())?,
         );
         eprintln!(
             "envelope: {} in {:.1} s",

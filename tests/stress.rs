@@ -903,10 +903,11 @@ fn random_release_while_moving_sequences_never_discard_on_the_default_preset() {
 
 /// The dead end of `reference` (level 2, Houbolt, 2.5 ms internal steps) on the envelope
 /// map: activation 0.9 → 0.1 within one 10 ms step, isometric at 318 mm. With Newton's
-/// line search on ‖R‖ it failed at every internal step size down to 39 µs (‖R‖ 8.5 N
-/// after 1092 factorisations: the iteration crept and cycled where the force–velocity
-/// factor saturates); with the line search on the step's potential it converges within
-/// the communication step. The released force lies between the passive force at that
+/// line search on ‖R‖ the internal cut-backs ran down to their floor (39 µs) and failed
+/// there (‖R‖ 8.5 N after 1092 factorisations: the iteration crept and cycled where the
+/// force–velocity factor saturates), and a master's halvings did not get through either;
+/// with the line search on the step's potential it converges within the communication
+/// step. The released force lies between the passive force at that
 /// length and the active force it starts from, and holding a = 0.1 it stays there.
 #[test]
 fn reference_partial_release_at_318_mm_converges_in_one_10ms_step() {

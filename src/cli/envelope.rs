@@ -214,15 +214,21 @@ fn factorizations(m: &Muscle) -> u64 {
 }
 
 /// Runs the grid on one preset. With `continuation = false` the within-step
-/// continuation is switched off (the method before it, for comparison).
+/// continuation is switched off (the method before it, for comparison); with
+/// `potential_search = false` Newton's line search works on ‖R‖ on every step (the
+/// earlier method, see `Settings::energy_line_search`).
 pub fn sweep(
     preset: Fidelity,
     grid: &Grid,
     continuation: bool,
+    potential_search: bool,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<CaseRow>, ModelError> {
     let cfg = ModelConfig::preset(preset);
     let mut m = Muscle::new(&cfg)?;
+    if !potential_search {
+        m.set_energy_line_search(false);
+    }
     if !continuation {
         m.set_continuation_stages(0);
         m.set_pseudo_transient(0.0);
