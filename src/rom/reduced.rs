@@ -403,6 +403,9 @@ impl Rom {
             // locked region of the reduced space; a monotone search is safer here.
             full_first_step: false,
             monotone: true,
+            // The reduced model's studies were measured with the search on ‖R‖; the
+            // potential's (the full model's on Houbolt steps) is not measured here yet.
+            energy_line_search: false,
             ..Settings::default()
         };
         let (volume_tol, max_cutbacks) = (c.solver.volume_tol, c.solver.max_cutbacks);
