@@ -528,7 +528,7 @@ impl Simulation {
         continuation: bool,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
         // The line search on the potential is used on steps with inertia (Houbolt), where
-        // it removed the `reference` dead end and cut the dearest `default` releases 3–4×.
+        // it removed the `reference` dead end and cut the dearest `default` releases ≈ 3×.
         // On steps without (quasi-static, static) the one on ‖R‖ is kept: over the `fast`
         // envelope map the potential's was dearer in total (38 047 against 33 326
         // factorisations), the dearer cases all on the slack tendon at 285 mm: there its

@@ -79,8 +79,9 @@ pub struct Settings {
     /// instead of the non-monotone one.
     pub monotone: bool,
     /// Line search on the step's potential instead of ‖R‖ ([`energy_line_search`]):
-    /// for problems whose residual is the gradient of a potential and whose tangent is
-    /// symmetric positive definite (the factorisation is a Cholesky one).
+    /// for problems whose residual is the gradient of a potential, with its symmetric
+    /// Hessian as the tangent. Where the tangent is indefinite and the Newton direction
+    /// is no descent direction of the potential, that iteration uses the search on ‖R‖.
     pub energy_line_search: bool,
 }
 
@@ -190,7 +191,7 @@ fn line_search<P: Problem>(
 }
 
 /// Line search on the potential Π whose gradient is the residual (Matthies & Strang
-/// 1979; Crisfield 1991, §9.3): along the Newton direction d, the slope of Π is
+/// 1979; Crisfield 1991): along the Newton direction d, the slope of Π is
 /// `s(α) = dᵀ R(u + α d)`, with `s(0) = −dᵀ K d < 0` for a positive definite tangent.
 /// The full step is taken when the slope has fallen to at most half its starting size
 /// (|s(1)| ≤ ½ |s(0)|) or is still negative (Π still falls: no extrapolation beyond the
