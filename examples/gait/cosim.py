@@ -36,6 +36,7 @@ dF_ta and the foot uses F(τ, θ) = F_n + Ḟ·(τ − t_n) + k_n·(L(θ) − L_
 """
 
 import math
+import os
 import shutil
 import sys
 import tempfile
@@ -60,12 +61,35 @@ class CouplingError(RuntimeError):
     pass
 
 
+# PythonFMU 0.7.0's export library, loaded into a Python process (as fmpy does), frees its
+# interpreter state twice when that process exits: its library destructor resets a static
+# that the C++ runtime has already destroyed (valgrind: an invalid read in
+# `finalizePythonInterpreter` of a block freed during `exit`). After everything has run,
+# glibc then sometimes aborts the process ("corrupted double-linked list", exit 134).
+# MyoFEM.fmu is not involved (valgrind is clean on it alone). A process that has loaded
+# such an FMU ends through `exit_skipping_library_teardown`.
+pythonfmu_loaded = False
+
+
+def exit_skipping_library_teardown(status=0):
+    """Flushes Python's streams and ends the process without running the exit handlers of
+    loaded libraries (see `pythonfmu_loaded`); a plain `sys.exit` when none was loaded."""
+    if not pythonfmu_loaded:
+        sys.exit(status)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
 class Component:
     """One FMU2Slave instance with name-based access."""
 
     def __init__(self, fmu_path, name, params=None, start_time=0.0, stop_time=None):
+        global pythonfmu_loaded
         self.name = name
         self.md = read_model_description(str(fmu_path), validate=False)
+        if (self.md.generationTool or "").startswith("PythonFMU"):
+            pythonfmu_loaded = True
         self.unzip = extract(str(fmu_path), unzipdir=tempfile.mkdtemp(prefix=f"gait_{name}_"))
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,

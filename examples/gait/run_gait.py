@@ -95,3 +95,4 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
+    cosim.exit_skipping_library_teardown(0)

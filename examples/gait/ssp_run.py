@@ -75,6 +75,11 @@ def parameter_set(ssp):
 
 
 def run_ssp(ssp, t_end, h):
+    # The archive holds the PythonFMU helper FMUs, loaded into this process: it must end
+    # through cosim.exit_skipping_library_teardown (see cosim.pythonfmu_loaded).
+    import cosim
+
+    cosim.pythonfmu_loaded = True
     with initial_exchange(ssp):
         return simulate_ssp(str(ssp), stop_time=t_end, step_size=h,
                             parameter_set=parameter_set(ssp))

@@ -94,3 +94,4 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
+    cosim.exit_skipping_library_teardown(0)

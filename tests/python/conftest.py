@@ -34,3 +34,21 @@ def myofem_bin() -> Path:
     if not MYOFEM_BIN.is_file():
         pytest.fail(f"{MYOFEM_BIN} missing: run `cargo build --release`")
     return MYOFEM_BIN
+
+
+_exit_status = 0
+
+
+def pytest_sessionfinish(session, exitstatus):
+    global _exit_status
+    _exit_status = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """After the summary: if a test loaded a PythonFMU helper FMU into this process, end it
+    without the libraries' exit handlers (PythonFMU 0.7.0 frees its state twice at exit;
+    see examples/gait/cosim.py). The session's exit status is kept."""
+    cosim = sys.modules.get("cosim")
+    if cosim is not None and getattr(cosim, "pythonfmu_loaded", False):
+        cosim.exit_skipping_library_teardown(_exit_status)
