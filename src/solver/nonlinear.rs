@@ -489,7 +489,6 @@ mod tests {
         c: f64,
         f: f64,
         factor: Option<nalgebra::linalg::Cholesky<f64, nalgebra::Dyn>>,
-        factorizations: usize,
     }
 
     impl Chain {
@@ -548,7 +547,6 @@ mod tests {
                 }
             }
             self.factor = Some(k.cholesky().ok_or(EvalError::Singular)?);
-            self.factorizations += 1;
             Ok(())
         }
         fn solve(&mut self, rhs: &mut [f64]) {
@@ -567,7 +565,6 @@ mod tests {
             c: 1e-3,
             f: 0.95,
             factor: None,
-            factorizations: 0,
         };
         let mut u = vec![0.0; p.n()];
         let s = Settings {
