@@ -42,6 +42,8 @@ use crate::model::{Inputs, ModelConfig, ModelError, Muscle};
 use crate::params::IntegratorKind;
 use crate::solver::nonlinear::{self, EvalError, Problem, Settings};
 use crate::ta::geometry::fascicle_geometry;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
 
 /// Lifting and modes of a reduced model.
 #[derive(Clone, Debug)]
@@ -260,6 +262,12 @@ pub struct Rom {
     muscle: Muscle,
     basis: Basis,
     samples: Option<Vec<Sample>>,
+    /// ECSW: the basis rows of the sampled elements stacked, 24 per sample,
+    /// [V_e | ℓ_e] (24·ns × (k + 1)), the right factor of the tangent's projection.
+    vstack: Mat<f64>,
+    /// Workspace on the same rows: w K_e [V_e | ℓ_e], then the mixed form's columns
+    /// w Φp_ej ∂v/∂x (24·ns × (k + 1 + kp)).
+    kvstack: Mat<f64>,
     /// Elements whose volume ratio is checked and whose multiplier is updated.
     elems: Vec<usize>,
     /// Lines whose memory and rate are kept.
@@ -392,6 +400,18 @@ impl Rom {
                 (Some(samples), s.elements.clone(), lines)
             }
         };
+        let kp = basis.kp();
+        let ns = samples.as_ref().map_or(0, |v| v.len());
+        let mut vstack = Mat::<f64>::zeros(24 * ns, k + 1);
+        for (si, s) in samples.iter().flatten().enumerate() {
+            for a in 0..24 {
+                for j in 0..k {
+                    vstack[(24 * si + a, j)] = s.ve[a * k + j];
+                }
+                vstack[(24 * si + a, k)] = s.lift[a];
+            }
+        }
+        let kvstack = Mat::<f64>::zeros(24 * ns, k + 1 + kp);
         let nl = sys.mesh.lines.len();
         let c = muscle.config();
         let settings = Settings {
@@ -411,10 +431,11 @@ impl Rom {
         let (volume_tol, max_cutbacks) = (c.solver.volume_tol, c.solver.max_cutbacks);
         let (integrator, max_step) = (c.time.integrator, c.time.max_step);
         let l_ref_mm = muscle.reference_length() * 1e3;
-        let kp = basis.kp();
         Ok(Rom {
             basis,
             samples,
+            vstack,
+            kvstack,
             elems,
             lines,
             tendon_end,
@@ -668,12 +689,11 @@ impl Rom {
         let sys = &self.muscle.simulation().sys;
         let mut f = Vec24::zeros();
         let mut ke = Mat24::zeros();
-        let mut kv = vec![0.0; 24 * k];
-        let mut bv = vec![0.0; k];
         let mut reaction = 0.0;
         let mut var = 0.0;
         let free_vol = Volumetric { kappa: 0.0 };
-        for s in samples {
+        let want_k = kq.is_some();
+        for (si, s) in samples.iter().enumerate() {
             let e = s.e;
             let h = &sys.mesh.hexes[e];
             let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
@@ -684,7 +704,6 @@ impl Rom {
                     X[c] + s.lift[row] * sd.d + v.iter().zip(q).map(|(a, b)| a * b).sum::<f64>()
                 })
             });
-            let want_k = kq.is_some();
             let (lambda, vol) = if kp > 0 {
                 (s.pe.iter().zip(pi).map(|(a, b)| a * b).sum(), &free_vol)
             } else {
@@ -714,8 +733,10 @@ impl Rom {
                     }
                 }
             }
+            let rows = 24 * si;
             if kp > 0 {
-                // Constraint rows and, with the tangent, B = V_eᵀ ∂v/∂x and the blocks.
+                // Constraint rows and, with the tangent, the pressure block and the
+                // columns w Φp_ej ∂v/∂x whose projection Vᵀ(…) is the coupling block.
                 let ve_ref = sys.refs[e].volume;
                 let kappa = sys.vol[e].kappa;
                 let c = ve_ref * (out.theta - 1.0) - ve_ref * lambda / kappa;
@@ -723,76 +744,61 @@ impl Rom {
                     r[k + j] += s.w * s.pe[j] * c;
                 }
                 if let Some(kq) = kq.as_deref_mut() {
-                    bv.iter_mut().for_each(|v| *v = 0.0);
-                    let mut bl = 0.0;
-                    for a in 0..24 {
-                        let da = out.dv[a];
-                        if da != 0.0 {
-                            bl += da * s.lift[a];
-                            let va = &s.ve[a * k..(a + 1) * k];
-                            for i in 0..k {
-                                bv[i] += va[i] * da;
-                            }
-                        }
-                    }
+                    let bl: f64 = (0..24).map(|a| out.dv[a] * s.lift[a]).sum();
                     for j in 0..kp {
                         let c = s.w * s.pe[j];
-                        if c == 0.0 {
-                            continue;
-                        }
-                        for i in 0..k {
-                            kq[i * n + k + j] += c * bv[i];
-                            kq[(k + j) * n + i] += c * bv[i];
+                        for a in 0..24 {
+                            self.kvstack[(rows + a, k + 1 + j)] = c * out.dv[a];
                         }
                         for l in 0..kp {
                             kq[(k + j) * n + k + l] -= c * s.pe[l] * ve_ref / kappa;
                         }
-                    }
-                    if let Some(g) = g.as_deref_mut() {
-                        for j in 0..kp {
-                            g[k + j] += s.w * s.pe[j] * bl;
+                        if let Some(g) = g.as_deref_mut() {
+                            g[k + j] += c * bl;
                         }
                     }
                 }
             }
-            if let Some(kq) = kq.as_deref_mut() {
-                // (K_e V_e) then V_eᵀ (K_e V_e), weighted.
-                kv.iter_mut().for_each(|v| *v = 0.0);
-                for a in 0..24 {
-                    let out = &mut kv[a * k..(a + 1) * k];
-                    for b in 0..24 {
-                        let kab = ke[(a, b)];
-                        if kab != 0.0 {
-                            let vb = &s.ve[b * k..(b + 1) * k];
-                            for j in 0..k {
-                                out[j] += kab * vb[j];
-                            }
-                        }
-                    }
+            if want_k {
+                // The element's rows of w K_e [V_e | ℓ_e]; projected below in one product.
+                let kem = MatRef::from_column_major_slice(ke.as_slice(), 24, 24);
+                matmul(
+                    self.kvstack.as_mut().submatrix_mut(rows, 0, 24, k + 1),
+                    Accum::Replace,
+                    kem,
+                    self.vstack.as_ref().submatrix(rows, 0, 24, k + 1),
+                    s.w,
+                    Par::Seq,
+                );
+            }
+        }
+        if let Some(kq) = kq {
+            // [V_s]ᵀ [w K_e [V_e | ℓ_e] | w Φp ∂v/∂x] over the stacked sample rows: the
+            // displacement block Σ w V_eᵀ K_e V_e, the coupling to the tendon end
+            // Σ w V_eᵀ K_e ℓ_e and the displacement–pressure block, in one product.
+            let nr = 24 * samples.len();
+            let mut t = Mat::<f64>::zeros(k, k + 1 + kp);
+            matmul(
+                t.as_mut(),
+                Accum::Replace,
+                self.vstack.as_ref().submatrix(0, 0, nr, k).transpose(),
+                self.kvstack.as_ref().submatrix(0, 0, nr, k + 1 + kp),
+                1.0,
+                Par::Seq,
+            );
+            for i in 0..k {
+                for j in 0..k {
+                    kq[i * n + j] += t[(i, j)];
                 }
-                if let Some(g) = g.as_deref_mut() {
-                    for a in 0..24 {
-                        let kl: f64 = (0..24).map(|b| ke[(a, b)] * s.lift[b]).sum();
-                        if kl != 0.0 {
-                            let va = &s.ve[a * k..(a + 1) * k];
-                            for j in 0..k {
-                                g[j] += s.w * va[j] * kl;
-                            }
-                        }
-                    }
+                for j in 0..kp {
+                    let v = t[(i, k + 1 + j)];
+                    kq[i * n + k + j] += v;
+                    kq[(k + j) * n + i] += v;
                 }
-                for a in 0..24 {
-                    let va = &s.ve[a * k..(a + 1) * k];
-                    let row = &kv[a * k..(a + 1) * k];
-                    for i in 0..k {
-                        let c = s.w * va[i];
-                        if c != 0.0 {
-                            let out = &mut kq[i * n..i * n + k];
-                            for j in 0..k {
-                                out[j] += c * row[j];
-                            }
-                        }
-                    }
+            }
+            if let Some(g) = g {
+                for i in 0..k {
+                    g[i] += t[(i, k)];
                 }
             }
         }
