@@ -399,6 +399,9 @@ fn main() {
     // `--init projected`: every reduced run starts from the full model's initial
     // equilibrium of its scene projected on the bases, not from its own equilibrium.
     let projected_init = get("--init", "own") == "projected";
+    // `--reuse-tangent`: the reduced models keep their factorised tangent across
+    // iterations and steps (Broyden, chord predictor; `Rom::reuse_tangent`).
+    let reuse_tangent = args.iter().any(|a| a == "--reuse-tangent");
     // `--substeps own,full`: the reduced runs are made with their own internal steps
     // (`own`, the preset's 5 ms, halved on a failure of the reduced Newton) and/or on the
     // sub-steps the full model took on the same communication step, cut-backs included
@@ -573,6 +576,7 @@ fn main() {
         // 2. The penalty form (the first stage), projection only.
         for &k in &modes {
             let mut rom = Rom::new(&rom_cfg, basis.truncated(k), None).expect("rom");
+            rom.reuse_tangent = reuse_tangent;
             let (runs, w) = run_all(&mut rom, on_full);
             rows.push(row_of(
                 variant, "penalty", k, 0, false, 0.0, ne, &runs, w, None,
@@ -591,6 +595,7 @@ fn main() {
                     );
                     let kk = b.k();
                     let mut rom = Rom::new(&rom_cfg, b, None).expect("rom");
+                    rom.reuse_tangent = reuse_tangent;
                     let (runs, w) = run_all(&mut rom, on_full);
                     rows.push(row_of(
                         variant, "mixed", kk, kp, sup, 0.0, ne, &runs, w, None,
@@ -615,6 +620,7 @@ fn main() {
                     Some((_, r)) => r.clone(),
                     None => {
                         let mut rom = Rom::new(&rom_cfg, b.clone(), None).expect("rom");
+                        rom.reuse_tangent = reuse_tangent;
                         let (runs, w) = run_all(&mut rom, on_full);
                         rows.push(row_of(
                             variant, "mixed", kk, kp, ecsw_sup, 0.0, ne, &runs, w, None,
@@ -630,7 +636,16 @@ fn main() {
                         rep.sampling.elements.len(), rep.fixed, rep.relative_residual, rep.iterations, rep.wall_s
                     );
                     let mut rom = Rom::new(&rom_cfg, b.clone(), Some(&rep.sampling)).expect("rom");
+                    rom.reuse_tangent = reuse_tangent;
                     let (runs, w) = run_all(&mut rom, on_full);
+                    let wk = &rom.work;
+                    println!(
+                        "    work per internal step: {:.2} evaluations, {:.2} tangents, {:.2} iterations; {} cut-backs",
+                        wk.evaluations as f64 / wk.steps.max(1) as f64,
+                        wk.tangents as f64 / wk.steps.max(1) as f64,
+                        wk.iterations as f64 / wk.steps.max(1) as f64,
+                        wk.cutbacks
+                    );
                     rows.push(row_of(
                         variant,
                         "mixed-ecsw",

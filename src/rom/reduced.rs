@@ -131,6 +131,8 @@ pub struct RomWork {
     pub steps: usize,
     pub iterations: usize,
     pub evaluations: usize,
+    /// Evaluations with the tangent (and its factorisation).
+    pub tangents: usize,
     pub cutbacks: usize,
 }
 
@@ -303,7 +305,24 @@ pub struct Rom {
     /// The data of the last converged internal step (for the error indicator).
     last_step: Option<StepData>,
     bc_mm: f64,
+    /// Reuse the last factorised reduced tangent across iterations and steps (Broyden on
+    /// the reduced unknowns, the predictor from the kept factorisation) instead of a
+    /// fresh tangent at the predictor and at every Newton iteration. The equations and
+    /// tolerances are the same; only the path to them differs.
+    pub reuse_tangent: bool,
+    /// The kept factorisation (with `reuse_tangent`): a cache, not part of the state.
+    factor: Option<Factor>,
     pub work: RomWork,
+}
+
+/// A factorised reduced tangent, the internal step it was built for (its inertia and
+/// rate coefficients depend on it) and the coupling ∂r/∂d at the same point.
+#[derive(Clone)]
+struct Factor {
+    lu: Vec<f64>,
+    piv: Vec<usize>,
+    g: Vec<f64>,
+    dt: Option<f64>,
 }
 
 /// Per-step data of the reduced residual.
@@ -313,6 +332,8 @@ struct StepData {
     load: Load,
     /// Houbolt: (c_acc, history part of q̈, of d̈).
     inertia: Option<(f64, Vec<f64>, f64)>,
+    /// The internal step (None: static).
+    dt: Option<f64>,
 }
 
 impl Rom {
@@ -460,6 +481,8 @@ impl Rom {
             reaction_var: 0.0,
             last_step: None,
             bc_mm: 0.0,
+            reuse_tangent: false,
+            factor: None,
             work: RomWork::default(),
             muscle,
         })
@@ -523,6 +546,7 @@ impl Rom {
     /// Reduced residual (and tangent, row-major k × k) at q for one step's data.
     fn evaluate(&mut self, q: &[f64], sd: &StepData, tangent: bool) -> Result<RedEval, EvalError> {
         self.work.evaluations += 1;
+        self.work.tangents += usize::from(tangent);
         let k = self.basis.k();
         let n = k + self.basis.kp();
         let mut r = vec![0.0; n];
@@ -836,6 +860,7 @@ impl Rom {
                 inertia: None,
             },
             inertia: None,
+            dt: None,
         };
         let e = self.evaluate(q, &sd, true)?;
         Ok((e.r, e.k.unwrap_or_default(), self.reaction_var))
@@ -856,6 +881,7 @@ impl Rom {
                 ..load.clone()
             },
             inertia: None,
+            dt: None,
         };
         Ok(self.evaluate(q, &sd, false)?.r)
     }
@@ -918,23 +944,50 @@ impl Rom {
             d: d0,
             load: load.clone(),
             inertia: inertia.clone(),
+            dt,
         };
+        if self.factor.as_ref().is_some_and(|f| f.dt != dt) {
+            self.factor = None;
+        }
         if d != d0 {
-            if let Ok(e) = self.evaluate(&z0, &pred, true) {
-                let (mut lu, g) = (e.k.unwrap_or_default(), e.g.unwrap_or_default());
-                let mut piv = vec![0; n];
-                if lu_factor(&mut lu, n, &mut piv) {
-                    let mut dq: Vec<f64> = (0..n).map(|i| -(e.r[i] + g[i] * (d - d0))).collect();
-                    lu_solve(&lu, n, &piv, &mut dq);
+            // With `reuse_tangent` and a kept factorisation for this step length, the
+            // predictor is a chord step on it: one residual, no tangent.
+            let kept = if self.reuse_tangent {
+                self.factor.clone()
+            } else {
+                None
+            };
+            let want = kept.is_none();
+            if let Ok(e) = self.evaluate(&z0, &pred, want) {
+                let f = match kept {
+                    Some(f) => Some(f),
+                    None => {
+                        let (mut lu, g) = (e.k.unwrap_or_default(), e.g.unwrap_or_default());
+                        let mut piv = vec![0; n];
+                        lu_factor(&mut lu, n, &mut piv).then_some(Factor { lu, piv, g, dt })
+                    }
+                };
+                if let Some(f) = f {
+                    let mut dq: Vec<f64> =
+                        (0..n).map(|i| -(e.r[i] + f.g[i] * (d - d0))).collect();
+                    lu_solve(&f.lu, n, &f.piv, &mut dq);
                     if dq.iter().all(|v| v.is_finite()) {
                         for (a, b) in self.q.iter_mut().chain(self.pi.iter_mut()).zip(&dq) {
                             *a += b;
                         }
                     }
+                    if self.reuse_tangent {
+                        self.factor = Some(f);
+                    }
                 }
             }
         }
-        let sd = StepData { d, load, inertia };
+        let sd = StepData {
+            d,
+            load,
+            inertia,
+            dt,
+        };
         let res = self.solve(&sd);
         match res {
             Ok(mut q) => {
@@ -954,6 +1007,7 @@ impl Rom {
                 Ok(())
             }
             Err(e) => {
+                self.factor = None;
                 self.q = q0;
                 self.pi = pi0;
                 self.memory = old_mem;
@@ -975,13 +1029,15 @@ impl Rom {
             self.max_volume_updates
         };
         for round in 0..=rounds {
-            let mut p = RedProblem {
-                rom: self,
-                sd,
-                lu: Vec::new(),
-                piv: Vec::new(),
-            };
-            let stats = nonlinear::newton(&mut p, &mut q, &settings).map_err(|e| e.to_string())?;
+            let reuse = self.reuse_tangent;
+            let kept = reuse && self.factor.is_some();
+            let mut p = RedProblem { rom: self, sd };
+            let stats = if reuse {
+                nonlinear::broyden(&mut p, &mut q, &settings, kept)
+            } else {
+                nonlinear::newton(&mut p, &mut q, &settings)
+            }
+            .map_err(|e| e.to_string())?;
             self.work.iterations += stats.iterations;
             // The solver ends on an evaluation at q, so θ and the reaction are those of q.
             let max_err = self
@@ -1080,6 +1136,7 @@ impl Rom {
                 inertia: None,
             },
             inertia: None,
+            dt: None,
         };
         let zq: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
         if let Err(e) = self.evaluate(&zq, &sd, false) {
@@ -1324,8 +1381,6 @@ impl Rom {
 struct RedProblem<'a> {
     rom: &'a mut Rom,
     sd: &'a StepData,
-    lu: Vec<f64>,
-    piv: Vec<usize>,
 }
 
 impl Problem for RedProblem<'_> {
@@ -1341,15 +1396,25 @@ impl Problem for RedProblem<'_> {
         let e = self.rom.evaluate(u, self.sd, true)?;
         r.copy_from_slice(&e.r);
         let k = r.len();
-        self.lu = e.k.unwrap_or_default();
-        self.piv = vec![0; k];
-        if lu_factor(&mut self.lu, k, &mut self.piv) {
+        let mut lu = e.k.unwrap_or_default();
+        let mut piv = vec![0; k];
+        if lu_factor(&mut lu, k, &mut piv) {
+            self.rom.factor = Some(Factor {
+                lu,
+                piv,
+                g: e.g.unwrap_or_default(),
+                dt: self.sd.dt,
+            });
             Ok(())
         } else {
+            self.rom.factor = None;
             Err(EvalError::Singular)
         }
     }
     fn solve(&mut self, rhs: &mut [f64]) {
-        lu_solve(&self.lu, rhs.len(), &self.piv, rhs);
+        match &self.rom.factor {
+            Some(f) => lu_solve(&f.lu, rhs.len(), &f.piv, rhs),
+            None => rhs.iter_mut().for_each(|v| *v = f64::NAN),
+        }
     }
 }
