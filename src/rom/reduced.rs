@@ -270,6 +270,9 @@ pub struct Rom {
     /// Workspace on the same rows: w K_e [V_e | ℓ_e], then the mixed form's columns
     /// w Φp_ej ∂v/∂x (24·ns × (k + 1 + kp)).
     kvstack: Mat<f64>,
+    /// Workspaces on the same rows: the displacements [V_e | ℓ_e] (q, d) and w f_e.
+    ustack: Mat<f64>,
+    fstack: Mat<f64>,
     /// Elements whose volume ratio is checked and whose multiplier is updated.
     elems: Vec<usize>,
     /// Lines whose memory and rate are kept.
@@ -433,6 +436,7 @@ impl Rom {
             }
         }
         let kvstack = Mat::<f64>::zeros(24 * ns, k + 1 + kp);
+        let (ustack, fstack) = (Mat::<f64>::zeros(24 * ns, 1), Mat::<f64>::zeros(24 * ns, 1));
         let nl = sys.mesh.lines.len();
         let c = muscle.config();
         let settings = Settings {
@@ -457,6 +461,8 @@ impl Rom {
             samples,
             vstack,
             kvstack,
+            ustack,
+            fstack,
             elems,
             lines,
             tendon_end,
@@ -717,16 +723,28 @@ impl Rom {
         let mut var = 0.0;
         let free_vol = Volumetric { kappa: 0.0 };
         let want_k = kq.is_some();
+        let nr = 24 * samples.len();
+        // The sampled elements' displacements [V_e | ℓ_e] (q, d) in one product.
+        let mut zq = Mat::<f64>::zeros(k + 1, 1);
+        for (j, v) in q.iter().enumerate() {
+            zq[(j, 0)] = *v;
+        }
+        zq[(k, 0)] = sd.d;
+        matmul(
+            self.ustack.as_mut(),
+            Accum::Replace,
+            self.vstack.as_ref(),
+            zq.as_ref(),
+            1.0,
+            Par::Seq,
+        );
         for (si, s) in samples.iter().enumerate() {
             let e = s.e;
             let h = &sys.mesh.hexes[e];
+            let rows = 24 * si;
             let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
                 let X = sys.mesh.nodes[h.nodes[a]];
-                std::array::from_fn(|c| {
-                    let row = 3 * a + c;
-                    let v = &s.ve[row * k..(row + 1) * k];
-                    X[c] + s.lift[row] * sd.d + v.iter().zip(q).map(|(a, b)| a * b).sum::<f64>()
-                })
+                std::array::from_fn(|c| X[c] + self.ustack[(rows + 3 * a + c, 0)])
             });
             let (lambda, vol) = if kp > 0 {
                 (s.pe.iter().zip(pi).map(|(a, b)| a * b).sum(), &free_vol)
@@ -747,17 +765,9 @@ impl Rom {
             for &a in &s.tendon_local {
                 reaction += f[3 * a];
             }
-            var += s.w * (0..24).map(|a| s.lift[a] * f[a]).sum::<f64>();
             for a in 0..24 {
-                let fa = s.w * f[a];
-                if fa != 0.0 {
-                    let v = &s.ve[a * k..(a + 1) * k];
-                    for j in 0..k {
-                        r[j] += v[j] * fa;
-                    }
-                }
+                self.fstack[(rows + a, 0)] = s.w * f[a];
             }
-            let rows = 24 * si;
             if kp > 0 {
                 // Constraint rows and, with the tangent, the pressure block and the
                 // columns w Φp_ej ∂v/∂x whose projection Vᵀ(…) is the coupling block.
@@ -796,11 +806,25 @@ impl Rom {
                 );
             }
         }
+        // [V_s | ℓ_s]ᵀ (w f) over the stacked rows: the reduced force Σ w V_eᵀ f_e and
+        // the element part of the variational reaction Σ w ℓ_eᵀ f_e.
+        let mut t = Mat::<f64>::zeros(k + 1, 1);
+        matmul(
+            t.as_mut(),
+            Accum::Replace,
+            self.vstack.as_ref().transpose(),
+            self.fstack.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        for j in 0..k {
+            r[j] += t[(j, 0)];
+        }
+        var += t[(k, 0)];
         if let Some(kq) = kq {
             // [V_s]ᵀ [w K_e [V_e | ℓ_e] | w Φp ∂v/∂x] over the stacked sample rows: the
             // displacement block Σ w V_eᵀ K_e V_e, the coupling to the tendon end
             // Σ w V_eᵀ K_e ℓ_e and the displacement–pressure block, in one product.
-            let nr = 24 * samples.len();
             let mut t = Mat::<f64>::zeros(k, k + 1 + kp);
             matmul(
                 t.as_mut(),
