@@ -399,9 +399,10 @@ fn main() {
     // `--init projected`: every reduced run starts from the full model's initial
     // equilibrium of its scene projected on the bases, not from its own equilibrium.
     let projected_init = get("--init", "own") == "projected";
-    // `--reuse-tangent`: the reduced models keep their factorised tangent across
-    // iterations and steps (Broyden, chord predictor; `Rom::reuse_tangent`).
-    let reuse_tangent = args.iter().any(|a| a == "--reuse-tangent");
+    // `--fresh-tangent`: the reduced models take a fresh tangent at the predictor and at
+    // every Newton iteration, instead of keeping the factorised one across iterations and
+    // steps (Broyden, chord predictor; `Rom::reuse_tangent`, the default).
+    let reuse_tangent = !args.iter().any(|a| a == "--fresh-tangent");
     // `--substeps own,full`: the reduced runs are made with their own internal steps
     // (`own`, the preset's 5 ms, halved on a failure of the reduced Newton) and/or on the
     // sub-steps the full model took on the same communication step, cut-backs included

@@ -553,3 +553,30 @@ fn full_model_substeps_are_read_and_followed() {
         "the planned sub-steps must change the jump's step: {d:?}"
     );
 }
+
+/// Keeping the factorised reduced tangent across iterations and steps (Broyden on the
+/// reduced unknowns, a chord predictor) solves the same equations as a fresh tangent at
+/// every Newton iteration: on an ECSW-sampled mixed model along a dynamic random
+/// trajectory the forces agree to the solver's tolerance, with far fewer tangents.
+#[test]
+fn reused_tangent_solves_the_same_steps_with_fewer_tangents() {
+    let cfg = tiny();
+    let (_, snaps, basis) = tiny_mixed(&cfg, 3);
+    let proj = Rom::new(&cfg, basis.clone(), None).unwrap();
+    let rep = train_ecsw(&proj, &snaps, 1e-2);
+    let ne = proj.system().mesh.hexes.len();
+    assert!(rep.sampling.elements.len() < ne, "ECSW must sample");
+    let tr = random_trajectory("t", 23, 0.3, 0.01, (0.298, 0.325), 2);
+    let mut fresh = Rom::new(&cfg, basis.clone(), Some(&rep.sampling)).unwrap();
+    fresh.reuse_tangent = false;
+    let a = run_rom(&mut fresh, &tr).unwrap();
+    let mut kept = Rom::new(&cfg, basis, Some(&rep.sampling)).unwrap();
+    assert!(kept.reuse_tangent, "the default keeps the tangent");
+    let b = run_rom(&mut kept, &tr).unwrap();
+    assert!(a.failure.is_none() && b.failure.is_none());
+    let err = max_rel_err(&b.force, &a.force);
+    let (tf, tk) = (fresh.work.tangents, kept.work.tangents);
+    println!("kept against fresh tangents: force {err:.2e}, tangents {tk} against {tf}");
+    assert!(err < 1e-4, "the same equations: {err:.2e}");
+    assert!(2 * tk < tf, "{tk} tangents kept against {tf} fresh");
+}

@@ -273,6 +273,8 @@ pub struct Rom {
     /// Workspaces on the same rows: the displacements [V_e | ℓ_e] (q, d) and w f_e.
     ustack: Mat<f64>,
     fstack: Mat<f64>,
+    /// ECSW: each element's index among the samples (u32::MAX: not sampled).
+    sample_of: Vec<u32>,
     /// Elements whose volume ratio is checked and whose multiplier is updated.
     elems: Vec<usize>,
     /// Lines whose memory and rate are kept.
@@ -437,6 +439,10 @@ impl Rom {
         }
         let kvstack = Mat::<f64>::zeros(24 * ns, k + 1 + kp);
         let (ustack, fstack) = (Mat::<f64>::zeros(24 * ns, 1), Mat::<f64>::zeros(24 * ns, 1));
+        let mut sample_of = vec![u32::MAX; ne];
+        for (si, s) in samples.iter().flatten().enumerate() {
+            sample_of[s.e] = si as u32;
+        }
         let nl = sys.mesh.lines.len();
         let c = muscle.config();
         let settings = Settings {
@@ -463,6 +469,7 @@ impl Rom {
             kvstack,
             ustack,
             fstack,
+            sample_of,
             elems,
             lines,
             tendon_end,
@@ -487,7 +494,7 @@ impl Rom {
             reaction_var: 0.0,
             last_step: None,
             bc_mm: 0.0,
-            reuse_tangent: false,
+            reuse_tangent: true,
             factor: None,
             work: RomWork::default(),
             muscle,
@@ -541,6 +548,45 @@ impl Rom {
                 v
             })
         })
+    }
+
+    /// Lengths of the kept lines at (q, d), indexed by line (0 on the others). With
+    /// ECSW the sampled elements' positions come from one product over the stacked rows.
+    fn line_lengths(&self, q: &[f64], d: f64) -> Vec<f64> {
+        let sys = self.system();
+        let mut out = vec![0.0; sys.mesh.lines.len()];
+        if self.samples.is_none() {
+            for &i in &self.lines {
+                out[i] = self.line_length(i, q, d);
+            }
+            return out;
+        }
+        let k = self.basis.k();
+        let mut zq = Mat::<f64>::zeros(k + 1, 1);
+        for (j, v) in q.iter().enumerate() {
+            zq[(j, 0)] = *v;
+        }
+        zq[(k, 0)] = d;
+        let mut u = Mat::<f64>::zeros(self.vstack.nrows(), 1);
+        matmul(
+            u.as_mut(),
+            Accum::Replace,
+            self.vstack.as_ref(),
+            zq.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        for &i in &self.lines {
+            let host = sys.mesh.lines[i].host;
+            let rows = 24 * self.sample_of[host] as usize;
+            let h = &sys.mesh.hexes[host];
+            let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+                let X = sys.mesh.nodes[h.nodes[a]];
+                std::array::from_fn(|c| X[c] + u[(rows + 3 * a + c, 0)])
+            });
+            out[i] = sys.lines[i].length(&x);
+        }
+        out
     }
 
     fn line_length(&self, i: usize, q: &[f64], d: f64) -> f64 {
@@ -922,10 +968,10 @@ impl Rom {
         let pi0 = self.pi.clone();
         let z0: Vec<f64> = q0.iter().chain(&pi0).copied().collect();
         let nl = self.memory.len();
+        let len0 = self.line_lengths(&q0, d0);
         for &i in &self.lines.clone() {
             if let LineKind::Active { l_opt, .. } = self.system().mesh.lines[i].kind {
-                let r = self.line_length(i, &q0, d0) / l_opt;
-                self.memory[i].update(act[i], r);
+                self.memory[i].update(act[i], len0[i] / l_opt);
             }
         }
         let mut load = Load {
@@ -940,7 +986,7 @@ impl Rom {
             (Some(dt), IntegratorKind::QuasiStatic) => {
                 let mut hist = vec![0.0; nl];
                 for &i in &self.lines {
-                    hist[i] = -self.line_length(i, &q0, d0) / dt;
+                    hist[i] = -len0[i] / dt;
                 }
                 load.rate = Some((1.0 / dt, hist));
             }
@@ -953,9 +999,9 @@ impl Rom {
                     })
                     .collect();
                 let mut hist = vec![0.0; nl];
+                let ll: Vec<Vec<f64>> = lv.iter().map(|(q, d)| self.line_lengths(q, *d)).collect();
                 for &i in &self.lines {
-                    let ql = [0, 1, 2].map(|l| self.line_length(i, &lv[l].0, lv[l].1));
-                    hist[i] = Houbolt::vel_hist_of(ql, dt);
+                    hist[i] = Houbolt::vel_hist_of([ll[0][i], ll[1][i], ll[2][i]], dt);
                 }
                 load.rate = Some((Houbolt::vel_coef(dt), hist));
                 let hz: Vec<f64> = (0..=k).map(|j| Houbolt::acc_hist(&self.hist, j)).collect();
@@ -970,7 +1016,14 @@ impl Rom {
             inertia: inertia.clone(),
             dt,
         };
-        if self.factor.as_ref().is_some_and(|f| f.dt != dt) {
+        // A factorisation is kept for steps of the same length (to rounding: planned
+        // sub-steps are differences of their sums).
+        let same = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+            (None, None) => true,
+            _ => false,
+        };
+        if self.factor.as_ref().is_some_and(|f| !same(f.dt, dt)) {
             self.factor = None;
         }
         if d != d0 {
@@ -992,8 +1045,7 @@ impl Rom {
                     }
                 };
                 if let Some(f) = f {
-                    let mut dq: Vec<f64> =
-                        (0..n).map(|i| -(e.r[i] + f.g[i] * (d - d0))).collect();
+                    let mut dq: Vec<f64> = (0..n).map(|i| -(e.r[i] + f.g[i] * (d - d0))).collect();
                     lu_solve(&f.lu, n, &f.piv, &mut dq);
                     if dq.iter().all(|v| v.is_finite()) {
                         for (a, b) in self.q.iter_mut().chain(self.pi.iter_mut()).zip(&dq) {
@@ -1102,6 +1154,7 @@ impl Rom {
     /// increments of at most 2 mm (as [`Muscle::initialize`]); time reset.
     pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
         self.muscle.check_inputs(u)?;
+        self.factor = None;
         let k = self.basis.k();
         self.q = vec![0.0; k];
         self.pi = vec![0.0; self.basis.kp()];
@@ -1136,6 +1189,7 @@ impl Rom {
     /// the full model's initial equilibrium projected on the bases, in place of the
     /// reduced model's own equilibrium (a study of the start of a scene).
     pub fn initialize_at(&mut self, u: &Inputs, q: &[f64], pi: &[f64]) -> Result<(), ModelError> {
+        self.factor = None;
         if q.len() != self.basis.k() || pi.len() != self.basis.kp() {
             return Err(ModelError::InvalidParameter(format!(
                 "initial reduced state of {} + {} coordinates, the bases have {} + {}",
