@@ -65,6 +65,14 @@ commands:
                        results/envelope); --no-continuation measures the method without
                        the within-step relaxation and continuation, --residual-search
                        with Newton's line search on |R| on every step (the earlier one)
+  train-rom [MODEL OPTIONS] [--trajectories N (4)] [--duration S (1.5)] [--seed S]
+            [--modes K (30)] [--pressure-modes KP (10)] [--ecsw-tol T (1e-2)] [--out FILE]
+                       train a reduced-order model of the configuration (the model options
+                       of `paper`: --config, --fidelity, --level, …) on random trajectories
+                       of the full model; prints each stage and its cost, then the reduced
+                       model against the full one on the gait-like cycle (held out: never
+                       trained on); writes FILE (default results/rom/model.rom) and its
+                       report FILE.txt
   bench-kernels        time per assembly, factorisation and solve, Newton iterations per
                        load step, on the default (824 hex8) and finest (6368 hex8) meshes";
 
@@ -575,6 +583,85 @@ fn bench_kernels() -> CliResult<()> {
     Ok(())
 }
 
+fn train_rom(args: &[String]) -> CliResult<()> {
+    use myofem::rom::file::{train, TrainOptions};
+    use myofem::rom::train::{max_rel_err, run_full, run_rom, Trajectory};
+    let (cfg, rest) = config_from(args)?;
+    let mut opts = TrainOptions::default();
+    let mut out = PathBuf::from("results/rom/model.rom");
+    for (k, v) in rest {
+        let bad = |e: &dyn std::fmt::Display| format!("{k}: {e}");
+        match k.as_str() {
+            "--trajectories" => opts.trajectories = v.parse().map_err(|e| bad(&e))?,
+            "--duration" => opts.duration = v.parse().map_err(|e| bad(&e))?,
+            "--seed" => opts.seed = v.parse().map_err(|e| bad(&e))?,
+            "--modes" => opts.modes = v.parse().map_err(|e| bad(&e))?,
+            "--pressure-modes" => opts.pressure_modes = v.parse().map_err(|e| bad(&e))?,
+            "--ecsw-tol" => opts.ecsw_tol = v.parse().map_err(|e| bad(&e))?,
+            "--out" => out = PathBuf::from(v),
+            o => return Err(format!("train-rom: unknown option '{o}'\n{USAGE}").into()),
+        }
+    }
+    if !(opts.duration > 0.0 && opts.modes > 0 && opts.ecsw_tol > 0.0) {
+        return Err("train-rom: --duration, --modes and --ecsw-tol must be positive".into());
+    }
+    eprintln!(
+        "train-rom: mesh level {}, {} trajectories of {} s, {} + {} modes, ECSW tol {:e}",
+        cfg.mesh_level,
+        opts.trajectories,
+        opts.duration,
+        opts.modes,
+        opts.pressure_modes,
+        opts.ecsw_tol
+    );
+    let trained = train(&cfg, &opts, &mut |s| eprintln!("train-rom: {s}"))?;
+    // Held out: the gait-like cycle, on fixed internal steps for both models.
+    let mut fixed = cfg.clone();
+    fixed.time.tolerance = 0.0;
+    let h = 0.01;
+    let gait = Trajectory {
+        name: "gait".into(),
+        h,
+        inputs: (0..100)
+            .map(|k| myofem::scenes::gait_inputs(k as f64 * h))
+            .collect(),
+    };
+    let full = run_full(&fixed, &gait, None)?;
+    let mut rom = trained.rom(&fixed)?;
+    let red = run_rom(&mut rom, &gait)?;
+    let n = red.force.len().max(1) as f64;
+    let fe = max_rel_err(&red.force, &full.force);
+    let check = format!(
+        "held-out gait cycle (1 s, 100 steps of 10 ms): tendon force {:.2} % off the full model \
+         (max |F − F_full| / max |F_full|), {:.2} ms per step against {:.2} ms \
+         ({:.2}× / {:.2}× real time){}",
+        100.0 * fe,
+        1e3 * red.step_wall_s / n,
+        1e3 * full.step_wall_s / n,
+        n * h / red.step_wall_s.max(1e-12),
+        n * h / full.step_wall_s.max(1e-12),
+        red.failure
+            .as_ref()
+            .map_or(String::new(), |f| format!("; reduced run stopped: {f}"))
+    );
+    eprintln!("train-rom: {check}");
+    let mut trained = trained;
+    trained.report.push_str(&check);
+    trained.report.push('\n');
+    trained
+        .report
+        .push_str(&format!("command: myofem train-rom {}\n", args.join(" ")));
+    if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    trained.write(&out)?;
+    let report = PathBuf::from(format!("{}.txt", out.display()));
+    std::fs::write(&report, &trained.report).map_err(|e| format!("{}: {e}", report.display()))?;
+    print!("{}", trained.report);
+    println!("written {} and {}", out.display(), report.display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let r = match args.first().map(String::as_str) {
@@ -585,6 +672,7 @@ fn main() -> ExitCode {
         Some("stress") => stress(&args[1..]),
         Some("convergence") => convergence(&args[1..]),
         Some("envelope") => envelope(&args[1..]),
+        Some("train-rom") => train_rom(&args[1..]),
         _ => Err(USAGE.into()),
     };
     match r {

@@ -580,3 +580,57 @@ fn reused_tangent_solves_the_same_steps_with_fewer_tangents() {
     assert!(err < 1e-4, "the same equations: {err:.2e}");
     assert!(2 * tk < tf, "{tk} tangents kept against {tf} fresh");
 }
+
+/// The trained-model file (`rom::file`): the CI-sized pipeline on a 50-element mesh trains,
+/// writes and reads back a model that runs bit-identically to the one in memory; a file
+/// is refused, with the command that retrains it, for a configuration with other
+/// materials, and accepted for one with other solver settings (not part of the hash); a
+/// flipped byte anywhere is refused.
+#[test]
+fn trained_rom_file_round_trips_and_refuses_a_stale_or_corrupted_one() {
+    use myofem::rom::file::{model_hash, train, TrainOptions, TrainedRom};
+    let cfg = tiny();
+    let opts = TrainOptions {
+        trajectories: 1,
+        duration: 0.2,
+        passive_lengths: vec![0.30, 0.32],
+        modes: 6,
+        pressure_modes: 3,
+        ..TrainOptions::default()
+    };
+    let mut lines = 0;
+    let trained = train(&cfg, &opts, &mut |_| lines += 1).unwrap();
+    assert!(lines >= 4, "one progress line per stage");
+    assert_eq!(trained.hash, model_hash(&cfg));
+    assert_eq!(trained.basis.k(), 6 + 3, "6 modes and 3 supremizers");
+    assert_eq!(trained.basis.kp(), 3);
+    let ne = Muscle::new(&cfg).unwrap().simulation().sys.mesh.hexes.len();
+    assert!(trained.sampling.elements.len() < ne, "ECSW samples");
+
+    let bytes = trained.to_bytes();
+    let back = TrainedRom::from_bytes(&bytes).unwrap();
+    assert_eq!(back.report, trained.report);
+    let tr = random_trajectory("t", 31, 0.15, 0.01, (0.298, 0.325), 2);
+    let a = run_rom(&mut trained.rom(&cfg).unwrap(), &tr).unwrap();
+    let b = run_rom(&mut back.rom(&cfg).unwrap(), &tr).unwrap();
+    assert!(a.failure.is_none());
+    assert_eq!(a.force, b.force, "the file's model is the trained one");
+
+    let mut other = cfg.clone();
+    other.materials.mu_muscle *= 1.1;
+    let e = back.rom(&other).err().expect("other materials are refused");
+    assert!(e.to_string().contains("train-rom"), "{e}");
+    let mut tol = cfg.clone();
+    tol.solver.abs_tol *= 10.0;
+    assert!(
+        back.rom(&tol).is_ok(),
+        "solver settings are not part of the hash"
+    );
+
+    for i in (0..bytes.len()).step_by(bytes.len() / 97 + 1) {
+        let mut c = bytes.clone();
+        c[i] ^= 0x10;
+        assert!(TrainedRom::from_bytes(&c).is_err(), "flip at {i} accepted");
+    }
+    assert!(TrainedRom::from_bytes(&bytes[..bytes.len() - 1]).is_err());
+}

@@ -1,5 +1,6 @@
 //! The one binary format of saved states: the muscle's dynamic state
-//! (`Muscle::save_state`) and the FMU state (`fmi::snapshot`) are both written with it.
+//! (`Muscle::save_state`) and the FMU state (`fmi::snapshot`) are both written with it, and
+//! so is a trained reduced model (`rom::file`).
 //!
 //! Envelope (little endian):
 //! `MAGIC[8] | content u32 | version u32 | payload length u64 | payload | FNV-1a 64 of
@@ -27,6 +28,8 @@ pub enum Content {
     Muscle = 1,
     /// `fmi2SerializeFMUstate`: an FMU instance (its muscle state nested inside).
     FmuState = 2,
+    /// A trained reduced model (`rom::file`): bases, sampling, model hash, report.
+    Rom = 3,
 }
 
 const HEAD: usize = 8 + 4 + 4 + 8;

@@ -3,11 +3,14 @@
 //! lifting of the tendon end ([`pod`]), the Galerkin-projected reduced Newton with the
 //! full assembly or with ECSW hyper-reduction ([`reduced`]), in the volume-penalty form
 //! or the mixed (displacement, pressure-mode) form with supremizers, and the
-//! Lawson–Hanson NNLS that picks the ECSW elements and weights ([`nnls`]).
+//! Lawson–Hanson NNLS that picks the ECSW elements and weights ([`nnls`]); a trained model
+//! as one file tied to the model configuration, and its training pipeline ([`file`]).
 
+pub mod file;
 pub mod nnls;
 pub mod pod;
 pub mod reduced;
 pub mod train;
 
+pub use file::{model_hash, TrainOptions, TrainedRom};
 pub use reduced::{Basis, Rom, Sampling};

@@ -1,0 +1,323 @@
+//! A trained reduced model as one file: its bases, its ECSW sampling, the hash of the
+//! model configuration it was trained for and the report of its training, in the crate's
+//! binary format (`crate::codec`, content `Rom`). [`train`] is the offline pipeline
+//! (`myofem train-rom`): full-model snapshots on random trajectories and passive
+//! equilibria, a mass-weighted POD of the displacements with the linear lifting of the
+//! tendon end, a volume-weighted POD of the element pressures, supremizers, and ECSW
+//! weights by NNLS on every `ecsw_every`-th snapshot.
+//!
+//! A file is tied to the model it was trained on: [`TrainedRom::rom`] refuses a
+//! configuration whose [`model_hash`] differs, with the reason and the command that
+//! trains a matching one.
+
+use std::time::Instant;
+
+use crate::codec::{self, fnv1a64, CodecError, Content, Writer};
+use crate::model::{ModelConfig, ModelError, Muscle};
+use crate::rom::reduced::{Basis, Rom, Sampling};
+use crate::rom::train::{
+    build_basis, linear_lifting, mixed_basis, passive_snapshots, pressure_basis, random_trajectory,
+    run_full, train_ecsw, Snapshot,
+};
+
+/// Layout version of the reduced-model file (content `Rom`).
+const ROM_FILE_VERSION: u32 = 1;
+
+/// The part of a configuration a trained reduced model depends on: the mesh (level,
+/// divisions, heads), the geometry and the materials. The solver and the time stepping
+/// are not part of it: the bases span displacements and pressures, and the reduced model
+/// takes its own tolerances and steps from the configuration it runs with.
+pub fn model_hash(cfg: &ModelConfig) -> u64 {
+    let key = serde_json::json!({
+        "mesh_level": cfg.mesh_level,
+        "divisions": cfg.divisions,
+        "three_heads": cfg.three_heads,
+        "geometry": cfg.geometry,
+        "materials": cfg.materials,
+    });
+    fnv1a64(key.to_string().as_bytes())
+}
+
+/// What [`train`] runs. The defaults are those of the level-1 study in docs/rom/.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// Random training trajectories (seeds `seed`, `seed + 1`, …).
+    pub trajectories: usize,
+    /// Length of each (s).
+    pub duration: f64,
+    /// Communication step of the training runs (s).
+    pub h: f64,
+    /// MTU length range of the trajectories (m).
+    pub length_range: (f64, f64),
+    /// Compartment drives varied by the trajectories.
+    pub drives: usize,
+    pub seed: u64,
+    /// MTU lengths of the passive static snapshots (m).
+    pub passive_lengths: Vec<f64>,
+    /// Displacement POD modes (before the supremizers).
+    pub modes: usize,
+    /// Pressure modes (the mixed form); each adds one supremizer.
+    pub pressure_modes: usize,
+    /// ECSW tolerance on the relative force residual of the NNLS.
+    pub ecsw_tol: f64,
+    /// ECSW is trained on every n-th snapshot.
+    pub ecsw_every: usize,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            trajectories: 4,
+            duration: 1.5,
+            h: 0.01,
+            length_range: (0.296, 0.330),
+            drives: 2,
+            seed: 1000,
+            passive_lengths: vec![0.2926, 0.300, 0.310, 0.320, 0.330, 0.335],
+            modes: 30,
+            pressure_modes: 10,
+            ecsw_tol: 1e-2,
+            ecsw_every: 4,
+        }
+    }
+}
+
+/// A trained reduced model.
+#[derive(Clone, Debug)]
+pub struct TrainedRom {
+    /// [`model_hash`] of the configuration it was trained on.
+    pub hash: u64,
+    /// That configuration (JSON), for the messages of a refused file.
+    pub config: String,
+    pub basis: Basis,
+    pub sampling: Sampling,
+    /// What was trained, how, and what it cost (text).
+    pub report: String,
+}
+
+/// Why a reduced-model file cannot be used.
+#[derive(Debug)]
+pub enum RomFileError {
+    Io(std::io::Error),
+    Codec(CodecError),
+    /// Trained for another model configuration.
+    Stale {
+        file: u64,
+        model: u64,
+    },
+}
+
+impl std::fmt::Display for RomFileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RomFileError::Io(e) => write!(f, "reduced-model file: {e}"),
+            RomFileError::Codec(e) => write!(f, "reduced-model file: {e}"),
+            RomFileError::Stale { file, model } => write!(
+                f,
+                "reduced-model file trained for model hash {file:016x}, this configuration \
+                 has {model:016x} (mesh, geometry or materials differ): train a matching one \
+                 with `myofem train-rom`"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for RomFileError {}
+
+impl From<RomFileError> for ModelError {
+    fn from(e: RomFileError) -> ModelError {
+        ModelError::InvalidParameter(e.to_string())
+    }
+}
+
+impl TrainedRom {
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut w = Writer::new();
+        w.u64(self.hash);
+        w.bytes(self.config.as_bytes());
+        w.bytes(self.report.as_bytes());
+        let b = &self.basis;
+        w.f64(b.mbar);
+        w.vec(&b.lift);
+        w.vec(&b.energy);
+        w.u64(b.modes.len() as u64);
+        for m in &b.modes {
+            w.vec(m);
+        }
+        w.u64(b.pressure.len() as u64);
+        for m in &b.pressure {
+            w.vec(m);
+        }
+        let elements: Vec<f64> = self.sampling.elements.iter().map(|&e| e as f64).collect();
+        w.vec(&elements);
+        w.vec(&self.sampling.weights);
+        w.seal(Content::Rom, ROM_FILE_VERSION)
+    }
+
+    /// Reads a file written by [`TrainedRom::to_bytes`]; a corrupted or truncated one is
+    /// refused as a whole.
+    pub fn from_bytes(bytes: &[u8]) -> Result<TrainedRom, RomFileError> {
+        let read = || -> Result<TrainedRom, CodecError> {
+            let mut r = codec::open(bytes, Content::Rom, ROM_FILE_VERSION)?;
+            let hash = r.u64()?;
+            let config = String::from_utf8_lossy(r.bytes()?).into_owned();
+            let report = String::from_utf8_lossy(r.bytes()?).into_owned();
+            let mbar = r.f64()?;
+            let lift = r.vec()?;
+            let energy = r.vec()?;
+            let modes = (0..r.u64()?).map(|_| r.vec()).collect::<Result<_, _>>()?;
+            let pressure = (0..r.u64()?).map(|_| r.vec()).collect::<Result<_, _>>()?;
+            let elements = r.vec()?.into_iter().map(|e| e as usize).collect();
+            let weights = r.vec()?;
+            r.finish()?;
+            Ok(TrainedRom {
+                hash,
+                config,
+                report,
+                basis: Basis {
+                    lift,
+                    modes,
+                    mbar,
+                    energy,
+                    pressure,
+                },
+                sampling: Sampling { elements, weights },
+            })
+        };
+        read().map_err(RomFileError::Codec)
+    }
+
+    pub fn write(&self, path: &std::path::Path) -> Result<(), RomFileError> {
+        std::fs::write(path, self.to_bytes()).map_err(RomFileError::Io)
+    }
+
+    pub fn read(path: &std::path::Path) -> Result<TrainedRom, RomFileError> {
+        let b = std::fs::read(path).map_err(RomFileError::Io)?;
+        TrainedRom::from_bytes(&b)
+    }
+
+    /// The reduced model of `cfg` on these bases and this sampling; refused when `cfg`
+    /// is not the model they were trained for.
+    pub fn rom(&self, cfg: &ModelConfig) -> Result<Rom, ModelError> {
+        let model = model_hash(cfg);
+        if model != self.hash {
+            return Err(RomFileError::Stale {
+                file: self.hash,
+                model,
+            }
+            .into());
+        }
+        Rom::new(cfg, self.basis.clone(), Some(&self.sampling))
+    }
+}
+
+/// Trains a reduced model of `cfg` (on fixed internal steps: `time.tolerance` is set to
+/// 0 for the training runs, as the reduced model takes fixed steps). `progress` receives
+/// one line per stage.
+pub fn train(
+    cfg: &ModelConfig,
+    opts: &TrainOptions,
+    progress: &mut dyn FnMut(&str),
+) -> Result<TrainedRom, ModelError> {
+    if opts.trajectories == 0 && opts.passive_lengths.is_empty() {
+        return Err(ModelError::InvalidParameter(
+            "train-rom: no training trajectory and no passive length".into(),
+        ));
+    }
+    let mut cfg = cfg.clone();
+    cfg.time.tolerance = 0.0;
+    let mut report = String::new();
+    let mut say = |s: String, report: &mut String| {
+        progress(&s);
+        report.push_str(&s);
+        report.push('\n');
+    };
+    let t0 = Instant::now();
+    let mut snaps: Vec<Snapshot> = passive_snapshots(&cfg, &opts.passive_lengths)?;
+    let mut steps = 0;
+    for s in 0..opts.trajectories {
+        let t = Instant::now();
+        let tr = random_trajectory(
+            &format!("train {s}"),
+            opts.seed + s as u64,
+            opts.duration,
+            opts.h,
+            opts.length_range,
+            opts.drives,
+        );
+        let r = run_full(&cfg, &tr, Some(&mut snaps))?;
+        steps += r.force.len();
+        let stop = r
+            .failure
+            .as_ref()
+            .map_or(String::new(), |f| format!(" (stopped: {f})"));
+        say(
+            format!(
+                "training trajectory {}/{} (seed {}): {} steps of the full model in {:.1} s{stop}",
+                s + 1,
+                opts.trajectories,
+                opts.seed + s as u64,
+                r.force.len(),
+                t.elapsed().as_secs_f64()
+            ),
+            &mut report,
+        );
+    }
+    let full_s = t0.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let disp = build_basis(&cfg, linear_lifting(&cfg)?, &snaps, opts.modes)?;
+    let proto = Muscle::new(&cfg)?;
+    let sys = &proto.simulation().sys;
+    let (pmodes, _) = pressure_basis(sys, &snaps, opts.pressure_modes);
+    let basis = mixed_basis(sys, &disp, &pmodes, true);
+    let pod_s = t.elapsed().as_secs_f64();
+    let e = &disp.energy;
+    let tot: f64 = e.iter().sum::<f64>().max(1e-300);
+    say(
+        format!(
+            "bases: {} snapshots ({steps} full-model steps, {full_s:.1} s); {} displacement modes \
+             (energy captured {:.6}) + {} supremizers, {} pressure modes, in {pod_s:.1} s",
+            snaps.len(),
+            disp.k(),
+            e.iter().take(disp.k()).sum::<f64>() / tot,
+            basis.k() - disp.k(),
+            basis.kp()
+        ),
+        &mut report,
+    );
+    let proj = Rom::new(&cfg, basis.clone(), None)?;
+    let every: Vec<Snapshot> = snaps
+        .iter()
+        .step_by(opts.ecsw_every.max(1))
+        .cloned()
+        .collect();
+    let rep = train_ecsw(&proj, &every, opts.ecsw_tol);
+    say(
+        format!(
+            "ECSW: {} of {} elements ({} fixed on the tendon end), NNLS residual {:.2e} (tol {:e}) \
+             on {} snapshots, in {:.1} s",
+            rep.sampling.elements.len(),
+            sys.mesh.hexes.len(),
+            rep.fixed,
+            rep.relative_residual,
+            opts.ecsw_tol,
+            every.len(),
+            rep.wall_s
+        ),
+        &mut report,
+    );
+    say(
+        format!(
+            "training cost: {:.1} s in all (full model {full_s:.1} s)",
+            t0.elapsed().as_secs_f64()
+        ),
+        &mut report,
+    );
+    Ok(TrainedRom {
+        hash: model_hash(&cfg),
+        config: serde_json::to_string(&cfg).unwrap_or_default(),
+        basis,
+        sampling: rep.sampling,
+        report,
+    })
+}
