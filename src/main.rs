@@ -38,9 +38,10 @@ commands:
                        --fidelity replaces the preset's fields of it, and --level,
                        --solver, --integrator, --max-step, --step-tol, --abs-tol override
                        both.
-  bench [--runs N] [--scenes paper,gait,step] [--out DIR]
+  bench [--runs N] [--scenes paper,gait,step] [--rom FILE,..] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
-                       DIR/bench.json (default DIR: results/bench)
+                       DIR/bench.json (default DIR: results/bench); --rom adds a row per
+                       trained reduced model (`train-rom`) on the gait and step scenes
   stress [--level N] [--random-steps N (1000)] [--seed S] [--out DIR]
                        long stability checks (activation jumps, 0.1–5 m/s, steps 1e-5–0.1 s,
                        the whole length range, random input sequences) on level N
@@ -242,12 +243,21 @@ fn bench(args: &[String]) -> CliResult<()> {
     use myofem::scenes::{Scene, Setting};
     let (mut runs, mut out) = (3usize, PathBuf::from("results/bench"));
     let mut scenes = vec![Scene::ActivationStep, Scene::Gait, Scene::Paper];
+    let mut roms = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut val = || it.next().cloned().ok_or(format!("{a} needs a value"));
         match a.as_str() {
             "--runs" => runs = val()?.parse().map_err(|e| format!("--runs: {e}"))?,
             "--out" => out = val()?.into(),
+            "--rom" => {
+                for f in val()?.split(',') {
+                    let path = PathBuf::from(f);
+                    let trained = myofem::rom::TrainedRom::read(&path)?;
+                    let stem = path.file_stem().map_or(f.into(), |s| s.to_string_lossy());
+                    roms.push((format!("rom {stem}"), trained));
+                }
+            }
             "--scenes" => {
                 scenes = val()?
                     .split(',')
@@ -268,9 +278,14 @@ fn bench(args: &[String]) -> CliResult<()> {
         let settings = myofem::scenes::settings_for(sc);
         // The paper protocol is long: one timed run of it.
         let n = if sc == Scene::Paper { 1 } else { runs };
-        rows.extend(bench_scene(sc, &settings, &reference, n, &mut |what| {
-            eprintln!("bench: {what}")
-        })?);
+        rows.extend(bench_scene(
+            sc,
+            &settings,
+            &reference,
+            &roms,
+            n,
+            &mut |what| eprintln!("bench: {what}"),
+        )?);
         print!("{}", render(&rows));
         // Written after every scene, so that a long run leaves its results as it goes.
         std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;

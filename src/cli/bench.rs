@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 use myofem::model::{Inputs, ModelConfig, ModelError, Muscle};
+use myofem::rom::TrainedRom;
 use myofem::scenes::{Scene, Setting, Trace};
 use myofem::solver::linear::SparseCholesky;
 use myofem::ta::ankle::mtu_length_mm;
@@ -41,17 +42,113 @@ fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
         / scale
 }
 
-/// Runs `scene` at every setting (median of `runs` wall times) against `reference`.
+/// A trained reduced model run on the scene's inputs: tendon force and superficial
+/// fascicle length per step, as [`Scene::run`] gives them for the full model (None for
+/// the paper protocol, which the reduced model does not run).
+pub fn rom_trace(
+    scene: Scene,
+    trained: &TrainedRom,
+) -> Option<Result<(Trace, ModelConfig), ModelError>> {
+    let (n, u): (usize, Box<dyn Fn(f64) -> Inputs>) = match scene {
+        Scene::Paper => return None,
+        Scene::Gait => (100, Box::new(myofem::scenes::gait_inputs)),
+        Scene::ActivationStep => {
+            let l = mtu_length_mm(10.0) * 1e-3;
+            (
+                30,
+                Box::new(move |t| Inputs {
+                    mtu_length: l,
+                    mtu_velocity: 0.0,
+                    activation: if t > 0.0 { 1.0 } else { 0.0 },
+                    drives: vec![1.0, 1.0],
+                }),
+            )
+        }
+    };
+    let run = || -> Result<(Trace, ModelConfig), ModelError> {
+        let cfg: ModelConfig = serde_json::from_str(&trained.config)
+            .map_err(|e| ModelError::InvalidParameter(format!("reduced-model file: {e}")))?;
+        let mut rom = trained.rom(&cfg)?;
+        let h = 0.01;
+        rom.initialize(&u(0.0))?;
+        let mut tr = Trace::default();
+        for k in 0..n {
+            let t = k as f64 * h;
+            rom.step(t, h, &u(t))?;
+            tr.force.push(rom.tendon_force());
+            tr.fascicle.push(rom.fascicle_lengths().0);
+        }
+        tr.work.steps = n as u64;
+        tr.work.iterations = rom.work.iterations as u64;
+        tr.work.factorizations = rom.work.tangents as u64;
+        Ok((tr, cfg))
+    };
+    Some(run())
+}
+
+/// Runs `scene` at every setting (median of `runs` wall times) against `reference`, then
+/// every trained reduced model of `roms` (name, model) on the same inputs.
 pub fn bench_scene(
     scene: Scene,
     settings: &[Setting],
     reference: &Setting,
+    roms: &[(String, TrainedRom)],
     runs: usize,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<BenchRow>, ModelError> {
     progress(&format!("{}: reference ({})", scene.name(), reference.name));
     let reference_trace = scene.run(&reference.config)?;
     let mut rows = Vec::new();
+    for (name, trained) in roms {
+        let mut times = Vec::new();
+        let mut last = None;
+        for i in 0..runs {
+            progress(&format!("{}: {name} run {}/{runs}", scene.name(), i + 1));
+            let t0 = Instant::now();
+            let Some(r) = rom_trace(scene, trained) else {
+                break;
+            };
+            times.push(t0.elapsed().as_secs_f64());
+            last = Some(r);
+        }
+        let Some(r) = last else { continue };
+        let (trace, c, failure) = match r {
+            Ok((t, c)) => (t, Some(c), None),
+            Err(e) => {
+                progress(&format!("{}: {name} failed: {e}", scene.name()));
+                let t = Trace {
+                    force: vec![f64::INFINITY],
+                    fascicle: vec![f64::INFINITY],
+                    ..Trace::default()
+                };
+                (t, None, Some(e.to_string()))
+            }
+        };
+        times.sort_by(f64::total_cmp);
+        let med = if failure.is_some() {
+            f64::NAN
+        } else {
+            times[times.len() / 2]
+        };
+        let c = c.unwrap_or_default();
+        rows.push(BenchRow {
+            scene: scene.name().into(),
+            setting: name.clone(),
+            mesh_level: c.mesh_level,
+            solver: "rom".into(),
+            integrator: c.time.integrator.to_string(),
+            max_step_s: c.time.max_step,
+            abs_tol_n: c.solver.abs_tol,
+            wall_median_s: med,
+            runs: times.len(),
+            realtime_factor: scene.duration() / med,
+            iterations: trace.work.iterations,
+            factorizations: trace.work.factorizations,
+            force_error: max_rel_err(&trace.force, &reference_trace.force),
+            fascicle_error: max_rel_err(&trace.fascicle, &reference_trace.fascicle),
+            failure,
+        });
+    }
     for s in settings {
         let mut times = Vec::new();
         let mut trace = Trace::default();
