@@ -270,9 +270,15 @@ pub struct Rom {
     /// Workspace on the same rows: w K_e [V_e | ℓ_e], then the mixed form's columns
     /// w Φp_ej ∂v/∂x (24·ns × (k + 1 + kp)).
     kvstack: Mat<f64>,
-    /// Workspaces on the same rows: the displacements [V_e | ℓ_e] (q, d) and w f_e.
-    ustack: Mat<f64>,
-    fstack: Mat<f64>,
+    /// ECSW: the basis rows of the sampled elements' nodes, each node once,
+    /// [V_n | ℓ_n] (3·nn × (k + 1)): positions and forces go through these (a node is
+    /// shared by up to eight sampled elements, so this is a third of the stacked rows).
+    vnode: Mat<f64>,
+    /// Each sample's eight nodes as rows of `vnode` (node-major, 3 per node).
+    sample_nodes: Vec<[usize; 8]>,
+    /// Workspaces on the node rows: the displacements [V_n | ℓ_n] (q, d) and Σ w f_e.
+    unode: Mat<f64>,
+    fnode: Mat<f64>,
     /// ECSW: each element's index among the samples (u32::MAX: not sampled).
     sample_of: Vec<u32>,
     /// Elements whose volume ratio is checked and whose multiplier is updated.
@@ -438,7 +444,39 @@ impl Rom {
             }
         }
         let kvstack = Mat::<f64>::zeros(24 * ns, k + 1 + kp);
-        let (ustack, fstack) = (Mat::<f64>::zeros(24 * ns, 1), Mat::<f64>::zeros(24 * ns, 1));
+        let mut node_index = vec![usize::MAX; sys.mesh.nodes.len()];
+        let mut nodes = Vec::new();
+        let sample_nodes: Vec<[usize; 8]> = samples
+            .iter()
+            .flatten()
+            .map(|s| {
+                std::array::from_fn(|a| {
+                    let n = sys.mesh.hexes[s.e].nodes[a];
+                    if node_index[n] == usize::MAX {
+                        node_index[n] = nodes.len();
+                        nodes.push(n);
+                    }
+                    node_index[n]
+                })
+            })
+            .collect();
+        let mut vnode = Mat::<f64>::zeros(3 * nodes.len(), k + 1);
+        for (i, &n) in nodes.iter().enumerate() {
+            for c in 0..3 {
+                let g = 3 * n + c;
+                let fi = sys.dofs.free_index[g];
+                if fi != u32::MAX {
+                    for j in 0..k {
+                        vnode[(3 * i + c, j)] = basis.modes[j][fi as usize];
+                    }
+                }
+                vnode[(3 * i + c, k)] = basis.lift[g];
+            }
+        }
+        let (unode, fnode) = (
+            Mat::<f64>::zeros(3 * nodes.len(), 1),
+            Mat::<f64>::zeros(3 * nodes.len(), 1),
+        );
         let mut sample_of = vec![u32::MAX; ne];
         for (si, s) in samples.iter().flatten().enumerate() {
             sample_of[s.e] = si as u32;
@@ -467,8 +505,10 @@ impl Rom {
             samples,
             vstack,
             kvstack,
-            ustack,
-            fstack,
+            vnode,
+            sample_nodes,
+            unode,
+            fnode,
             sample_of,
             elems,
             lines,
@@ -567,22 +607,22 @@ impl Rom {
             zq[(j, 0)] = *v;
         }
         zq[(k, 0)] = d;
-        let mut u = Mat::<f64>::zeros(self.vstack.nrows(), 1);
+        let mut u = Mat::<f64>::zeros(self.vnode.nrows(), 1);
         matmul(
             u.as_mut(),
             Accum::Replace,
-            self.vstack.as_ref(),
+            self.vnode.as_ref(),
             zq.as_ref(),
             1.0,
             Par::Seq,
         );
         for &i in &self.lines {
             let host = sys.mesh.lines[i].host;
-            let rows = 24 * self.sample_of[host] as usize;
+            let sn = self.sample_nodes[self.sample_of[host] as usize];
             let h = &sys.mesh.hexes[host];
             let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
                 let X = sys.mesh.nodes[h.nodes[a]];
-                std::array::from_fn(|c| X[c] + u[(rows + 3 * a + c, 0)])
+                std::array::from_fn(|c| X[c] + u[(3 * sn[a] + c, 0)])
             });
             out[i] = sys.lines[i].length(&x);
         }
@@ -777,20 +817,22 @@ impl Rom {
         }
         zq[(k, 0)] = sd.d;
         matmul(
-            self.ustack.as_mut(),
+            self.unode.as_mut(),
             Accum::Replace,
-            self.vstack.as_ref(),
+            self.vnode.as_ref(),
             zq.as_ref(),
             1.0,
             Par::Seq,
         );
+        self.fnode.fill(0.0);
         for (si, s) in samples.iter().enumerate() {
             let e = s.e;
             let h = &sys.mesh.hexes[e];
             let rows = 24 * si;
+            let sn = self.sample_nodes[si];
             let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
                 let X = sys.mesh.nodes[h.nodes[a]];
-                std::array::from_fn(|c| X[c] + self.ustack[(rows + 3 * a + c, 0)])
+                std::array::from_fn(|c| X[c] + self.unode[(3 * sn[a] + c, 0)])
             });
             let (lambda, vol) = if kp > 0 {
                 (s.pe.iter().zip(pi).map(|(a, b)| a * b).sum(), &free_vol)
@@ -811,8 +853,10 @@ impl Rom {
             for &a in &s.tendon_local {
                 reaction += f[3 * a];
             }
-            for a in 0..24 {
-                self.fstack[(rows + a, 0)] = s.w * f[a];
+            for a in 0..8 {
+                for c in 0..3 {
+                    self.fnode[(3 * sn[a] + c, 0)] += s.w * f[3 * a + c];
+                }
             }
             if kp > 0 {
                 // Constraint rows and, with the tangent, the pressure block and the
@@ -852,14 +896,14 @@ impl Rom {
                 );
             }
         }
-        // [V_s | ℓ_s]ᵀ (w f) over the stacked rows: the reduced force Σ w V_eᵀ f_e and
+        // [V_n | ℓ_n]ᵀ (Σ w f) over the node rows: the reduced force Σ w V_eᵀ f_e and
         // the element part of the variational reaction Σ w ℓ_eᵀ f_e.
         let mut t = Mat::<f64>::zeros(k + 1, 1);
         matmul(
             t.as_mut(),
             Accum::Replace,
-            self.vstack.as_ref().transpose(),
-            self.fstack.as_ref(),
+            self.vnode.as_ref().transpose(),
+            self.fnode.as_ref(),
             1.0,
             Par::Seq,
         );
