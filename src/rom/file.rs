@@ -276,10 +276,10 @@ pub fn train(
     say(
         format!(
             "bases: {} snapshots ({steps} full-model steps, {full_s:.1} s); {} displacement modes \
-             (energy captured {:.6}) + {} supremizers, {} pressure modes, in {pod_s:.1} s",
+             (POD energy left out {:.1e}) + {} supremizers, {} pressure modes, in {pod_s:.1} s",
             snaps.len(),
             disp.k(),
-            e.iter().take(disp.k()).sum::<f64>() / tot,
+            1.0 - e.iter().take(disp.k()).sum::<f64>() / tot,
             basis.k() - disp.k(),
             basis.kp()
         ),
