@@ -634,3 +634,58 @@ fn trained_rom_file_round_trips_and_refuses_a_stale_or_corrupted_one() {
     }
     assert!(TrainedRom::from_bytes(&bytes[..bytes.len() - 1]).is_err());
 }
+
+/// The reduced model's state (`Rom::save_state`): a model restored from a state saved
+/// mid-trajectory continues bit-identically to the one that saved it (the kept
+/// factorisation travels with the state); a truncated or corrupted state, or one of
+/// other bases, is refused and leaves the state unchanged.
+#[test]
+fn reduced_state_round_trips_bit_exactly_and_refuses_bad_bytes() {
+    let cfg = tiny();
+    let (_, snaps, basis) = tiny_mixed(&cfg, 3);
+    let proj = Rom::new(&cfg, basis.clone(), None).unwrap();
+    let rep = train_ecsw(&proj, &snaps, 1e-2);
+    let tr = random_trajectory("t", 37, 0.2, 0.01, (0.298, 0.325), 2);
+    let (first, rest) = tr.inputs.split_at(10);
+    let mut a = Rom::new(&cfg, basis.clone(), Some(&rep.sampling)).unwrap();
+    a.initialize(&first[0]).unwrap();
+    for (i, u) in first.iter().enumerate() {
+        a.step(i as f64 * tr.h, tr.h, u).unwrap();
+    }
+    let saved = a.save_state();
+    let t0 = first.len() as f64 * tr.h;
+    let go = |m: &mut Rom| -> Vec<f64> {
+        rest.iter()
+            .enumerate()
+            .map(|(i, u)| {
+                m.step(t0 + i as f64 * tr.h, tr.h, u).unwrap();
+                m.tendon_force()
+            })
+            .collect()
+    };
+    let fa = go(&mut a);
+    let mut b = Rom::new(&cfg, basis.clone(), Some(&rep.sampling)).unwrap();
+    b.initialize(&rest[0]).unwrap();
+    b.load_state(&saved).unwrap();
+    let fb = go(&mut b);
+    assert_eq!(fa, fb, "the restored model continues bit-identically");
+
+    let before = b.save_state();
+    assert!(b.load_state(&saved[..saved.len() - 3]).is_err());
+    let mut c = saved.clone();
+    let mid = c.len() / 2;
+    c[mid] ^= 1;
+    assert!(b.load_state(&c).is_err());
+    let mut small = Rom::new(&cfg, basis.truncated(basis.k() - 1), Some(&rep.sampling)).unwrap();
+    small.initialize(&rest[0]).unwrap();
+    let e = b
+        .load_state(&small.save_state())
+        .err()
+        .expect("other bases");
+    assert!(e.to_string().contains("other bases"), "{e}");
+    assert_eq!(
+        b.save_state(),
+        before,
+        "refused states leave the state unchanged"
+    );
+}

@@ -30,6 +30,8 @@ pub enum Content {
     FmuState = 2,
     /// A trained reduced model (`rom::file`): bases, sampling, model hash, report.
     Rom = 3,
+    /// `Rom::save_state`: the dynamic state of one reduced model.
+    RomState = 4,
 }
 
 const HEAD: usize = 8 + 4 + 4 + 8;

@@ -33,6 +33,7 @@
 #![allow(non_snake_case)]
 
 use crate::assembly::{FeSystem, Load};
+use crate::codec::{self, CodecError, Content, Writer};
 use crate::element::hex8::{hex8, Hex8Out, Mat24, Vec24};
 use crate::integrator::{History, Houbolt};
 use crate::material::active::Memory;
@@ -44,6 +45,9 @@ use crate::solver::nonlinear::{self, EvalError, Problem, Settings};
 use crate::ta::geometry::fascicle_geometry;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
+
+/// Layout version of the reduced model's state (`crate::codec`, content `RomState`).
+const ROM_STATE_VERSION: u32 = 1;
 
 /// Lifting and modes of a reduced model.
 #[derive(Clone, Debug)]
@@ -1357,6 +1361,151 @@ impl Rom {
             }
         }
         self.bc_mm = l0 + v * h;
+        Ok(())
+    }
+
+    /// The dynamic state as bytes in the crate's state format (`crate::codec`, content
+    /// `RomState`), bit-exact: coordinates, Houbolt history, fibre memories, multipliers,
+    /// the converged outputs, and the kept factorisation, so that a restored model takes
+    /// exactly the path the saved one would. Not saved: the data of the last internal
+    /// step that [`Rom::full_residual_norm`] evaluates (None until the next step).
+    pub fn save_state(&self) -> Vec<u8> {
+        let mut w = Writer::new();
+        w.u64(self.basis.k() as u64);
+        w.u64(self.basis.kp() as u64);
+        w.vec(&self.q);
+        w.vec(&self.pi);
+        w.f64(self.d);
+        w.f64(self.bc_mm);
+        w.f64(self.hist.dt);
+        for l in &self.hist.levels {
+            w.vec(l);
+        }
+        w.u64(self.memory.len() as u64);
+        for m in &self.memory {
+            w.flag(m.0.is_some());
+            w.f64(m.0.unwrap_or(0.0));
+        }
+        w.vec(&self.activation);
+        w.vec(&self.theta);
+        w.f64(self.reaction);
+        w.f64(self.reaction_var);
+        w.vec(&self.system().lambda);
+        w.flag(self.factor.is_some());
+        if let Some(f) = &self.factor {
+            w.vec(&f.lu);
+            w.vec(&f.piv.iter().map(|&p| p as f64).collect::<Vec<_>>());
+            w.vec(&f.g);
+            w.flag(f.dt.is_some());
+            w.f64(f.dt.unwrap_or(0.0));
+        }
+        w.seal(Content::RomState, ROM_STATE_VERSION)
+    }
+
+    /// Restores a state written by [`Rom::save_state`] of a reduced model on the same
+    /// bases. Corrupted or truncated bytes, or a state of other bases, give
+    /// `Err(BadState)` and leave the state unchanged.
+    pub fn load_state(&mut self, b: &[u8]) -> Result<(), ModelError> {
+        let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("reduced state: {e}"));
+        let mut r = codec::open(b, Content::RomState, ROM_STATE_VERSION).map_err(|e| bad(&e))?;
+        let mut read = || -> Result<_, CodecError> {
+            let (k, kp) = (r.u64()? as usize, r.u64()? as usize);
+            let (q, pi, d, bc_mm) = (r.vec()?, r.vec()?, r.f64()?, r.f64()?);
+            let dt = r.f64()?;
+            let levels = [r.vec()?, r.vec()?, r.vec()?];
+            let nm = r.u64()? as usize;
+            let mut memory = Vec::with_capacity(nm.min(1 << 20));
+            for _ in 0..nm {
+                let some = r.flag()?;
+                let v = r.f64()?;
+                memory.push(Memory(some.then_some(v)));
+            }
+            let (activation, theta) = (r.vec()?, r.vec()?);
+            let (reaction, reaction_var) = (r.f64()?, r.f64()?);
+            let lambda = r.vec()?;
+            let factor = if r.flag()? {
+                let lu = r.vec()?;
+                let piv = r.vec()?.into_iter().map(|p| p as usize).collect();
+                let g = r.vec()?;
+                let some = r.flag()?;
+                let dt = r.f64()?;
+                Some(Factor {
+                    lu,
+                    piv,
+                    g,
+                    dt: some.then_some(dt),
+                })
+            } else {
+                None
+            };
+            Ok((
+                k,
+                kp,
+                q,
+                pi,
+                d,
+                bc_mm,
+                dt,
+                levels,
+                memory,
+                activation,
+                theta,
+                reaction,
+                reaction_var,
+                lambda,
+                factor,
+            ))
+        };
+        let (
+            k,
+            kp,
+            q,
+            pi,
+            d,
+            bc_mm,
+            dt,
+            levels,
+            memory,
+            activation,
+            theta,
+            reaction,
+            reaction_var,
+            lambda,
+            factor,
+        ) = read().map_err(|e| bad(&e))?;
+        r.finish().map_err(|e| bad(&e))?;
+        let n = self.basis.k() + self.basis.kp();
+        let fits = k == self.basis.k()
+            && kp == self.basis.kp()
+            && q.len() == k
+            && pi.len() == kp
+            && levels.iter().all(|l| l.len() == k + 1)
+            && memory.len() == self.memory.len()
+            && activation.len() == self.activation.len()
+            && theta.len() == self.theta.len()
+            && lambda.len() == self.system().lambda.len()
+            && factor.as_ref().is_none_or(|f| {
+                f.lu.len() == n * n
+                    && f.piv.len() == n
+                    && f.piv.iter().all(|&p| p < n)
+                    && f.g.len() == n
+            });
+        if !fits {
+            return Err(bad(&"the state is of other bases or another mesh"));
+        }
+        self.q = q;
+        self.pi = pi;
+        self.d = d;
+        self.bc_mm = bc_mm;
+        self.hist = History { levels, dt };
+        self.memory = memory;
+        self.activation = activation;
+        self.theta = theta;
+        self.reaction = reaction;
+        self.reaction_var = reaction_var;
+        self.muscle.simulation_mut().sys.lambda = lambda;
+        self.factor = factor;
+        self.last_step = None;
         Ok(())
     }
 
