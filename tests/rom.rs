@@ -678,10 +678,7 @@ fn reduced_state_round_trips_bit_exactly_and_refuses_bad_bytes() {
     assert!(b.load_state(&c).is_err());
     let mut small = Rom::new(&cfg, basis.truncated(basis.k() - 1), Some(&rep.sampling)).unwrap();
     small.initialize(&rest[0]).unwrap();
-    let e = b
-        .load_state(&small.save_state())
-        .err()
-        .expect("other bases");
+    let e = b.load_state(&small.save_state()).expect_err("other bases");
     assert!(e.to_string().contains("other bases"), "{e}");
     assert_eq!(
         b.save_state(),
