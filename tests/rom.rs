@@ -686,3 +686,35 @@ fn reduced_state_round_trips_bit_exactly_and_refuses_bad_bytes() {
         "refused states leave the state unchanged"
     );
 }
+
+/// A sampling that does not fit the mesh (an element out of range or repeated, a negative
+/// or non-finite weight, or weights of another length) is refused when the reduced model
+/// is built, not met as an out-of-range index later.
+#[test]
+fn a_sampling_that_does_not_fit_the_mesh_is_refused() {
+    let cfg = tiny();
+    let (m, _, basis) = tiny_mixed(&cfg, 3);
+    let ne = m.simulation().sys.mesh.hexes.len();
+    let ok = Sampling {
+        elements: vec![0, 1, ne - 1],
+        weights: vec![1.0, 2.0, 0.5],
+    };
+    assert!(Rom::new(&cfg, basis.clone(), Some(&ok)).is_ok());
+    let bad = [
+        (vec![0, ne], vec![1.0, 1.0]),
+        (vec![0, 0], vec![1.0, 1.0]),
+        (vec![0, 1], vec![1.0, -1.0]),
+        (vec![0, 1], vec![1.0, f64::NAN]),
+        (vec![0, 1], vec![1.0]),
+    ];
+    for (elements, weights) in bad {
+        let s = Sampling { elements, weights };
+        let e = Rom::new(&cfg, basis.clone(), Some(&s))
+            .err()
+            .map(|e| e.to_string());
+        assert!(
+            e.is_some_and(|e| e.contains("does not fit")),
+            "{s:?} accepted"
+        );
+    }
+}

@@ -404,6 +404,21 @@ impl Rom {
             mg[i] = (0..nf).map(|a| basis.modes[i][a] * mf[a] * lift_f[a]).sum();
         }
         let mll = (0..nf).map(|a| lift_f[a] * mf[a] * lift_f[a]).sum();
+        if let Some(s) = sampling {
+            let mut seen = vec![false; ne];
+            let ok = s.elements.len() == s.weights.len()
+                && s.weights.iter().all(|w| w.is_finite() && *w >= 0.0)
+                && s.elements
+                    .iter()
+                    .all(|&e| e < ne && !std::mem::replace(&mut seen[e], true));
+            if !ok {
+                return Err(ModelError::InvalidParameter(
+                    "reduced sampling does not fit this mesh (elements out of range or \
+                     repeated, or weights not finite and non-negative)"
+                        .into(),
+                ));
+            }
+        }
         let (samples, elems, lines) = match sampling {
             None => (None, (0..ne).collect(), (0..sys.mesh.lines.len()).collect()),
             Some(s) => {
