@@ -655,9 +655,10 @@ fn train_rom(args: &[String]) -> CliResult<()> {
         1e3 * full.step_wall_s / n,
         n * h / red.step_wall_s.max(1e-12),
         n * h / full.step_wall_s.max(1e-12),
-        red.failure
-            .as_ref()
-            .map_or(String::new(), |f| format!("; reduced run stopped: {f}"))
+        [("reduced", &red.failure), ("full", &full.failure)]
+            .iter()
+            .filter_map(|(w, f)| f.as_ref().map(|f| format!("; {w} run stopped: {f}")))
+            .collect::<String>()
     );
     eprintln!("train-rom: {check}");
     let mut trained = trained;
