@@ -6,7 +6,7 @@
 //! worst-case tendon-force and fascicle-length errors against the full model.
 //!
 //! ```sh
-//! cargo run --release --example rom_study -- [--level 1] [--train 4] [--duration 1.5]
+//! cargo run --release --example rom_study -- [--fidelity default] [--level 1] [--train 4] [--duration 1.5]
 //!     [--modes 5,10,20,40] [--tols 1e-2,3e-3,1e-3] [--ecsw-modes 20] [--out results/rom]
 //! ```
 //! Writes OUT/rom_study.{txt,csv,json}; plot with `examples/plot_rom.py`.
@@ -139,10 +139,12 @@ fn main() {
     std::fs::create_dir_all(&out).expect("output directory");
     // Fixed internal steps: the reduced model takes fixed steps of time.max_step, and the
     // full model it is trained on and compared with must take the same ones.
-    let mut cfg = ModelConfig {
-        mesh_level: level,
-        ..ModelConfig::default()
-    };
+    // `--fidelity F`: the preset the study starts from (default: default), then `--level`.
+    let fidelity: myofem::params::Fidelity = get("--fidelity", "default")
+        .parse()
+        .expect("--fidelity: fast, default or reference");
+    let mut cfg = ModelConfig::preset(fidelity);
+    cfg.mesh_level = level;
     cfg.time.tolerance = 0.0;
     let h = 0.01;
     let range = (0.296, 0.330);

@@ -38,9 +38,10 @@ commands:
                        --fidelity replaces the preset's fields of it, and --level,
                        --solver, --integrator, --max-step, --step-tol, --abs-tol override
                        both.
-  bench [--runs N] [--scenes paper,gait,step] [--rom FILE,..] [--out DIR]
+  bench [--runs N] [--scenes paper,gait,step] [--settings NAME,..|none] [--rom FILE,..] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
-                       DIR/bench.json (default DIR: results/bench); --rom adds a row per
+                       DIR/bench.json (default DIR: results/bench); --settings runs only the
+                       named ones (none: only the reduced models); --rom adds a row per
                        trained reduced model (`train-rom`) on the gait and step scenes
   stress [--level N] [--random-steps N (1000)] [--seed S] [--out DIR]
                        long stability checks (activation jumps, 0.1–5 m/s, steps 1e-5–0.1 s,
@@ -244,12 +245,22 @@ fn bench(args: &[String]) -> CliResult<()> {
     let (mut runs, mut out) = (3usize, PathBuf::from("results/bench"));
     let mut scenes = vec![Scene::ActivationStep, Scene::Gait, Scene::Paper];
     let mut roms = Vec::new();
+    let mut only: Option<Vec<String>> = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut val = || it.next().cloned().ok_or(format!("{a} needs a value"));
         match a.as_str() {
             "--runs" => runs = val()?.parse().map_err(|e| format!("--runs: {e}"))?,
             "--out" => out = val()?.into(),
+            "--settings" => {
+                only = Some(
+                    val()?
+                        .split(',')
+                        .filter(|v| !v.is_empty() && *v != "none")
+                        .map(String::from)
+                        .collect(),
+                )
+            }
             "--rom" => {
                 for f in val()?.split(',') {
                     let path = PathBuf::from(f);
@@ -275,7 +286,17 @@ fn bench(args: &[String]) -> CliResult<()> {
     let reference = Setting::preset(Fidelity::Reference);
     let mut rows = Vec::new();
     for sc in scenes {
-        let settings = myofem::scenes::settings_for(sc);
+        let mut settings = myofem::scenes::settings_for(sc);
+        if let Some(names) = &only {
+            if let Some(n) = names.iter().find(|n| !settings.iter().any(|s| &s.name == *n)) {
+                return Err(format!(
+                    "bench: no setting '{n}' (settings: {})",
+                    settings.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", ")
+                )
+                .into());
+            }
+            settings.retain(|s| names.contains(&s.name));
+        }
         // The paper protocol is long: one timed run of it.
         let n = if sc == Scene::Paper { 1 } else { runs };
         rows.extend(bench_scene(
