@@ -288,10 +288,17 @@ fn bench(args: &[String]) -> CliResult<()> {
     for sc in scenes {
         let mut settings = myofem::scenes::settings_for(sc);
         if let Some(names) = &only {
-            if let Some(n) = names.iter().find(|n| !settings.iter().any(|s| &s.name == *n)) {
+            if let Some(n) = names
+                .iter()
+                .find(|n| !settings.iter().any(|s| &s.name == *n))
+            {
                 return Err(format!(
                     "bench: no setting '{n}' (settings: {})",
-                    settings.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", ")
+                    settings
+                        .iter()
+                        .map(|s| s.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 )
                 .into());
             }
