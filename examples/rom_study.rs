@@ -17,12 +17,11 @@ use std::time::Instant;
 use myofem::model::{ModelConfig, Muscle};
 use myofem::rom::reduced::element_force_vol;
 use myofem::rom::train::{
-    best_approximation, build_basis, full_substeps, linear_lifting, max_rel_err, mixed_basis,
-    passive_snapshots, pressure_basis, random_trajectory, read_cache, run_full, run_rom_planned,
-    train_ecsw, write_cache, RunTrace, Snapshot, Trajectory,
+    best_approximation, build_basis, full_substeps, gait_trajectory, linear_lifting, max_rel_err,
+    mixed_basis, passive_snapshots, pressure_basis, random_trajectory, read_cache, run_full,
+    run_rom_planned, train_ecsw, write_cache, RunTrace, Snapshot, Trajectory,
 };
 use myofem::rom::Rom;
-use myofem::scenes::gait_inputs;
 
 fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
     s.split(',').filter_map(|v| v.trim().parse().ok()).collect()
@@ -231,11 +230,7 @@ fn main() {
             )
         })
         .collect();
-    tests.push(Trajectory {
-        name: "gait".into(),
-        h,
-        inputs: (0..100).map(|k| gait_inputs(k as f64 * h)).collect(),
-    });
+    tests.push(gait_trajectory(h));
     let held_cache = out.join("heldout.bin");
     // Snapshots of the held-out full runs (each scene's initial state and its steps).
     let (held_snaps, full): (Vec<Vec<Snapshot>>, Vec<RunTrace>) = match read_cache(&held_cache) {

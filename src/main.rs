@@ -628,7 +628,7 @@ fn bench_kernels() -> CliResult<()> {
 
 fn train_rom(args: &[String]) -> CliResult<()> {
     use myofem::rom::file::{train, TrainOptions};
-    use myofem::rom::train::{max_rel_err, run_full, run_rom, Trajectory};
+    use myofem::rom::train::{gait_trajectory, max_rel_err, run_full, run_rom};
     let (cfg, rest) = config_from(args)?;
     let mut opts = TrainOptions::default();
     let mut out = PathBuf::from("results/rom/model.rom");
@@ -662,13 +662,7 @@ fn train_rom(args: &[String]) -> CliResult<()> {
     let mut fixed = cfg.clone();
     fixed.time.tolerance = 0.0;
     let h = 0.01;
-    let gait = Trajectory {
-        name: "gait".into(),
-        h,
-        inputs: (0..100)
-            .map(|k| myofem::scenes::gait_inputs(k as f64 * h))
-            .collect(),
-    };
+    let gait = gait_trajectory(h);
     let full = run_full(&fixed, &gait, None)?;
     let mut rom = trained.rom(&fixed)?;
     let red = run_rom(&mut rom, &gait)?;

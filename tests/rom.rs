@@ -45,6 +45,17 @@ fn tiny_mixed(cfg: &ModelConfig, pressure_modes: usize) -> (Muscle, Vec<Snapshot
     (m, snaps, basis)
 }
 
+/// [`tiny_mixed`] with three pressure modes and its ECSW sampling at tolerance 1e-2 on the
+/// training snapshots (fewer elements than the mesh has).
+fn tiny_mixed_ecsw(cfg: &ModelConfig) -> (Basis, Sampling) {
+    let (m, snaps, basis) = tiny_mixed(cfg, 3);
+    let proj = Rom::new(cfg, basis.clone(), None).unwrap();
+    let rep = train_ecsw(&proj, &snaps, 1e-2);
+    let ne = m.simulation().sys.mesh.hexes.len();
+    assert!(rep.sampling.elements.len() < ne, "ECSW must sample");
+    (basis, rep.sampling)
+}
+
 fn training(cfg: &ModelConfig, seed: u64, secs: f64) -> (Trajectory, Vec<Snapshot>) {
     let tr = random_trajectory("t", seed, secs, 0.01, (0.298, 0.325), 2);
     let mut snaps = Vec::new();
@@ -561,16 +572,12 @@ fn full_model_substeps_are_read_and_followed() {
 #[test]
 fn reused_tangent_solves_the_same_steps_with_fewer_tangents() {
     let cfg = tiny();
-    let (_, snaps, basis) = tiny_mixed(&cfg, 3);
-    let proj = Rom::new(&cfg, basis.clone(), None).unwrap();
-    let rep = train_ecsw(&proj, &snaps, 1e-2);
-    let ne = proj.system().mesh.hexes.len();
-    assert!(rep.sampling.elements.len() < ne, "ECSW must sample");
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
     let tr = random_trajectory("t", 23, 0.3, 0.01, (0.298, 0.325), 2);
-    let mut fresh = Rom::new(&cfg, basis.clone(), Some(&rep.sampling)).unwrap();
+    let mut fresh = Rom::new(&cfg, basis.clone(), Some(&sampling)).unwrap();
     fresh.reuse_tangent = false;
     let a = run_rom(&mut fresh, &tr).unwrap();
-    let mut kept = Rom::new(&cfg, basis, Some(&rep.sampling)).unwrap();
+    let mut kept = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
     assert!(kept.reuse_tangent, "the default keeps the tangent");
     let b = run_rom(&mut kept, &tr).unwrap();
     assert!(a.failure.is_none() && b.failure.is_none());
@@ -642,12 +649,10 @@ fn trained_rom_file_round_trips_and_refuses_a_stale_or_corrupted_one() {
 #[test]
 fn reduced_state_round_trips_bit_exactly_and_refuses_bad_bytes() {
     let cfg = tiny();
-    let (_, snaps, basis) = tiny_mixed(&cfg, 3);
-    let proj = Rom::new(&cfg, basis.clone(), None).unwrap();
-    let rep = train_ecsw(&proj, &snaps, 1e-2);
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
     let tr = random_trajectory("t", 37, 0.2, 0.01, (0.298, 0.325), 2);
     let (first, rest) = tr.inputs.split_at(10);
-    let mut a = Rom::new(&cfg, basis.clone(), Some(&rep.sampling)).unwrap();
+    let mut a = Rom::new(&cfg, basis.clone(), Some(&sampling)).unwrap();
     a.initialize(&first[0]).unwrap();
     for (i, u) in first.iter().enumerate() {
         a.step(i as f64 * tr.h, tr.h, u).unwrap();
@@ -664,7 +669,7 @@ fn reduced_state_round_trips_bit_exactly_and_refuses_bad_bytes() {
             .collect()
     };
     let fa = go(&mut a);
-    let mut b = Rom::new(&cfg, basis.clone(), Some(&rep.sampling)).unwrap();
+    let mut b = Rom::new(&cfg, basis.clone(), Some(&sampling)).unwrap();
     b.initialize(&rest[0]).unwrap();
     b.load_state(&saved).unwrap();
     let fb = go(&mut b);
@@ -676,7 +681,7 @@ fn reduced_state_round_trips_bit_exactly_and_refuses_bad_bytes() {
     let mid = c.len() / 2;
     c[mid] ^= 1;
     assert!(b.load_state(&c).is_err());
-    let mut small = Rom::new(&cfg, basis.truncated(basis.k() - 1), Some(&rep.sampling)).unwrap();
+    let mut small = Rom::new(&cfg, basis.truncated(basis.k() - 1), Some(&sampling)).unwrap();
     small.initialize(&rest[0]).unwrap();
     let e = b.load_state(&small.save_state()).expect_err("other bases");
     assert!(e.to_string().contains("other bases"), "{e}");

@@ -42,6 +42,54 @@ fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
         / scale
 }
 
+/// One row of the table: the median of `times` against `reference`; a setting that
+/// failed the scene (`failure`) stays in the table with infinite errors and no time.
+#[allow(clippy::too_many_arguments)]
+fn row(
+    scene: Scene,
+    setting: &str,
+    c: &ModelConfig,
+    solver: String,
+    mut times: Vec<f64>,
+    runs: usize,
+    trace: &Trace,
+    reference: &Trace,
+    failure: Option<String>,
+) -> BenchRow {
+    let (med, force_error, fascicle_error) = if failure.is_some() || times.is_empty() {
+        let inf = [f64::INFINITY];
+        (
+            f64::NAN,
+            max_rel_err(&inf, &reference.force),
+            max_rel_err(&inf, &reference.fascicle),
+        )
+    } else {
+        times.sort_by(f64::total_cmp);
+        (
+            times[times.len() / 2],
+            max_rel_err(&trace.force, &reference.force),
+            max_rel_err(&trace.fascicle, &reference.fascicle),
+        )
+    };
+    BenchRow {
+        scene: scene.name().into(),
+        setting: setting.into(),
+        mesh_level: c.mesh_level,
+        solver,
+        integrator: c.time.integrator.to_string(),
+        max_step_s: c.time.max_step,
+        abs_tol_n: c.solver.abs_tol,
+        wall_median_s: med,
+        runs,
+        realtime_factor: scene.duration() / med,
+        iterations: trace.work.iterations,
+        factorizations: trace.work.factorizations,
+        force_error,
+        fascicle_error,
+        failure,
+    }
+}
+
 /// A trained reduced model run on the scene's inputs: tendon force and superficial
 /// fascicle length per step, as [`Scene::run`] gives them for the full model (None for
 /// the paper protocol, which the reduced model does not run).
@@ -113,41 +161,28 @@ pub fn bench_scene(
         }
         let Some(r) = last else { continue };
         let (trace, c, failure) = match r {
-            Ok((t, c)) => (t, Some(c), None),
+            Ok((t, c)) => (t, c, None),
             Err(e) => {
                 progress(&format!("{}: {name} failed: {e}", scene.name()));
-                let t = Trace {
-                    force: vec![f64::INFINITY],
-                    fascicle: vec![f64::INFINITY],
-                    ..Trace::default()
-                };
-                (t, None, Some(e.to_string()))
+                (
+                    Trace::default(),
+                    ModelConfig::default(),
+                    Some(e.to_string()),
+                )
             }
         };
-        times.sort_by(f64::total_cmp);
-        let med = if failure.is_some() {
-            f64::NAN
-        } else {
-            times[times.len() / 2]
-        };
-        let c = c.unwrap_or_default();
-        rows.push(BenchRow {
-            scene: scene.name().into(),
-            setting: name.clone(),
-            mesh_level: c.mesh_level,
-            solver: "rom".into(),
-            integrator: c.time.integrator.to_string(),
-            max_step_s: c.time.max_step,
-            abs_tol_n: c.solver.abs_tol,
-            wall_median_s: med,
-            runs: times.len(),
-            realtime_factor: scene.duration() / med,
-            iterations: trace.work.iterations,
-            factorizations: trace.work.factorizations,
-            force_error: max_rel_err(&trace.force, &reference_trace.force),
-            fascicle_error: max_rel_err(&trace.fascicle, &reference_trace.fascicle),
+        let n = times.len();
+        rows.push(row(
+            scene,
+            name,
+            &c,
+            "rom".into(),
+            times,
+            n,
+            &trace,
+            &reference_trace,
             failure,
-        });
+        ));
     }
     for s in settings {
         let mut times = Vec::new();
@@ -173,31 +208,18 @@ pub fn bench_scene(
             }
             times.push(t0.elapsed().as_secs_f64());
         }
-        if failure.is_some() {
-            trace.force = vec![f64::INFINITY];
-            trace.fascicle = vec![f64::INFINITY];
-            times = vec![f64::NAN];
-        }
-        times.sort_by(f64::total_cmp);
-        let med = times[times.len() / 2];
         let c = &s.config;
-        rows.push(BenchRow {
-            scene: scene.name().into(),
-            setting: s.name.clone(),
-            mesh_level: c.mesh_level,
-            solver: c.solver.kind.to_string(),
-            integrator: c.time.integrator.to_string(),
-            max_step_s: c.time.max_step,
-            abs_tol_n: c.solver.abs_tol,
-            wall_median_s: med,
+        rows.push(row(
+            scene,
+            &s.name,
+            c,
+            c.solver.kind.to_string(),
+            times,
             runs,
-            realtime_factor: scene.duration() / med,
-            iterations: trace.work.iterations,
-            factorizations: trace.work.factorizations,
-            force_error: max_rel_err(&trace.force, &reference_trace.force),
-            fascicle_error: max_rel_err(&trace.fascicle, &reference_trace.fascicle),
+            &trace,
+            &reference_trace,
             failure,
-        });
+        ));
     }
     Ok(rows)
 }

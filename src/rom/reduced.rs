@@ -205,6 +205,17 @@ pub fn element_force_vol(
     Ok(out)
 }
 
+/// The displacements [V_n | ℓ_n] (q, d) of the sampled nodes' rows into `out`.
+fn node_displacements(vnode: MatRef<f64>, q: &[f64], d: f64, out: faer::MatMut<f64>) {
+    let k = q.len();
+    let mut zq = Mat::<f64>::zeros(k + 1, 1);
+    for (j, v) in q.iter().enumerate() {
+        zq[(j, 0)] = *v;
+    }
+    zq[(k, 0)] = d;
+    matmul(out, Accum::Replace, vnode, zq.as_ref(), 1.0, Par::Seq);
+}
+
 /// Dense LU with partial pivoting of a k × k row-major matrix (in place).
 fn lu_factor(a: &mut [f64], n: usize, piv: &mut [usize]) -> bool {
     for c in 0..n {
@@ -338,6 +349,24 @@ struct Factor {
     piv: Vec<usize>,
     g: Vec<f64>,
     dt: Option<f64>,
+}
+
+/// A state read by [`Rom::load_state`], before it is checked against the model.
+struct SavedState {
+    k: usize,
+    kp: usize,
+    q: Vec<f64>,
+    pi: Vec<f64>,
+    d: f64,
+    bc_mm: f64,
+    hist: History,
+    memory: Vec<Memory>,
+    activation: Vec<f64>,
+    theta: Vec<f64>,
+    reaction: f64,
+    reaction_var: f64,
+    lambda: Vec<f64>,
+    factor: Option<Factor>,
 }
 
 /// Per-step data of the reduced residual.
@@ -620,21 +649,8 @@ impl Rom {
             }
             return out;
         }
-        let k = self.basis.k();
-        let mut zq = Mat::<f64>::zeros(k + 1, 1);
-        for (j, v) in q.iter().enumerate() {
-            zq[(j, 0)] = *v;
-        }
-        zq[(k, 0)] = d;
         let mut u = Mat::<f64>::zeros(self.vnode.nrows(), 1);
-        matmul(
-            u.as_mut(),
-            Accum::Replace,
-            self.vnode.as_ref(),
-            zq.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        node_displacements(self.vnode.as_ref(), q, d, u.as_mut());
         for &i in &self.lines {
             let host = sys.mesh.lines[i].host;
             let sn = self.sample_nodes[self.sample_of[host] as usize];
@@ -830,19 +846,7 @@ impl Rom {
         let want_k = kq.is_some();
         let nr = 24 * samples.len();
         // The sampled elements' displacements [V_e | ℓ_e] (q, d) in one product.
-        let mut zq = Mat::<f64>::zeros(k + 1, 1);
-        for (j, v) in q.iter().enumerate() {
-            zq[(j, 0)] = *v;
-        }
-        zq[(k, 0)] = sd.d;
-        matmul(
-            self.unode.as_mut(),
-            Accum::Replace,
-            self.vnode.as_ref(),
-            zq.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        node_displacements(self.vnode.as_ref(), q, sd.d, self.unode.as_mut());
         self.fnode.fill(0.0);
         for (si, s) in samples.iter().enumerate() {
             let e = s.e;
@@ -1423,7 +1427,7 @@ impl Rom {
     pub fn load_state(&mut self, b: &[u8]) -> Result<(), ModelError> {
         let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("reduced state: {e}"));
         let mut r = codec::open(b, Content::RomState, ROM_STATE_VERSION).map_err(|e| bad(&e))?;
-        let mut read = || -> Result<_, CodecError> {
+        let mut read = || -> Result<SavedState, CodecError> {
             let (k, kp) = (r.u64()? as usize, r.u64()? as usize);
             let (q, pi, d, bc_mm) = (r.vec()?, r.vec()?, r.f64()?, r.f64()?);
             let dt = r.f64()?;
@@ -1453,15 +1457,14 @@ impl Rom {
             } else {
                 None
             };
-            Ok((
+            Ok(SavedState {
                 k,
                 kp,
                 q,
                 pi,
                 d,
                 bc_mm,
-                dt,
-                levels,
+                hist: History { levels, dt },
                 memory,
                 activation,
                 theta,
@@ -1469,37 +1472,22 @@ impl Rom {
                 reaction_var,
                 lambda,
                 factor,
-            ))
+            })
         };
-        let (
-            k,
-            kp,
-            q,
-            pi,
-            d,
-            bc_mm,
-            dt,
-            levels,
-            memory,
-            activation,
-            theta,
-            reaction,
-            reaction_var,
-            lambda,
-            factor,
-        ) = read().map_err(|e| bad(&e))?;
+        let st = read().map_err(|e| bad(&e))?;
         r.finish().map_err(|e| bad(&e))?;
-        let n = self.basis.k() + self.basis.kp();
-        let fits = k == self.basis.k()
-            && kp == self.basis.kp()
-            && q.len() == k
-            && pi.len() == kp
-            && levels.iter().all(|l| l.len() == k + 1)
-            && memory.len() == self.memory.len()
-            && activation.len() == self.activation.len()
-            && theta.len() == self.theta.len()
-            && lambda.len() == self.system().lambda.len()
-            && factor.as_ref().is_none_or(|f| {
+        let (k, kp) = (self.basis.k(), self.basis.kp());
+        let n = k + kp;
+        let fits = st.k == k
+            && st.kp == kp
+            && st.q.len() == k
+            && st.pi.len() == kp
+            && st.hist.levels.iter().all(|l| l.len() == k + 1)
+            && st.memory.len() == self.memory.len()
+            && st.activation.len() == self.activation.len()
+            && st.theta.len() == self.theta.len()
+            && st.lambda.len() == self.system().lambda.len()
+            && st.factor.as_ref().is_none_or(|f| {
                 f.lu.len() == n * n
                     && f.piv.len() == n
                     && f.piv.iter().all(|&p| p < n)
@@ -1508,18 +1496,18 @@ impl Rom {
         if !fits {
             return Err(bad(&"the state is of other bases or another mesh"));
         }
-        self.q = q;
-        self.pi = pi;
-        self.d = d;
-        self.bc_mm = bc_mm;
-        self.hist = History { levels, dt };
-        self.memory = memory;
-        self.activation = activation;
-        self.theta = theta;
-        self.reaction = reaction;
-        self.reaction_var = reaction_var;
-        self.muscle.simulation_mut().sys.lambda = lambda;
-        self.factor = factor;
+        self.q = st.q;
+        self.pi = st.pi;
+        self.d = st.d;
+        self.bc_mm = st.bc_mm;
+        self.hist = st.hist;
+        self.memory = st.memory;
+        self.activation = st.activation;
+        self.theta = st.theta;
+        self.reaction = st.reaction;
+        self.reaction_var = st.reaction_var;
+        self.muscle.simulation_mut().sys.lambda = st.lambda;
+        self.factor = st.factor;
         self.last_step = None;
         Ok(())
     }

@@ -22,6 +22,19 @@ pub struct Trajectory {
     pub inputs: Vec<Inputs>,
 }
 
+/// The bench's gait-like cycle (`crate::scenes::gait_inputs`) as a trajectory of 1 s at
+/// step `h`: the held-out scene that no training run sees.
+pub fn gait_trajectory(h: f64) -> Trajectory {
+    let n = (1.0 / h).round() as usize;
+    Trajectory {
+        name: "gait".into(),
+        h,
+        inputs: (0..n)
+            .map(|k| crate::scenes::gait_inputs(k as f64 * h))
+            .collect(),
+    }
+}
+
 /// A random training or test trajectory of `duration` s at step `h`:
 ///
 /// - MTU length: the mid-length plus four sinusoids of random phase at 0.2–1.5 Hz,
