@@ -12,13 +12,16 @@ type CliResult<T> = Result<T, Box<dyn Error>>;
 const USAGE: &str = "usage: myofem <command>
 
 commands:
-  fmu [--out DIR] [--binaries DIR]... [--keep-debug-info] [--no-reference]
+  fmu [--out DIR] [--binaries DIR]... [--rom DIR] [--keep-debug-info] [--no-reference]
                        write DIR/MyoFEM.fmu (default DIR: target/fmu) with the linux64
                        binary built here, stripped (its debug info in DIR/MyoFEM.so.debug),
                        and the cross-check files DIR/MyoFEM_{in,ref}.csv, MyoFEM_ref.opt
                        (the gait-like cycle). --binaries DIR packs DIR/<platform>/MyoFEM.*
                        (win64/MyoFEM.dll, darwin64/MyoFEM.dylib, built on their own
-                       machines from the same sources) as binaries/<platform>/ too
+                       machines from the same sources) as binaries/<platform>/ too.
+                       The trained reduced models (model.order = reduced) of --rom DIR
+                       (default: the source tree's rom/) go to resources/rom/; one
+                       trained for no preset's model is refused with its training command
   paper [OPTIONS]      run the paper's three TA experiments natively and print the
                        results next to the targets
       --fidelity F     fast | default | reference: preset of mesh level, solver,
@@ -224,6 +227,7 @@ fn fmu(args: &[String]) -> CliResult<()> {
                 .binaries
                 .push(it.next().ok_or("--binaries needs a directory")?.into()),
             "--keep-debug-info" => opts.keep_debug_info = true,
+            "--rom" => opts.rom_dir = Some(it.next().ok_or("--rom needs a directory")?.into()),
             "--no-reference" => reference = false,
             other => return Err(format!("fmu: unknown argument '{other}'\n{USAGE}").into()),
         }

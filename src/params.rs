@@ -77,6 +77,17 @@ pub enum IntegratorKind {
     QuasiStatic,
 }
 
+/// Which model steps the muscle (`model.order`): the finite-element model itself, or
+/// the reduced-order model trained on it (`crate::rom`, a basis shipped in the FMU's
+/// `resources/rom/` for the preset's mesh, geometry and materials).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelOrder {
+    #[default]
+    Full,
+    Reduced,
+}
+
 /// A name that is none of an enum's names (on the command line or in a setting).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct UnknownName {
@@ -146,6 +157,11 @@ named_enum!(
     IntegratorKind,
     "integrator",
     [Houbolt = "houbolt", QuasiStatic = "quasistatic"]
+);
+named_enum!(
+    ModelOrder,
+    "model order",
+    [Full = "full", Reduced = "reduced"]
 );
 named_enum!(
     Fidelity,

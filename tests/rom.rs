@@ -723,3 +723,135 @@ fn a_sampling_that_does_not_fit_the_mesh_is_refused() {
         );
     }
 }
+
+/// The complete basis as a trained file (every element sampled at weight 1): the reduced
+/// model behind the full model's interface is then the full model.
+fn complete_trained(cfg: &ModelConfig) -> myofem::rom::TrainedRom {
+    let m = Muscle::new(cfg).unwrap();
+    let sys = &m.simulation().sys;
+    let ne = sys.mesh.hexes.len();
+    myofem::rom::TrainedRom {
+        hash: myofem::rom::model_hash(cfg),
+        config: String::new(),
+        basis: Basis::complete(sys, linear_lifting(cfg).unwrap()),
+        sampling: Sampling {
+            elements: (0..ne).collect(),
+            weights: vec![1.0; ne],
+        },
+        report: String::new(),
+    }
+}
+
+/// `ReducedMuscle` (what the FMU steps with `model.order = reduced`) on the complete
+/// basis gives the full model's outputs: the force and every geometry output after a few
+/// moving, activated steps, and the tendon stiffness, whose central difference over two
+/// static reduced equilibria must agree with the full model's linearised one.
+#[test]
+fn reduced_muscle_outputs_are_the_full_models_on_the_complete_basis() {
+    use myofem::model::{InputRates, OutputSet};
+    use myofem::rom::ReducedMuscle;
+    let cfg = tiny();
+    let mut red = ReducedMuscle::new(&cfg, &complete_trained(&cfg), "complete").unwrap();
+    let mut full = Muscle::new(&cfg).unwrap();
+    let tr = random_trajectory("t", 41, 0.08, 0.01, (0.298, 0.325), 2);
+    red.initialize(&tr.inputs[0]).unwrap();
+    full.initialize(&tr.inputs[0]).unwrap();
+    let none = InputRates::default();
+    for (i, u) in tr.inputs.iter().enumerate() {
+        let t = i as f64 * tr.h;
+        red.step_ramped(t, tr.h, u, &none).unwrap();
+        full.step_ramped(t, tr.h, u, &none).unwrap();
+    }
+    let (a, b) = (red.outputs_selected(OutputSet::ALL), full.outputs());
+    let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-12);
+    assert!(
+        b.tendon_force.abs() > 1.0,
+        "an activated state: {}",
+        b.tendon_force
+    );
+    assert!(rel(a.tendon_force, b.tendon_force) < 1e-3, "{a:?}\n{b:?}");
+    for (x, y) in [
+        (a.fascicle_superficial_length, b.fascicle_superficial_length),
+        (a.fascicle_deep_length, b.fascicle_deep_length),
+        (
+            a.fascicle_superficial_pennation,
+            b.fascicle_superficial_pennation,
+        ),
+        (a.fascicle_deep_pennation, b.fascicle_deep_pennation),
+        (a.tendon_elongation, b.tendon_elongation),
+        (a.aponeurosis_central_strain, b.aponeurosis_central_strain),
+    ] {
+        // The full model's augmented-Lagrangian volume updates are not the reduced
+        // model's: the states agree to the volume tolerance, not to round-off.
+        assert!(x.is_finite() && rel(x, y) < 1e-3, "{x} vs {y}");
+    }
+    assert!(b.tendon_stiffness > 0.0);
+    assert!(
+        rel(a.tendon_stiffness, b.tendon_stiffness) < 1e-3,
+        "stiffness {} vs {} N/m",
+        a.tendon_stiffness,
+        b.tendon_stiffness
+    );
+    assert!(a.iterations > 0 && a.factorizations > 0, "{a:?}");
+}
+
+/// `Rom::step_ramped`: zero rates are `Rom::step` bit for bit; an activation ramp over
+/// two internal steps is the two steps with the ramp's values at their ends; a step that
+/// fails leaves the state exactly as it was at its start.
+#[test]
+fn reduced_ramped_steps_follow_the_ramp_and_a_failed_step_keeps_the_state() {
+    use myofem::model::InputRates;
+    let cfg = tiny();
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
+    let new = || {
+        let mut r = Rom::new(&cfg, basis.clone(), Some(&sampling)).unwrap();
+        r.initialize(&myofem::model::Inputs::held(305.0, 0.0, &[1.0, 1.0]))
+            .unwrap();
+        r
+    };
+    let h = 2.0 * cfg.time.max_step;
+    let mut u = myofem::model::Inputs::held(305.0, 0.2, &[1.0, 1.0]);
+    u.mtu_velocity = 0.02;
+    let (mut a, mut b) = (new(), new());
+    a.step(0.0, h, &u).unwrap();
+    b.step_ramped(0.0, h, &u, &InputRates::default()).unwrap();
+    assert_eq!(
+        a.save_state(),
+        b.save_state(),
+        "zero rates are a plain step"
+    );
+
+    let rate = 30.0; // activation per second: 0.2 → 0.5 over the step
+    let (mut ramp, mut pieces) = (new(), new());
+    let rates = InputRates {
+        activation: rate,
+        drives: vec![0.0; 2],
+    };
+    ramp.step_ramped(0.0, h, &u, &rates).unwrap();
+    let mut first = u.clone();
+    first.activation = u.activation + rate * h / 2.0;
+    pieces.step(0.0, h / 2.0, &first).unwrap();
+    let mut second = first.clone();
+    second.activation = u.activation + rate * h;
+    second.mtu_length = u.mtu_length + u.mtu_velocity * h / 2.0;
+    pieces.step(h / 2.0, h / 2.0, &second).unwrap();
+    let (fr, fp) = (ramp.tendon_force(), pieces.tendon_force());
+    assert!((fr - fp).abs() < 1e-8 * fp.abs(), "{fr} vs {fp}");
+    assert!(fr > a.tendon_force() + 1.0, "the ramp activates more: {fr}");
+
+    // A 30 mm jump of the tendon end in 1 µs with no cut-backs allowed fails.
+    let mut strict = cfg.clone();
+    strict.solver.max_cutbacks = 0;
+    strict.solver.max_iterations = 2;
+    let mut r = Rom::new(&strict, basis.clone(), Some(&sampling)).unwrap();
+    r.initialize(&myofem::model::Inputs::held(305.0, 0.0, &[1.0, 1.0]))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let before = r.save_state();
+    let mut jump = myofem::model::Inputs::held(335.0, 1.0, &[1.0, 1.0]);
+    jump.mtu_velocity = 0.0;
+    let e = r
+        .step_ramped(0.0, 1e-6, &jump, &rates)
+        .expect_err("must fail");
+    assert!(e.to_string().contains("reduced step"), "{e}");
+    assert_eq!(r.save_state(), before, "a failed step keeps the state");
+}

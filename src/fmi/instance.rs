@@ -5,6 +5,7 @@
 use std::ffi::CString;
 use std::path::PathBuf;
 
+use super::body::Body;
 use super::error::{InstanceError, SnapshotProblem};
 use super::snapshot::Snapshot;
 use super::state::{
@@ -13,7 +14,8 @@ use super::state::{
 use super::types::{escalate, Fmi2CallbackFunctions, Status};
 use super::variables::{self, vr, Causality, Kind, Variable, GUID, LOG_CATEGORIES, VARIABLES};
 use super::worker::{threads_for, Pool};
-use crate::model::{InputRates, Inputs, ModelConfig, ModelError, Muscle, OutputSet, Outputs};
+use crate::model::{InputRates, Inputs, ModelConfig, ModelError, OutputSet, Outputs};
+use crate::params::ModelOrder;
 
 /// The most internal steps one `fmi2DoStep` may take: a longer step is refused rather
 /// than left to run for hours.
@@ -71,7 +73,7 @@ pub struct Instance {
     /// force over that step divided by its length; `None` if not finite.
     force_rate: Option<f64>,
     /// Kept across `fmi2Reset` so a sweep with an unchanged config skips the mesh set-up.
-    muscle: Option<Muscle>,
+    muscle: Option<Body>,
     /// The muscle holds this instance's current state (initialised with `config`/`inputs`).
     live: bool,
     /// The threads the muscle computes on, started at first use, joined on drop.
@@ -211,12 +213,12 @@ impl Instance {
     /// the pool grows when the muscle assembles in parallel.
     fn compute<R: Send>(
         &mut self,
-        f: impl FnOnce(&mut Option<Muscle>) -> R + Send,
+        f: impl FnOnce(&mut Option<Body>) -> R + Send,
     ) -> Result<R, InstanceError> {
         let want = self
             .muscle
             .as_ref()
-            .map_or(1, |m| threads_for(m.simulation().sys.parallel));
+            .map_or(1, |m| threads_for(m.parallel()));
         if self.pool.as_ref().is_none_or(|p| p.size() < want) {
             self.pool = None;
             self.pool = Some(Pool::new(want)?);
@@ -323,6 +325,7 @@ impl Instance {
         }
         self.live = false;
         let cfg = self.config.clone();
+        let resources = self.resource_dir.clone();
         let built = self.compute(|slot| match slot {
             Some(m) if *m.config() == cfg => {
                 m.reset();
@@ -330,17 +333,21 @@ impl Instance {
             }
             _ => {
                 *slot = None;
-                let m = Muscle::new(&cfg)?;
-                let names = m.compartment_names();
+                let m = Body::build(&cfg, resources.as_deref())?;
+                let what = m.describe();
                 *slot = Some(m);
-                Ok(Some(names))
+                Ok(Some(what))
             }
         })??;
-        if let Some(names) = built {
-            self.event(&format!(
-                "muscle built: mesh level {}, compartments {names:?}",
-                self.config.mesh_level
-            ));
+        if let Some(what) = built {
+            self.event(&format!("muscle built: {what}"));
+            if self.config.order == ModelOrder::Reduced && self.config.time.tolerance > 0.0 {
+                self.warning(&format!(
+                    "time.tolerance = {} mm: the reduced model takes fixed internal steps of \
+                     time.max_step = {} s; the tolerance is not used",
+                    self.config.time.tolerance, self.config.time.max_step
+                ));
+            }
         }
         let inputs = self.inputs.clone();
         self.compute(|slot| {
@@ -843,10 +850,11 @@ impl Instance {
         Self::check_snapshot(s)?;
         if let Some(bytes) = &s.muscle {
             let cfg = &s.config;
+            let resources = self.resource_dir.clone();
             self.compute(|slot| match slot.as_mut() {
                 Some(m) if m.config() == cfg => m.load_state(bytes),
                 _ => {
-                    let mut m = Muscle::new(cfg)?;
+                    let mut m = Body::build(cfg, resources.as_deref())?;
                     m.load_state(bytes)?;
                     *slot = Some(m);
                     Ok(())

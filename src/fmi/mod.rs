@@ -3,6 +3,7 @@
 //! - `exports`: the 34 `fmi2*` functions, each checking its allowed states first; the only
 //!   place that touches the importer's raw pointers;
 //! - `instance`: one instance (config, inputs, cached outputs, muscle, logging);
+//! - `body`: what an instance steps, the full model or its reduced-order model;
 //! - `state`: the life-cycle phase, the phase masks, parameter values and the effective
 //!   configuration (used by `instance` and `snapshot`, which do not use each other's
 //!   internals);
@@ -11,6 +12,7 @@
 //! - `variables`: the variable table generated from `modelDescription/variables.json`;
 //! - `package`: writes `MyoFEM.fmu`.
 
+pub mod body;
 pub mod crosscheck;
 pub mod error;
 pub mod exports;

@@ -32,7 +32,13 @@ pub struct Options {
     pub binaries: Vec<PathBuf>,
     /// Keep the debug info in the packed binary (it is stripped by default).
     pub keep_debug_info: bool,
+    /// The trained reduced models packed into `resources/rom/` (every `.rom` file and its
+    /// `.rom.txt` report); `None`: the source tree's `rom/`.
+    pub rom_dir: Option<PathBuf>,
 }
+
+/// The source tree's folder of shipped reduced models.
+pub const SHIPPED_ROM_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/rom");
 
 const LIB_NAME: &str = "libmyofem.so";
 
@@ -73,6 +79,12 @@ pub enum PackageError {
     /// `--binaries DIR` has no platform folder.
     NoPlatform(PathBuf),
     Config(serde_json::Error),
+    /// A reduced-model file that cannot be read, or that was trained for no preset's
+    /// model (mesh, geometry, materials changed since): the command that retrains it.
+    BadRom {
+        path: PathBuf,
+        detail: String,
+    },
     Zip {
         path: PathBuf,
         detail: String,
@@ -122,6 +134,7 @@ impl std::fmt::Display for PackageError {
                 d.display()
             ),
             Config(e) => write!(f, "cannot serialise the default config: {e}"),
+            BadRom { path, detail } => write!(f, "reduced model {}: {detail}", path.display()),
             Zip { path, detail } => write!(f, "writing {}: {detail}", path.display()),
         }
     }
@@ -269,6 +282,59 @@ fn other_binaries(dirs: &[PathBuf]) -> Result<Vec<(String, Vec<u8>)>, PackageErr
     Ok(out)
 }
 
+/// The `.rom` files of `dir` and their reports, as (name in the FMU, bytes), each checked:
+/// readable, and trained for the model (mesh, geometry, materials) of one of the presets,
+/// or refused with the command that retrains it.
+fn shipped_roms(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, PackageError> {
+    use crate::model::ModelConfig;
+    use crate::params::Fidelity;
+    use crate::rom::{model_hash, TrainedRom};
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(io("read the reduced models in", dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "rom"))
+        .collect();
+    paths.sort();
+    let presets: Vec<(Fidelity, u64)> = Fidelity::ALL
+        .into_iter()
+        .map(|f| (f, model_hash(&ModelConfig::preset(f))))
+        .collect();
+    let mut out = Vec::new();
+    for p in paths {
+        let bytes = std::fs::read(&p).map_err(io("read", &p))?;
+        let bad = |detail: String| PackageError::BadRom {
+            path: p.clone(),
+            detail,
+        };
+        let t = TrainedRom::from_bytes(&bytes).map_err(|e| bad(e.to_string()))?;
+        if !presets.iter().any(|&(_, h)| h == t.hash) {
+            let command = t
+                .report
+                .lines()
+                .find_map(|l| l.strip_prefix("command: "))
+                .unwrap_or("myofem train-rom");
+            return Err(bad(format!(
+                "trained for model hash {:016x}, which is no preset's model now ({}): the mesh,                  geometry or materials changed since; retrain it with `{command}`",
+                t.hash,
+                presets
+                    .iter()
+                    .map(|(f, h)| format!("{f} {h:016x}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        let name = p
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        let report = p.with_file_name(format!("{name}.txt"));
+        if let Ok(text) = std::fs::read(&report) {
+            out.push((format!("resources/rom/{name}.txt"), text));
+        }
+        out.push((format!("resources/rom/{name}"), bytes));
+    }
+    Ok(out)
+}
+
 /// Writes `out_dir/MyoFEM.fmu` (and, stripped out of it, `out_dir/MyoFEM.so.debug`) and
 /// returns its path.
 pub fn write_fmu(out_dir: &Path) -> Result<PathBuf, PackageError> {
@@ -284,6 +350,11 @@ pub fn write_fmu_with(out_dir: &Path, opts: &Options) -> Result<PathBuf, Package
         return Err(PackageError::StaleLibrary(lib_path));
     }
     let others = other_binaries(&opts.binaries)?;
+    let rom_dir = opts
+        .rom_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(SHIPPED_ROM_DIR));
+    let roms = shipped_roms(&rom_dir)?;
     let config =
         serde_json::to_string_pretty(&ModelConfig::default()).map_err(PackageError::Config)?;
 
@@ -330,6 +401,9 @@ pub fn write_fmu_with(out_dir: &Path, opts: &Options) -> Result<PathBuf, Package
             0o644,
         ),
     ]);
+    for (name, bytes) in &roms {
+        entries.push((name.clone(), bytes, 0o644));
+    }
     let zerr = |e: &dyn std::fmt::Display| PackageError::Zip {
         path: tmp.clone(),
         detail: e.to_string(),

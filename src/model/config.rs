@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::ModelError;
-use crate::params::{Fidelity, Materials, NonlinearSolver, Time};
+use crate::params::{Fidelity, Materials, ModelOrder, NonlinearSolver, Time};
 use crate::ta::TaParams;
 
 /// Everything that configures a muscle instance (FMU parameters map onto these fields).
@@ -34,6 +34,9 @@ pub struct ModelConfig {
     pub materials: Materials,
     pub solver: NonlinearSolver,
     pub time: Time,
+    /// The full finite-element model, or the reduced-order model trained on it
+    /// (`model.order`; not set by a preset, not part of the reduced model's hash).
+    pub order: ModelOrder,
 }
 
 impl Default for ModelConfig {
@@ -47,6 +50,7 @@ impl Default for ModelConfig {
             materials: Materials::default(),
             solver: NonlinearSolver::default(),
             time: Time::default(),
+            order: ModelOrder::Full,
         }
     }
 }

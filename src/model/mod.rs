@@ -158,6 +158,12 @@ impl Muscle {
         &self.cfg
     }
 
+    /// The central-aponeurosis face lines and the tendon-end nodes (for
+    /// [`geometry_outputs`]).
+    pub(crate) fn series_nodes(&self) -> (&[Vec<usize>; 2], &[usize]) {
+        (&self.apo_lines, &self.tendon_end)
+    }
+
     /// The finite-element body (mesh, state) for exports and diagnostics.
     pub fn simulation(&self) -> &Simulation {
         &self.sim
@@ -560,22 +566,13 @@ impl Muscle {
         });
         if sel.geometry && cache.fascicle_superficial_length.is_nan() {
             let x = self.sim.positions();
-            let x0 = &self.sim.sys.mesh.nodes;
-            let (elong, strain) = series_geometry(&self.apo_lines, &self.tendon_end, x0, &x);
-            cache.tendon_elongation = elong * 1e-3;
-            cache.aponeurosis_central_strain = strain;
-            let mesh = &self.sim.sys.mesh;
-            let geo = |name: &str| {
-                mesh.chains
-                    .iter()
-                    .position(|c| c.name == name)
-                    .map(|c| fascicle_geometry(mesh, &x, c))
-            };
-            let (sup, deep) = (geo("superficial"), geo("deep"));
-            cache.fascicle_superficial_length = sup.map_or(f64::NAN, |g| g.length_mm * 1e-3);
-            cache.fascicle_deep_length = deep.map_or(f64::NAN, |g| g.length_mm * 1e-3);
-            cache.fascicle_superficial_pennation = sup.map_or(f64::NAN, |g| g.pennation_rad);
-            cache.fascicle_deep_pennation = deep.map_or(f64::NAN, |g| g.pennation_rad);
+            geometry_outputs(
+                &self.sim.sys.mesh,
+                &self.apo_lines,
+                &self.tendon_end,
+                &x,
+                cache,
+            );
         }
         let mut o = cache.clone();
         if sel.stiffness && o.tendon_stiffness.is_nan() {
@@ -599,6 +596,33 @@ impl Muscle {
         self.last = StepReport::default();
         self.cache = None;
     }
+}
+
+/// The geometry outputs of the body at positions `x` (fascicle lengths and pennation,
+/// free-tendon elongation, central-aponeurosis strain) into `o`; `apo` are the two
+/// central-aponeurosis face lines, `end` the tendon-end nodes. Shared with the reduced
+/// model, which evaluates them on its lifted state.
+pub(crate) fn geometry_outputs(
+    mesh: &crate::mesh::Mesh,
+    apo: &[Vec<usize>; 2],
+    end: &[usize],
+    x: &[[f64; 3]],
+    o: &mut Outputs,
+) {
+    let (elong, strain) = series_geometry(apo, end, &mesh.nodes, x);
+    o.tendon_elongation = elong * 1e-3;
+    o.aponeurosis_central_strain = strain;
+    let geo = |name: &str| {
+        mesh.chains
+            .iter()
+            .position(|c| c.name == name)
+            .map(|c| fascicle_geometry(mesh, x, c))
+    };
+    let (sup, deep) = (geo("superficial"), geo("deep"));
+    o.fascicle_superficial_length = sup.map_or(f64::NAN, |g| g.length_mm * 1e-3);
+    o.fascicle_deep_length = deep.map_or(f64::NAN, |g| g.length_mm * 1e-3);
+    o.fascicle_superficial_pennation = sup.map_or(f64::NAN, |g| g.pennation_rad);
+    o.fascicle_deep_pennation = deep.map_or(f64::NAN, |g| g.pennation_rad);
 }
 
 /// Free-tendon elongation (mm) and mean central-aponeurosis strain at positions `x`

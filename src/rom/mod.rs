@@ -4,13 +4,16 @@
 //! full assembly or with ECSW hyper-reduction ([`reduced`]), in the volume-penalty form
 //! or the mixed (displacement, pressure-mode) form with supremizers, and the
 //! Lawson–Hanson NNLS that picks the ECSW elements and weights ([`nnls`]); a trained model
-//! as one file tied to the model configuration, and its training pipeline ([`file`]).
+//! as one file tied to the model configuration, and its training pipeline ([`file`]);
+//! the reduced model behind the full model's interface, as the FMU steps it ([`muscle`]).
 
 pub mod file;
+pub mod muscle;
 pub mod nnls;
 pub mod pod;
 pub mod reduced;
 pub mod train;
 
 pub use file::{model_hash, TrainOptions, TrainedRom};
+pub use muscle::{find_trained, ReducedMuscle};
 pub use reduced::{Basis, Rom, Sampling};

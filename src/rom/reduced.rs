@@ -39,7 +39,7 @@ use crate::integrator::{History, Houbolt};
 use crate::material::active::Memory;
 use crate::material::mooney_rivlin::Volumetric;
 use crate::mesh::LineKind;
-use crate::model::{Inputs, ModelConfig, ModelError, Muscle};
+use crate::model::{InputRates, Inputs, ModelConfig, ModelError, Muscle};
 use crate::params::IntegratorKind;
 use crate::solver::nonlinear::{self, EvalError, Problem, Settings};
 use crate::ta::geometry::fascicle_geometry;
@@ -47,7 +47,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
 /// Layout version of the reduced model's state (`crate::codec`, content `RomState`).
-const ROM_STATE_VERSION: u32 = 1;
+const ROM_STATE_VERSION: u32 = 2;
 
 /// Lifting and modes of a reduced model.
 #[derive(Clone, Debug)]
@@ -338,6 +338,9 @@ pub struct Rom {
     pub reuse_tangent: bool,
     /// The kept factorisation (with `reuse_tangent`): a cache, not part of the state.
     factor: Option<Factor>,
+    /// Reduced iterations and tangents (factorisations) of the last step or
+    /// initialisation, the FMU's solver counters.
+    step_counts: [u64; 2],
     pub work: RomWork,
 }
 
@@ -367,6 +370,7 @@ struct SavedState {
     reaction_var: f64,
     lambda: Vec<f64>,
     factor: Option<Factor>,
+    step_counts: [u64; 2],
 }
 
 /// Per-step data of the reduced residual.
@@ -378,6 +382,21 @@ struct StepData {
     inertia: Option<(f64, Vec<f64>, f64)>,
     /// The internal step (None: static).
     dt: Option<f64>,
+}
+
+/// Tendon-end displacement (mm) of the stiffness' central difference along the
+/// linearised direction, the full model's (`Muscle::tendon_stiffness_n_per_mm`).
+const STIFFNESS_STEP_MM: f64 = 1e-4;
+
+/// A step's time and length: finite, and h > 0.
+fn check_step(t: f64, h: f64) -> Result<(), ModelError> {
+    if t.is_finite() && h.is_finite() && h > 0.0 {
+        Ok(())
+    } else {
+        Err(ModelError::InvalidInput(format!(
+            "step t = {t} s, h = {h} s: t must be finite and h finite and > 0"
+        )))
+    }
 }
 
 impl Rom {
@@ -584,6 +603,7 @@ impl Rom {
             bc_mm: 0.0,
             reuse_tangent: true,
             factor: None,
+            step_counts: [0; 2],
             work: RomWork::default(),
             muscle,
         })
@@ -1222,6 +1242,7 @@ impl Rom {
     pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
         self.muscle.check_inputs(u)?;
         self.factor = None;
+        let work0 = (self.work.iterations, self.work.tangents);
         let k = self.basis.k();
         self.q = vec![0.0; k];
         self.pi = vec![0.0; self.basis.kp()];
@@ -1237,17 +1258,23 @@ impl Rom {
         let target = u.mtu_length * 1e3 - self.l_ref_mm;
         let n = (target.abs() / 2.0).ceil().max(1.0) as usize;
         let zero = vec![0.0; self.memory.len()];
-        for s in 1..=n {
+        // As the full model's: at least the default iteration limit, so that settings
+        // meant to make steps cheap cannot make the model impossible to initialise.
+        let kept = self.settings.max_iterations;
+        let least = crate::params::NonlinearSolver::default().max_iterations;
+        self.settings.max_iterations = kept.max(least);
+        let solved = (1..=n).try_for_each(|s| {
             self.step_internal(target * s as f64 / n as f64, &zero, None)
-                .map_err(|e| {
-                    ModelError::NotConverged(format!("reduced initial equilibrium: {e}"))
-                })?;
-        }
+                .map_err(|e| ModelError::NotConverged(format!("reduced initial equilibrium: {e}")))
+        });
+        self.settings.max_iterations = kept;
+        solved?;
         let mut z = self.q.clone();
         z.push(self.d);
         self.hist = History::at_rest(&z, self.max_step);
         self.activation = zero;
         self.bc_mm = target;
+        self.step_counts = self.counts_since(work0);
         Ok(())
     }
 
@@ -1305,7 +1332,7 @@ impl Rom {
     /// [`Rom::step`] on given internal sub-steps (their lengths, summing to `h`), e.g. the
     /// ones the full model took on the same step, cut-backs included (a study of the time
     /// discretisation's share of the error); a failed planned sub-step is halved as in
-    /// [`Rom::step`]. `None` is [`Rom::step`].
+    /// [`Rom::step`]. `None` is [`Rom::step`]. On `Err` the state is exactly that at `t`.
     pub fn step_planned(
         &mut self,
         t: f64,
@@ -1322,7 +1349,73 @@ impl Rom {
                 )));
             }
         }
+        check_step(t, h)?;
         let act = self.line_activation(u);
+        self.advance(t, h, u, &|_| act.clone(), plan)
+    }
+
+    /// [`Rom::step`] with activation and drives on linear ramps inside the step, as
+    /// [`Muscle::step_ramped`]: every internal step of at most `time.max_step` takes the
+    /// ramps' values (clamped to [0, 1]) at its end, and its cut-backs keep them. Zero
+    /// rates are [`Rom::step`] exactly. On `Err` the state is exactly that at `t`.
+    pub fn step_ramped(
+        &mut self,
+        t: f64,
+        h: f64,
+        u: &Inputs,
+        rates: &InputRates,
+    ) -> Result<(), ModelError> {
+        self.muscle.check_inputs(u)?;
+        check_step(t, h)?;
+        if !(rates.activation.is_finite() && rates.drives.iter().all(|r| r.is_finite())) {
+            return Err(ModelError::InvalidInput(
+                "activation and drive rates must be finite".into(),
+            ));
+        }
+        let rate = |i: usize| rates.drives.get(i).copied().unwrap_or(0.0);
+        let at = |tau: f64| {
+            let mut v = u.clone();
+            v.activation = (u.activation + rates.activation * (tau - t)).clamp(0.0, 1.0);
+            for (i, d) in v.drives.iter_mut().enumerate() {
+                *d = (*d + rate(i) * (tau - t)).clamp(0.0, 1.0);
+            }
+            self.line_activation(&v)
+        };
+        let ramps = rates.activation != 0.0 || (0..u.drives.len()).any(|i| rate(i) != 0.0);
+        if !ramps {
+            let act = at(t);
+            return self.advance(t, h, u, &|_| act.clone(), None);
+        }
+        // The activations of the internal steps, computed before stepping (the closure
+        // cannot borrow the model while it steps).
+        let n = ((h / self.max_step) * (1.0 - 1e-9)).ceil().max(1.0) as usize;
+        let acts: Vec<Vec<f64>> = (1..=n).map(|k| at(t + h * k as f64 / n as f64)).collect();
+        let dt = h / n as f64;
+        self.advance(
+            t,
+            h,
+            u,
+            &|te| {
+                let k = (((te - t) / dt) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+                acts[k.min(n) - 1].clone()
+            },
+            None,
+        )
+    }
+
+    /// The stepping of [`Rom::step_planned`] and [`Rom::step_ramped`]: internal steps of
+    /// at most `time.max_step` (or the planned ones), halved on failure, the activation
+    /// of each given by `act_at` at its end time. On `Err` the state at `t` is restored.
+    fn advance(
+        &mut self,
+        t: f64,
+        h: f64,
+        u: &Inputs,
+        act_at: &dyn Fn(f64) -> Vec<f64>,
+        plan: Option<&[f64]>,
+    ) -> Result<(), ModelError> {
+        let backup = self.save_state();
+        let work0 = (self.work.iterations, self.work.tangents);
         let (l0, v) = (u.mtu_length * 1e3 - self.l_ref_mm, u.mtu_velocity * 1e3);
         let gap = self.bc_mm - l0;
         let bc = |tau: f64| l0 + v * (tau - t) + gap * (1.0 - (tau - t) / h);
@@ -1350,6 +1443,7 @@ impl Rom {
                 Some(&end) => tau + (end - tau) / (1u64 << level) as f64,
                 None => (tau + hh).min(t1),
             };
+            let act = act_at(te);
             match self.step_internal(bc(te), &act, Some(te - tau)) {
                 Ok(()) => {
                     tau = te;
@@ -1369,6 +1463,8 @@ impl Rom {
                 }
                 Err(e) => {
                     if level >= self.max_cutbacks {
+                        self.load_state(&backup)
+                            .expect("the state saved at the start of the step");
                         return Err(ModelError::NotConverged(format!(
                             "reduced step t = {t} s, h = {h} s: {e}"
                         )));
@@ -1380,7 +1476,22 @@ impl Rom {
             }
         }
         self.bc_mm = l0 + v * h;
+        self.step_counts = self.counts_since(work0);
         Ok(())
+    }
+
+    /// Iterations and tangents since the work counters read `work0`.
+    fn counts_since(&self, work0: (usize, usize)) -> [u64; 2] {
+        [
+            (self.work.iterations - work0.0) as u64,
+            (self.work.tangents - work0.1) as u64,
+        ]
+    }
+
+    /// Reduced iterations and tangents (each one factorisation) of the last step or
+    /// initialisation.
+    pub fn step_counts(&self) -> [u64; 2] {
+        self.step_counts
     }
 
     /// The dynamic state as bytes in the crate's state format (`crate::codec`, content
@@ -1418,6 +1529,8 @@ impl Rom {
             w.flag(f.dt.is_some());
             w.f64(f.dt.unwrap_or(0.0));
         }
+        w.u64(self.step_counts[0]);
+        w.u64(self.step_counts[1]);
         w.seal(Content::RomState, ROM_STATE_VERSION)
     }
 
@@ -1457,6 +1570,7 @@ impl Rom {
             } else {
                 None
             };
+            let step_counts = [r.u64()?, r.u64()?];
             Ok(SavedState {
                 k,
                 kp,
@@ -1472,6 +1586,7 @@ impl Rom {
                 reaction_var,
                 lambda,
                 factor,
+                step_counts,
             })
         };
         let st = read().map_err(|e| bad(&e))?;
@@ -1508,6 +1623,7 @@ impl Rom {
         self.reaction_var = st.reaction_var;
         self.muscle.simulation_mut().sys.lambda = st.lambda;
         self.factor = st.factor;
+        self.step_counts = st.step_counts;
         self.last_step = None;
         Ok(())
     }
@@ -1531,16 +1647,27 @@ impl Rom {
         self.reaction
     }
 
-    /// Fascicle lengths (m), superficial and deep, of the converged state.
-    pub fn fascicle_lengths(&self) -> (f64, f64) {
+    /// Nodal positions (mm) of the converged state, lifted to the full mesh.
+    pub fn positions(&self) -> Vec<[f64; 3]> {
         let u = self.full_u(&self.q, self.d);
-        let mesh = &self.system().mesh;
-        let x: Vec<[f64; 3]> = mesh
+        self.system()
+            .mesh
             .nodes
             .iter()
             .enumerate()
             .map(|(n, p)| std::array::from_fn(|c| p[c] + u[3 * n + c]))
-            .collect();
+            .collect()
+    }
+
+    /// The full muscle the reduced model is built on (mesh, node sets, configuration).
+    pub fn muscle(&self) -> &Muscle {
+        &self.muscle
+    }
+
+    /// Fascicle lengths (m), superficial and deep, of the converged state.
+    pub fn fascicle_lengths(&self) -> (f64, f64) {
+        let x = self.positions();
+        let mesh = &self.system().mesh;
         let geo = |name: &str| {
             mesh.chains
                 .iter()
@@ -1550,6 +1677,61 @@ impl Rom {
                 })
         };
         (geo("superficial"), geo("deep"))
+    }
+
+    /// Tendon stiffness dF/dL_MT (N/mm) of the converged state, defined as the full
+    /// model's ([`Muscle::tendon_stiffness_n_per_mm`]): activation and memories held, no
+    /// rate or inertia, the tendon end moved by a unit amount and the reduced coordinates
+    /// following linearly (K Δz = −∂r/∂d, the static reduced tangent, pressures included
+    /// in the mixed form); the central difference of [`Rom::tendon_force`] along that
+    /// direction (one-sided where one side cannot be evaluated). The state is left as it
+    /// was.
+    pub fn tendon_stiffness_n_per_mm(&mut self) -> Result<f64, ModelError> {
+        let sd = StepData {
+            d: self.d,
+            load: Load {
+                activation: self.activation.clone(),
+                r0: self.memory.iter().map(|m| m.r0()).collect(),
+                rate: None,
+                inertia: None,
+            },
+            inertia: None,
+            dt: None,
+        };
+        let z0: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
+        let n = z0.len();
+        let kept = (self.reaction, self.reaction_var, self.theta.clone());
+        let fail = |e: &dyn std::fmt::Debug| {
+            ModelError::NotConverged(format!("tendon stiffness of the reduced model: {e:?}"))
+        };
+        let result = (|| {
+            let ev = self.evaluate(&z0, &sd, true).map_err(|e| fail(&e))?;
+            let (mut kt, g) = (ev.k.unwrap_or_default(), ev.g.unwrap_or_default());
+            let mut piv = vec![0; n];
+            if kt.len() != n * n || g.len() != n || !lu_factor(&mut kt, n, &mut piv) {
+                return Err(fail(&"singular reduced tangent"));
+            }
+            let mut dz: Vec<f64> = g.iter().map(|v| -v).collect();
+            lu_solve(&kt, n, &piv, &mut dz);
+            let f0 = self.reaction_var;
+            let h = STIFFNESS_STEP_MM;
+            let mut force = |s: f64| {
+                let z: Vec<f64> = z0.iter().zip(&dz).map(|(a, b)| a + s * b).collect();
+                let sd = StepData {
+                    d: self.d + s,
+                    ..sd.clone()
+                };
+                self.evaluate(&z, &sd, false).map(|_| self.reaction_var)
+            };
+            match (force(h), force(-h)) {
+                (Ok(a), Ok(b)) => Ok((a - b) / (2.0 * h)),
+                (Ok(a), Err(_)) => Ok((a - f0) / h),
+                (Err(_), Ok(b)) => Ok((f0 - b) / h),
+                (Err(e), Err(_)) => Err(fail(&e)),
+            }
+        })();
+        (self.reaction, self.reaction_var, self.theta) = kept;
+        result
     }
 
     /// Largest |Θ − 1| over the evaluated elements at the last evaluation.

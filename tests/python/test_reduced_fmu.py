@@ -1,0 +1,190 @@
+"""The reduced-order model through the packaged FMU (`model.order = reduced`), with fmpy.
+
+It must give the full model's outputs on a gait-like cycle it was not trained on, at a
+fraction of the factorisations; its FMU state must round-trip exactly; a basis that does
+not match the configuration, a missing one and a corrupted one must each be refused with
+an error that says what to do, and leave the instance usable.
+
+Build first: cargo build --release && target/release/myofem fmu
+"""
+
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+ROOT = Path(__file__).resolve().parents[2]
+FMU = ROOT / "target" / "fmu" / "MyoFEM.fmu"
+REDUCED = 2  # model.order item value
+FIDELITY = {"fast": 1, "default": 2}
+
+
+@pytest.fixture(scope="module")
+def md():
+    if not FMU.is_file():
+        pytest.fail(f"{FMU} missing: run `cargo build --release && target/release/myofem fmu`")
+    return read_model_description(str(FMU))
+
+
+@pytest.fixture(scope="module")
+def vr(md):
+    return {v.name: v.valueReference for v in md.modelVariables}
+
+
+def unzip(tmp_path):
+    d = tmp_path / "MyoFEM"
+    with zipfile.ZipFile(FMU) as z:
+        z.extractall(d)
+    return d
+
+
+def gait_signal(stop, h=0.01):
+    """A gait-like cycle (1 s): MTU length 300 ± 12 mm with its rate, and two activation
+    bursts (swing and loading), both compartments driven."""
+    t = np.arange(0.0, stop + 1e-9, h)
+    length = 0.300 + 0.012 * np.sin(2 * np.pi * t)
+    speed = 0.012 * 2 * np.pi * np.cos(2 * np.pi * t)
+    burst = lambda c, w: np.where(np.abs(t - c) < w, 0.5 * (1 + np.cos(np.pi * (t - c) / w)), 0.0)
+    act = np.clip(0.8 * burst(0.15, 0.12) + 0.5 * burst(0.65, 0.15), 0.0, 1.0)
+    return np.array(
+        list(zip(t, length, speed, act)),
+        dtype=[("time", float), ("mtu.length", float), ("mtu.velocity", float), ("activation", float)],
+    )
+
+
+OUT = ["tendon.force", "fascicle.superficial.length", "fascicle.deep.pennation",
+       "tendon.stiffness", "solver.factorizations"]
+
+
+def run(fidelity, order, stop):
+    return simulate_fmu(
+        str(FMU), stop_time=stop, output_interval=0.01, input=gait_signal(stop),
+        start_values={"fidelity": FIDELITY[fidelity], "model.order": order}, output=OUT,
+    )
+
+
+@pytest.mark.parametrize("fidelity,stop", [("fast", 1.0), ("default", 0.3)])
+def test_reduced_model_gives_the_full_models_outputs_on_a_gait_cycle(fidelity, stop):
+    """Held out (the cycle is not a training trajectory): force within 1 % of the full
+    model's peak, fascicle length within 0.5 %, pennation within 0.3 degrees (a local
+    angle: 0.16 deg measured on `fast`, well under the resolution of ultrasound pennation
+    measurements), stiffness within 5 %, with under a fifth of the full model's
+    factorisations."""
+    full, red = run(fidelity, 1, stop), run(fidelity, REDUCED, stop)
+    assert red["time"][-1] == pytest.approx(stop)
+    for name in OUT[:4]:
+        assert np.all(np.isfinite(red[name])), name
+    peak = np.max(np.abs(full["tendon.force"]))
+    assert peak > 50.0, peak
+    err = np.max(np.abs(red["tendon.force"] - full["tendon.force"])) / peak
+    assert err < 0.01, err
+    e = np.max(np.abs(red["fascicle.superficial.length"] / full["fascicle.superficial.length"] - 1))
+    assert e < 0.005, e
+    e = np.degrees(np.max(np.abs(red["fascicle.deep.pennation"] - full["fascicle.deep.pennation"])))
+    assert e < 0.3, e
+    k = np.max(np.abs(red["tendon.stiffness"] - full["tendon.stiffness"]) / full["tendon.stiffness"])
+    assert k < 0.05, k
+    assert red["solver.factorizations"].sum() < 0.2 * full["solver.factorizations"].sum()
+
+
+class Log:
+    def __init__(self):
+        self.items = []
+        self._fn = fmi2CallbackLoggerTYPE(
+            lambda env, name, status, cat, msg: self.items.append((status, msg.decode()))
+        )
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._fn
+
+    def text(self):
+        return "\n".join(m for _, m in self.items)
+
+
+def instance(md, folder, name="ta"):
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(folder),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    fmu.log = Log()
+    fmu.instantiate(callbacks=fmu.log.callbacks, loggingOn=True)
+    return fmu
+
+
+def initialise(fmu, vr, order=REDUCED, fidelity="fast", reals=None):
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setInteger([vr["fidelity"], vr["model.order"]], [FIDELITY[fidelity], order])
+    for k, v in (reals or {}).items():
+        fmu.setReal([vr[k]], [v])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+
+
+def steps(fmu, vr, t0, n):
+    ys = []
+    for i in range(n):
+        t = t0 + 0.01 * i
+        fmu.setReal([vr["mtu.length"], vr["mtu.velocity"], vr["activation"]],
+                    [0.30 + 0.01 * np.sin(5 * t), 0.05 * np.cos(5 * t), 0.5 + 0.4 * np.sin(9 * t)])
+        fmu.doStep(t, 0.01)
+        ys.append(fmu.getReal([vr["tendon.force"], vr["fascicle.deep.length"]]))
+    return ys
+
+
+def test_reduced_fmu_state_round_trips_exactly(md, vr, tmp_path):
+    folder = unzip(tmp_path)
+    a = instance(md, folder)
+    initialise(a, vr)
+    assert "reduced model from resources/rom/fast.rom" in a.log.text()
+    steps(a, vr, 0.0, 5)
+    state = a.getFMUstate()
+    blob = a.serializeFMUstate(state)
+    reference = steps(a, vr, 0.05, 5)
+    a.setFMUstate(state)
+    assert steps(a, vr, 0.05, 5) == reference
+    b = instance(md, folder, "other")
+    initialise(b, vr)
+    restored = b.deSerializeFMUstate(blob)
+    b.setFMUstate(restored)
+    assert steps(b, vr, 0.05, 5) == reference
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
+
+
+def refused(md, vr, folder, reals=None):
+    """Initialises the reduced model in `folder`: must fail; returns the log. The same
+    instance then runs the full model after fmi2Reset."""
+    fmu = instance(md, folder)
+    with pytest.raises(FMICallException):
+        initialise(fmu, vr, reals=reals)
+    text = fmu.log.text()
+    fmu.reset()
+    initialise(fmu, vr, order=1)
+    fmu.doStep(0.0, 0.01)
+    assert np.isfinite(fmu.getReal([vr["tendon.force"]])[0])
+    fmu.terminate()
+    fmu.freeInstance()
+    return text
+
+
+def test_a_basis_for_another_model_is_refused_with_the_training_command(md, vr, tmp_path):
+    text = refused(md, vr, unzip(tmp_path), reals={"material.mu_muscle": 0.02})
+    assert "none of the trained reduced models" in text, text
+    assert "model hash" in text and "train-rom" in text, text
+    assert "fast.rom" in text and "default.rom" in text, text
+
+
+def test_a_missing_or_corrupted_basis_is_refused(md, vr, tmp_path):
+    folder = unzip(tmp_path)
+    rom = folder / "resources" / "rom"
+    data = bytearray((rom / "fast.rom").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (rom / "fast.rom").write_bytes(bytes(data))
+    text = refused(md, vr, folder)
+    assert "fast.rom (unreadable" in text, text
+    shutil.rmtree(rom)
+    text = refused(md, vr, folder)
+    assert "no trained reduced models" in text, text
