@@ -1093,7 +1093,7 @@ fn the_fast_preset_runs() {
     f.init();
     assert!(
         f.log.has(&format!(
-            "muscle built: mesh level {}",
+            "muscle built: full model: mesh level {}",
             Fidelity::Fast.preset().mesh_level
         )),
         "{}",

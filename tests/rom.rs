@@ -739,6 +739,7 @@ fn complete_trained(cfg: &ModelConfig) -> myofem::rom::TrainedRom {
             weights: vec![1.0; ne],
         },
         report: String::new(),
+        envelope: myofem::rom::Envelope::declared(),
     }
 }
 
@@ -854,4 +855,102 @@ fn reduced_ramped_steps_follow_the_ramp_and_a_failed_step_keeps_the_state() {
         .expect_err("must fail");
     assert!(e.to_string().contains("reduced step"), "{e}");
     assert_eq!(r.save_state(), before, "a failed step keeps the state");
+}
+
+/// The fallback to the full model: a trained model whose envelope ends at 315 mm, driven
+/// beyond it, hands the muscle to the full model (with a notice naming the length), and
+/// the full model continues from the lifted state as if it had run all along. On the
+/// complete mixed basis (the reduced model is the full model there) the force after the
+/// hand-over must agree with a full run of the whole trajectory, which needs the lifted
+/// displacements, Houbolt history, fibre memories and element pressures all right.
+#[test]
+fn the_full_model_takes_over_from_the_lifted_reduced_state() {
+    use myofem::model::{InputRates, Inputs, OutputSet};
+    use myofem::rom::{Envelope, ReducedMuscle};
+    let cfg = tiny();
+    let mut trained = complete_trained(&cfg);
+    {
+        let m = Muscle::new(&cfg).unwrap();
+        trained.basis.pressure = Basis::complete_pressure(&m.simulation().sys);
+    }
+    trained.envelope = Envelope {
+        length: (0.29, 0.315),
+        speed: 1.0,
+    };
+    // Activated from 305 mm, stretched at 0.1 m/s through 315 mm.
+    let inputs: Vec<Inputs> = (0..16)
+        .map(|k| {
+            let mut u = Inputs::held(305.0 + 1.0 * k as f64, 0.6, &[1.0, 1.0]);
+            u.mtu_velocity = 0.1;
+            u
+        })
+        .collect();
+    let h = 0.01;
+    let mut red = ReducedMuscle::new(&cfg, &trained, "complete").unwrap();
+    let mut full = Muscle::new(&cfg).unwrap();
+    red.initialize(&inputs[0]).unwrap();
+    full.initialize(&inputs[0]).unwrap();
+    assert!(red.take_notice().is_none() && !red.on_full_model());
+    let none = InputRates::default();
+    let mut handed = None;
+    let mut worst: f64 = 0.0;
+    for (k, u) in inputs.iter().enumerate() {
+        let t = k as f64 * h;
+        red.step_ramped(t, h, u, &none).unwrap();
+        full.step_ramped(t, h, u, &none).unwrap();
+        if let Some(n) = red.take_notice() {
+            assert!(handed.is_none(), "one hand-over: {n}");
+            assert!(n.contains("outside the trained") && n.contains("mtu.length"), "{n}");
+            handed = Some(k);
+        }
+        let (a, b) = (
+            red.outputs_selected(OutputSet::default()).tendon_force,
+            full.tendon_force(),
+        );
+        worst = worst.max((a - b).abs() / b.abs());
+    }
+    let k = handed.expect("the trajectory leaves the envelope");
+    assert_eq!(k, 11, "the first input beyond 315 mm");
+    assert!(red.on_full_model());
+    println!("worst {worst:.3e}");
+    assert!(worst < 1e-3, "after the hand-over: {worst:.2e}");
+    // The state is now the full model's: it round-trips, and a new initialisation
+    // inside the envelope returns to the reduced model.
+    let s = red.save_state();
+    red.load_state(&s).unwrap();
+    assert!(red.on_full_model());
+    red.initialize(&inputs[0]).unwrap();
+    assert!(!red.on_full_model());
+}
+
+/// Fibres outside the sampled elements are not evaluated by the reduced model, but their
+/// length memories are kept for a hand-over: set at activation onset, forgotten at 0.
+#[test]
+fn memories_of_unsampled_fibres_are_kept_for_a_hand_over() {
+    use myofem::model::Inputs;
+    let cfg = tiny();
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
+    let mut rom = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
+    rom.initialize(&Inputs::held(305.0, 0.0, &[1.0, 1.0])).unwrap();
+    let mesh = &Muscle::new(&cfg).unwrap().simulation().sys.mesh.clone();
+    let active: Vec<usize> = (0..mesh.lines.len())
+        .filter(|&i| matches!(mesh.lines[i].kind, myofem::mesh::LineKind::Active { .. }))
+        .collect();
+    let sampled: std::collections::HashSet<usize> = sampling.elements.iter().copied().collect();
+    assert!(
+        active.iter().any(|&i| !sampled.contains(&mesh.lines[i].host)),
+        "some fibres lie outside the sampled elements"
+    );
+    rom.step(0.0, 0.01, &Inputs::held(305.0, 0.5, &[1.0, 1.0])).unwrap();
+    rom.step(0.01, 0.01, &Inputs::held(305.0, 0.5, &[1.0, 1.0])).unwrap();
+    let (st, _, p) = rom.lifted_state();
+    assert!(p.is_some(), "the mixed form lifts its pressures");
+    for &i in &active {
+        let r = st.memory[i].expect("every active fibre remembers its onset length");
+        assert!(r > 0.5 && r < 1.5, "fibre {i}: r0 = {r}");
+    }
+    rom.step(0.02, 0.01, &Inputs::held(305.0, 0.0, &[1.0, 1.0])).unwrap();
+    rom.step(0.03, 0.01, &Inputs::held(305.0, 0.0, &[1.0, 1.0])).unwrap();
+    let (st, _, _) = rom.lifted_state();
+    assert!(active.iter().all(|&i| st.memory[i].is_none()), "forgotten at a = 0");
 }

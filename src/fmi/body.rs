@@ -114,6 +114,15 @@ impl Body {
         }
     }
 
+    /// What the last initialisation or step did that the host should hear about (the
+    /// reduced model's fallback to the full one); taken once.
+    pub fn take_notice(&mut self) -> Option<String> {
+        match self {
+            Body::Full(_) => None,
+            Body::Reduced(r) => r.take_notice(),
+        }
+    }
+
     pub fn save_state(&self) -> Vec<u8> {
         match self {
             Body::Full(m) => m.save_state(),

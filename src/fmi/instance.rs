@@ -350,7 +350,7 @@ impl Instance {
             }
         }
         let inputs = self.inputs.clone();
-        self.compute(|slot| {
+        let notice = self.compute(|slot| {
             let m = slot.as_mut().expect("muscle built above");
             let names = m.compartment_names();
             if names.len() != inputs.drives.len() {
@@ -359,8 +359,12 @@ impl Instance {
                     drives: inputs.drives.len(),
                 });
             }
-            Ok(m.initialize(&inputs)?)
+            m.initialize(&inputs)?;
+            Ok::<_, InstanceError>(m.take_notice())
         })??;
+        if let Some(n) = notice {
+            self.warning(&n);
+        }
         self.force_rate = Some(0.0);
         self.live = true;
         Ok(())
@@ -702,16 +706,22 @@ impl Instance {
         let (u, rates) = self.step_inputs();
         let time = self.time;
         let r = self.compute(|slot| {
-            let m = slot
-                .as_mut()
-                .ok_or(ModelError::BadState("no muscle".into()))?;
+            let Some(m) = slot.as_mut() else {
+                return (None, Err(ModelError::BadState("no muscle".into())));
+            };
             let f0 = m.outputs_selected(OutputSet::default()).tendon_force;
-            m.step_ramped(time, h, &u, &rates)?;
-            let y = m.outputs_selected(OutputSet::default());
-            Ok::<_, ModelError>((f0, y))
+            let stepped = m.step_ramped(time, h, &u, &rates);
+            let notice = m.take_notice();
+            let y = stepped.map(|()| m.outputs_selected(OutputSet::default()));
+            (notice, y.map(|y| (f0, y)))
         });
         let r = match r {
-            Ok(r) => r,
+            Ok((notice, r)) => {
+                if let Some(n) = notice {
+                    self.warning(&format!("fmi2DoStep: {n}"));
+                }
+                r
+            }
             Err(e) => return self.error(&format!("fmi2DoStep: {e}")),
         };
         let r = r.map(|(f0, y)| {

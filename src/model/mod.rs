@@ -585,6 +585,53 @@ impl Muscle {
         o
     }
 
+    /// Takes over a state computed elsewhere (the reduced model's, lifted to the full
+    /// mesh, when the FMU falls back to the full model): displacements, Houbolt history,
+    /// fibre memories and activation from `st`; the time, the tendon-end displacement
+    /// (mm) and the inputs of that state. With `pressures` (the mixed reduced form's
+    /// element pressures), the multipliers are set so that the full model's element
+    /// pressures λ_e + κ_e(Θ_e − 1) at this state are those pressures. The state must not
+    /// invert an element.
+    pub(crate) fn take_over(
+        &mut self,
+        st: &BodyState,
+        time: f64,
+        bc_mm: f64,
+        inputs: &Inputs,
+        pressures: Option<&[f64]>,
+    ) -> Result<(), ModelError> {
+        self.check_inputs(inputs)?;
+        self.init_cache.clear();
+        let backup = self.sim.state();
+        let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("take-over: {e}"));
+        self.sim.set_state(st).map_err(|e| bad(&e))?;
+        let nf = self.sim.sys.n_free();
+        let mut r = vec![0.0; nf];
+        let load = self.sim.static_load();
+        let u = self.sim.u.clone();
+        let mut eval = |sim: &mut Simulation| sim.sys.evaluate(&u, &load, &mut r, false, None);
+        let done = eval(&mut self.sim).and_then(|_| {
+            if let Some(p) = pressures {
+                let sys = &mut self.sim.sys;
+                for (e, &pe) in p.iter().enumerate().take(sys.lambda.len()) {
+                    sys.lambda[e] = pe - sys.vol[e].kappa * (sys.elem_state[e].theta - 1.0);
+                }
+                eval(&mut self.sim)?;
+            }
+            Ok(())
+        });
+        if let Err(e) = done {
+            self.sim.set_state(&backup).map_err(|e| bad(&e))?;
+            return Err(bad(&e));
+        }
+        self.time = time;
+        self.bc_mm = bc_mm;
+        self.inputs = Some(inputs.clone());
+        self.last = StepReport::default();
+        self.cache = None;
+        Ok(())
+    }
+
     /// Back to the state right after `new` (for sweeps through `fmi2Reset`).
     pub fn reset(&mut self) {
         self.sim

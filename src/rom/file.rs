@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use crate::codec::{self, fnv1a64, CodecError, Content, Writer};
-use crate::model::{ModelConfig, ModelError, Muscle};
+use crate::model::{Inputs, ModelConfig, ModelError, Muscle};
 use crate::rom::reduced::{Basis, Rom, Sampling};
 use crate::rom::train::{
     build_basis, linear_lifting, mixed_basis, passive_snapshots, pressure_basis, random_trajectory,
@@ -21,7 +21,7 @@ use crate::rom::train::{
 };
 
 /// Layout version of the reduced-model file (content `Rom`).
-const ROM_FILE_VERSION: u32 = 1;
+const ROM_FILE_VERSION: u32 = 2;
 
 /// The part of a configuration a trained reduced model depends on: the mesh (level,
 /// divisions, heads), the geometry and the materials. The solver and the time stepping
@@ -82,6 +82,59 @@ impl Default for TrainOptions {
     }
 }
 
+/// The inputs a reduced model was trained on: outside them it extrapolates, and the FMU
+/// hands the muscle to the full model (`crate::rom::ReducedMuscle`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Envelope {
+    /// MTU lengths (m) of the training trajectories and passive equilibria.
+    pub length: (f64, f64),
+    /// Largest |MTU velocity| (m/s) of the training trajectories.
+    pub speed: f64,
+}
+
+impl Envelope {
+    /// The model's whole declared input range (a basis that spans every state, such as
+    /// the complete one of the tests).
+    pub fn declared() -> Envelope {
+        Envelope {
+            length: crate::model::MTU_LENGTH_RANGE,
+            speed: crate::model::MTU_SPEED_MAX,
+        }
+    }
+
+    /// Why `u` is outside the envelope (None: inside).
+    pub fn outside(&self, u: &Inputs) -> Option<String> {
+        let (lo, hi) = self.length;
+        if !(lo..=hi).contains(&u.mtu_length) {
+            Some(format!(
+                "mtu.length = {} m is outside the trained {lo}..{hi} m",
+                u.mtu_length
+            ))
+        } else if u.mtu_velocity.abs() > self.speed {
+            Some(format!(
+                "|mtu.velocity| = {} m/s is above the trained {} m/s",
+                u.mtu_velocity.abs(),
+                self.speed
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// The envelope of the given inputs.
+    fn of(inputs: &[Inputs], lengths: &[f64]) -> Envelope {
+        let ls = inputs.iter().map(|u| u.mtu_length).chain(lengths.iter().copied());
+        let (lo, hi) = ls.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| {
+            (a.min(l), b.max(l))
+        });
+        let speed = inputs.iter().fold(0.0f64, |m, u| m.max(u.mtu_velocity.abs()));
+        Envelope {
+            length: (lo, hi),
+            speed,
+        }
+    }
+}
+
 /// A trained reduced model.
 #[derive(Clone, Debug)]
 pub struct TrainedRom {
@@ -93,6 +146,8 @@ pub struct TrainedRom {
     pub sampling: Sampling,
     /// What was trained, how, and what it cost (text).
     pub report: String,
+    /// The inputs it was trained on.
+    pub envelope: Envelope,
 }
 
 /// Why a reduced-model file cannot be used.
@@ -151,6 +206,8 @@ impl TrainedRom {
         let elements: Vec<f64> = self.sampling.elements.iter().map(|&e| e as f64).collect();
         w.vec(&elements);
         w.vec(&self.sampling.weights);
+        let e = &self.envelope;
+        w.vec(&[e.length.0, e.length.1, e.speed]);
         w.seal(Content::Rom, ROM_FILE_VERSION)
     }
 
@@ -169,7 +226,14 @@ impl TrainedRom {
             let pressure = (0..r.u64()?).map(|_| r.vec()).collect::<Result<_, _>>()?;
             let elements = r.vec()?.into_iter().map(|e| e as usize).collect();
             let weights = r.vec()?;
+            let env = r.vec()?;
             r.finish()?;
+            let [lo, hi, speed] = env[..] else {
+                return Err(CodecError::Serde {
+                    what: "reduced-model envelope",
+                    message: format!("{} values, not 3", env.len()),
+                });
+            };
             Ok(TrainedRom {
                 hash,
                 config,
@@ -182,6 +246,10 @@ impl TrainedRom {
                     pressure,
                 },
                 sampling: Sampling { elements, weights },
+                envelope: Envelope {
+                    length: (lo, hi),
+                    speed,
+                },
             })
         };
         read().map_err(RomFileError::Codec)
@@ -235,6 +303,7 @@ pub fn train(
     let t0 = Instant::now();
     let mut snaps: Vec<Snapshot> = passive_snapshots(&cfg, &opts.passive_lengths)?;
     let mut steps = 0;
+    let mut seen: Vec<Inputs> = Vec::new();
     for s in 0..opts.trajectories {
         let t = Instant::now();
         let tr = random_trajectory(
@@ -247,6 +316,7 @@ pub fn train(
         );
         let r = run_full(&cfg, &tr, Some(&mut snaps))?;
         steps += r.force.len();
+        seen.extend_from_slice(&tr.inputs[..r.force.len().min(tr.inputs.len())]);
         let stop = r
             .failure
             .as_ref()
@@ -306,6 +376,15 @@ pub fn train(
         ),
         &mut report,
     );
+    let envelope = Envelope::of(&seen, &opts.passive_lengths);
+    say(
+        format!(
+            "envelope: mtu.length {:.4}..{:.4} m, |mtu.velocity| up to {:.3} m/s (outside it \
+             the FMU hands over to the full model)",
+            envelope.length.0, envelope.length.1, envelope.speed
+        ),
+        &mut report,
+    );
     say(
         format!(
             "training cost: {:.1} s in all (full model {full_s:.1} s)",
@@ -319,5 +398,6 @@ pub fn train(
         basis,
         sampling: rep.sampling,
         report,
+        envelope,
     })
 }

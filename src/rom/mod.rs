@@ -14,6 +14,6 @@ pub mod pod;
 pub mod reduced;
 pub mod train;
 
-pub use file::{model_hash, TrainOptions, TrainedRom};
+pub use file::{model_hash, Envelope, TrainOptions, TrainedRom};
 pub use muscle::{find_trained, ReducedMuscle};
 pub use reduced::{Basis, Rom, Sampling};

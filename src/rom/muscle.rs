@@ -3,13 +3,19 @@
 //! outputs and the state functions are those of the full model; the outputs are
 //! evaluated on the reduced state lifted to the full mesh.
 //!
+//! **Fallback.** When an input leaves the training envelope ([`Envelope`]), or a reduced
+//! step does not converge, the full model takes over from the reduced state lifted to
+//! the full mesh (`Muscle::take_over`) and steps the muscle from then on, until the next
+//! initialisation; [`ReducedMuscle::take_notice`] says when and why (the FMU logs it as a
+//! Warning).
+//!
 //! A trained model is found among the `.rom` files of a folder (the FMU's
 //! `resources/rom/`) by the hash of the configuration ([`model_hash`]); none matching is
 //! an error that says what the folder holds and how to train a matching one.
 
 use std::path::Path;
 
-use super::file::{model_hash, TrainedRom};
+use super::file::{model_hash, Envelope, TrainedRom};
 use super::reduced::Rom;
 use crate::model::{geometry_outputs, InputRates, Inputs, ModelConfig, ModelError, Muscle};
 use crate::model::{OutputSet, Outputs};
@@ -22,6 +28,13 @@ pub struct ReducedMuscle {
     source: String,
     /// The outputs of the current converged state (each computed once per state).
     cache: Option<Outputs>,
+    envelope: Envelope,
+    /// The full model, built at the first fallback and kept for the next ones.
+    full: Option<Box<Muscle>>,
+    /// The full model steps the muscle (since a fallback, until the next initialisation).
+    on_full: bool,
+    /// What the last call did that the host should hear about (a fallback).
+    notice: Option<String>,
 }
 
 impl ReducedMuscle {
@@ -36,6 +49,10 @@ impl ReducedMuscle {
             rom,
             source: source.to_string(),
             cache: None,
+            envelope: trained.envelope,
+            full: None,
+            on_full: false,
+            notice: None,
         })
     }
 
@@ -68,18 +85,72 @@ impl ReducedMuscle {
         self.rom.muscle().compartment_names()
     }
 
-    /// Nothing to undo: [`ReducedMuscle::initialize`] starts from the reference state.
-    pub fn reset(&mut self) {
-        self.cache = None;
+    /// Whether the full model steps the muscle (after a fallback).
+    pub fn on_full_model(&self) -> bool {
+        self.on_full
     }
 
-    /// The passive static equilibrium at `u.mtu_length`, as [`Muscle::initialize`].
-    pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
+    /// The training envelope.
+    pub fn envelope(&self) -> Envelope {
+        self.envelope
+    }
+
+    /// What the last step or initialisation did that the host should hear about (a
+    /// fallback to the full model, and why); taken once.
+    pub fn take_notice(&mut self) -> Option<String> {
+        self.notice.take()
+    }
+
+    /// Back to the reduced model; [`ReducedMuscle::initialize`] starts from the
+    /// reference state.
+    pub fn reset(&mut self) {
         self.cache = None;
+        self.on_full = false;
+        self.notice = None;
+    }
+
+    /// The passive static equilibrium at `u.mtu_length`, as [`Muscle::initialize`], on
+    /// the reduced model (the full model's if `u` is outside the training envelope).
+    pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
+        self.reset();
+        if let Some(why) = self.envelope.outside(u) {
+            self.full_model()?.initialize(u)?;
+            self.on_full = true;
+            self.notice = Some(format!(
+                "the full model initialises and steps the muscle: {why} (the envelope of \
+                 {})",
+                self.source
+            ));
+            return Ok(());
+        }
         self.rom.initialize(u)
     }
 
-    /// [`Muscle::step_ramped`] on the reduced model; on `Err` the state is that at `t`.
+    /// The full model (built on first use).
+    fn full_model(&mut self) -> Result<&mut Muscle, ModelError> {
+        if self.full.is_none() {
+            self.full = Some(Box::new(Muscle::new(&self.cfg)?));
+        }
+        Ok(self.full.as_mut().expect("built above"))
+    }
+
+    /// Hands the muscle to the full model at the reduced model's state at `t`.
+    fn fall_back(&mut self, t: f64, u: &Inputs, why: &str) -> Result<(), ModelError> {
+        let (st, bc_mm, pressures) = self.rom.lifted_state();
+        self.full_model()?
+            .take_over(&st, t, bc_mm, u, pressures.as_deref())?;
+        self.on_full = true;
+        self.cache = None;
+        self.notice = Some(format!(
+            "the full model takes over from the reduced one at t = {t} s: {why}"
+        ));
+        Ok(())
+    }
+
+    /// [`Muscle::step_ramped`] on the reduced model, or on the full model after a
+    /// fallback: an input outside the training envelope, or a reduced step that does not
+    /// converge, hands the muscle to the full model at `t`, which then takes the step.
+    /// On `Err` the state is that at `t`.
     pub fn step_ramped(
         &mut self,
         t: f64,
@@ -87,16 +158,34 @@ impl ReducedMuscle {
         u: &Inputs,
         rates: &InputRates,
     ) -> Result<(), ModelError> {
-        self.rom.step_ramped(t, h, u, rates)?;
         self.cache = None;
-        Ok(())
+        if !self.on_full {
+            let why = match self.envelope.outside(u) {
+                Some(why) => why,
+                None => match self.rom.step_ramped(t, h, u, rates) {
+                    Ok(()) => return Ok(()),
+                    Err(ModelError::NotConverged(e)) => {
+                        format!("the reduced step did not converge ({e})")
+                    }
+                    Err(e) => return Err(e),
+                },
+            };
+            self.fall_back(t, u, &why)?;
+        }
+        self.full_model()?.step_ramped(t, h, u, rates)
     }
 
     /// [`Muscle::outputs_selected`] of the reduced state: the force is
     /// [`Rom::tendon_force`], the volume error that of the evaluated elements, the
     /// counters the reduced iterations and tangents, the geometry that of the lifted
-    /// state, the stiffness [`Rom::tendon_stiffness_n_per_mm`].
+    /// state, the stiffness [`Rom::tendon_stiffness_n_per_mm`]. After a fallback, the
+    /// full model's.
     pub fn outputs_selected(&mut self, sel: OutputSet) -> Outputs {
+        if self.on_full {
+            if let Some(m) = self.full.as_mut() {
+                return m.outputs_selected(sel);
+            }
+        }
         let rom = &mut self.rom;
         let cache = self.cache.get_or_insert_with(|| {
             let [it, fac] = rom.step_counts();
@@ -115,17 +204,36 @@ impl ReducedMuscle {
         cache.clone()
     }
 
-    /// The state as bytes (content `RomState`, see [`Rom::save_state`]).
+    /// The state as bytes: the reduced model's (content `RomState`, see
+    /// [`Rom::save_state`]), or after a fallback the full model's (content `Muscle`).
     pub fn save_state(&self) -> Vec<u8> {
-        self.rom.save_state()
+        match (&self.full, self.on_full) {
+            (Some(m), true) => m.save_state(),
+            _ => self.rom.save_state(),
+        }
     }
 
-    /// Restores a state of [`ReducedMuscle::save_state`]; bad bytes leave the state as
-    /// it was.
+    /// Restores a state of [`ReducedMuscle::save_state`], either model's; bad bytes
+    /// leave the state as it was.
     pub fn load_state(&mut self, b: &[u8]) -> Result<(), ModelError> {
-        self.rom.load_state(b)?;
-        self.cache = None;
-        Ok(())
+        let reduced = match self.rom.load_state(b) {
+            Ok(()) => {
+                self.on_full = false;
+                self.cache = None;
+                return Ok(());
+            }
+            Err(e) => e,
+        };
+        match self.full_model()?.load_state(b) {
+            Ok(()) => {
+                self.on_full = true;
+                self.cache = None;
+                Ok(())
+            }
+            Err(full) => Err(ModelError::BadState(format!(
+                "neither a reduced nor a full model state ({reduced}; {full})"
+            ))),
+        }
     }
 }
 

@@ -41,6 +41,7 @@ use crate::material::mooney_rivlin::Volumetric;
 use crate::mesh::LineKind;
 use crate::model::{InputRates, Inputs, ModelConfig, ModelError, Muscle};
 use crate::params::IntegratorKind;
+use crate::simulation::BodyState;
 use crate::solver::nonlinear::{self, EvalError, Problem, Settings};
 use crate::ta::geometry::fascicle_geometry;
 use faer::linalg::matmul::matmul;
@@ -300,6 +301,10 @@ pub struct Rom {
     elems: Vec<usize>,
     /// Lines whose memory and rate are kept.
     lines: Vec<usize>,
+    /// Active lines outside the sampled elements: not evaluated, but their memories are
+    /// kept (set from the lifted state at activation onset) for a take-over by the full
+    /// model ([`Rom::lifted_state`]).
+    untracked: Vec<usize>,
     tendon_end: Vec<usize>,
     l_ref_mm: f64,
     mq: Vec<f64>,
@@ -567,6 +572,16 @@ impl Rom {
         let (volume_tol, max_cutbacks) = (c.solver.volume_tol, c.solver.max_cutbacks);
         let (integrator, max_step) = (c.time.integrator, c.time.max_step);
         let l_ref_mm = muscle.reference_length() * 1e3;
+        let untracked = {
+            let all = &muscle.simulation().sys.mesh.lines;
+            let mut tracked = vec![false; all.len()];
+            for &i in &lines {
+                tracked[i] = true;
+            }
+            (0..all.len())
+                .filter(|&i| !tracked[i] && matches!(all[i].kind, LineKind::Active { .. }))
+                .collect()
+        };
         Ok(Rom {
             basis,
             samples,
@@ -579,6 +594,7 @@ impl Rom {
             sample_of,
             elems,
             lines,
+            untracked,
             tendon_end,
             l_ref_mm,
             mq,
@@ -1059,6 +1075,17 @@ impl Rom {
         for &i in &self.lines.clone() {
             if let LineKind::Active { l_opt, .. } = self.system().mesh.lines[i].kind {
                 self.memory[i].update(act[i], len0[i] / l_opt);
+            }
+        }
+        for j in 0..self.untracked.len() {
+            let i = self.untracked[j];
+            if let LineKind::Active { l_opt, .. } = self.system().mesh.lines[i].kind {
+                if act[i] > 0.0 && self.memory[i].r0().is_none() {
+                    let r = self.line_length(i, &q0, d0) / l_opt;
+                    self.memory[i].update(act[i], r);
+                } else if act[i] <= 0.0 {
+                    self.memory[i] = Memory::default();
+                }
             }
         }
         let mut load = Load {
@@ -1645,6 +1672,29 @@ impl Rom {
     /// state, less accurate than [`Rom::tendon_force`]).
     pub fn tendon_force_reaction(&self) -> f64 {
         self.reaction
+    }
+
+    /// The converged state lifted to the full mesh, for the full model to take over
+    /// (`Muscle::take_over`): displacements and Houbolt history ℓ d + V q, the fibre
+    /// memories (of every active line, see `untracked`), the activation and the
+    /// multipliers; the tendon-end displacement (mm); and in the mixed form the element
+    /// pressures Φp π the full model's multipliers must reproduce.
+    pub fn lifted_state(&self) -> (BodyState, f64, Option<Vec<f64>>) {
+        let k = self.basis.k();
+        let lift = |z: &[f64]| self.full_u(&z[..k], z[k]);
+        let st = BodyState {
+            u: self.full_u(&self.q, self.d),
+            hist: History {
+                levels: std::array::from_fn(|i| lift(&self.hist.levels[i])),
+                dt: self.hist.dt,
+            },
+            memory: self.memory.iter().map(|m| m.0).collect(),
+            lambda: self.system().lambda.clone(),
+            activation: self.activation.clone(),
+            next_step: 0.0,
+        };
+        let pressures = (self.basis.kp() > 0).then(|| self.pressures());
+        (st, self.bc_mm, pressures)
     }
 
     /// Nodal positions (mm) of the converged state, lifted to the full mesh.
