@@ -6,7 +6,7 @@ same inputs, in one process run.
     .venv-bench/bin/pip install -r examples/requirements-bench.txt
     cargo run --release -- fmu
     taskset -c 0 .venv-bench/bin/python examples/millard_bench.py [--runs 3]
-        [--presets fast,default] [--fmu target/fmu/MyoFEM.fmu]
+        [--presets fast,default,fast-reduced,default-reduced] [--fmu target/fmu/MyoFEM.fmu]
         [--inputs target/fmu/MyoFEM_in.csv] [--out docs/bench]
 
 Scene: the gait-like cycle of `src/scenes.rs` (`gait_inputs`: 1 s, 100 communication steps
@@ -35,7 +35,8 @@ the same MTU length in both models and the inputs go to the Millard muscle uncha
 below their optimum (l_s + l_opt cos 5 deg = 320.6 mm).
 
 MyoFEM: `MyoFEM.fmu` through fmpy's FMU2Slave, one instance per run, `fidelity` set to the
-preset, tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
+preset (a preset with `-reduced`, e.g. `default-reduced`, also sets `model.order = reduced`:
+the reduced-order model shipped in the FMU's resources/rom/), tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
 `tendon.force` is read.
 
 Timing: `run` is the whole run (Millard: model built, initSystem, muscle equilibrium, 100
@@ -78,6 +79,14 @@ N_STEPS = 100  # the 1 s gait-like cycle
 FMU_TOLERANCE = 1e-4  # DefaultExperiment tolerance of the FMU
 PRESETS = {"fast": 1, "default": 2, "reference": 3}  # Enumeration Fidelity
 PRESET_LEVEL = {"fast": 0, "default": 1, "reference": 2}
+REDUCED = "-reduced"  # suffix of a preset: model.order = reduced (Enumeration ModelOrder, 2)
+
+
+def split_preset(name: str) -> tuple[str, int]:
+    """('default', 1) for 'default', ('default', 2) for 'default-reduced'."""
+    if name.endswith(REDUCED):
+        return name[: -len(REDUCED)], 2
+    return name, 1
 
 # gait2392 tib_ant_r (OpenSim Examples/Gait2392_Simbody/gait2392_simbody.osim)
 TA_F0_N = 905.0
@@ -256,7 +265,10 @@ class MyoFemFmu:
             t_start = time.perf_counter()
             slave.instantiate()
             slave.setupExperiment(tolerance=FMU_TOLERANCE, startTime=0.0, stopTime=N_STEPS * STEP)
-            slave.setInteger([self.vr["fidelity"]], [PRESETS[preset]])
+            fidelity, order = split_preset(preset)
+            slave.setInteger([self.vr["fidelity"]], [PRESETS[fidelity]])
+            if order != 1:
+                slave.setInteger([self.vr["model.order"]], [order])
             slave.enterInitializationMode()
             slave.setReal(self.inputs, list(rows[0][1:4]))
             slave.exitInitializationMode()
@@ -272,9 +284,9 @@ class MyoFemFmu:
                 forces.append(force)
             t_end = time.perf_counter()
             level = slave.getInteger([self.vr["mesh.level"]])[0]
-            if level != PRESET_LEVEL[preset]:
+            if level != PRESET_LEVEL[fidelity]:
                 raise BenchFailure(f"MyoFEM {preset}: mesh.level reads {level}, the preset has "
-                                   f"{PRESET_LEVEL[preset]}")
+                                   f"{PRESET_LEVEL[fidelity]}")
             slave.terminate()
         finally:
             slave.freeInstance()
@@ -336,13 +348,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--inputs", type=Path, default=DEFAULT_INPUTS)
     p.add_argument("--runs", type=int, default=3, help="timed runs per model (median; >= 3)")
     p.add_argument("--presets", default="fast,default",
-                   help="comma-separated fidelity presets of the FMU (fast, default, reference)")
+                   help="comma-separated fidelity presets of the FMU (fast, default, reference; "
+                        "with -reduced: its reduced-order model)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = p.parse_args(argv)
     if args.runs < 3:
         p.error("--runs must be at least 3 (the figures are medians of >= 3 runs)")
     presets = [s.strip() for s in args.presets.split(",") if s.strip()]
-    bad = [s for s in presets if s not in PRESETS]
+    bad = [s for s in presets if split_preset(s)[0] not in PRESETS]
     if bad or not presets:
         p.error(f"unknown presets {bad}; choose from {sorted(PRESETS)}")
 

@@ -4,6 +4,7 @@
     python examples/paper_fmu.py [--fmu target/fmu/MyoFEM.fmu] [--out results/paper]
                                  [--level N] [--solver newton|broyden]
                                  [--integrator houbolt|quasistatic]
+                                 [--model-order full|reduced]
 
 The protocol is the one `myofem paper --json FILE` runs natively, so the two JSON files
 can be compared key by key:
@@ -14,6 +15,10 @@ can be compared key by key:
   communication steps of 0.01 s with activation a·min(1, t_k/0.1) set before step k;
 - compartments at +30 deg, a = 1: both halves (the a = 1 isometric run), deep only,
   superficial only, and the non-linear summation F_nl = F_AB - F_A - F_B on total and on active forces.
+
+`--model-order reduced` runs the protocol on the reduced-order model shipped in the FMU
+(`model.order`; a run whose inputs leave its training envelope is handed to the full
+model, and the JSON records the FMU's warnings saying so).
 
 Writes <out>/paper_fmu.json and PNG plots, prints a table of every reported quantity
 next to its target and the paper's value. The exit code is 0 when the protocol ran,
@@ -44,6 +49,7 @@ RAMP = 0.1  # activation ramp duration (s)
 
 SOLVERS = {"newton": 1, "broyden": 2}
 INTEGRATORS = {"houbolt": 1, "quasistatic": 2}
+ORDERS = {"full": 1, "reduced": 2}  # Enumeration ModelOrder
 
 # JSON key -> FMU output variable
 OUTPUTS = {
@@ -120,7 +126,8 @@ class Progress:
 class PaperRunner:
     """One FMU2Slave instance, reset before every run of the protocol."""
 
-    def __init__(self, fmu_path: Path, level: int | None, solver: str, integrator: str):
+    def __init__(self, fmu_path: Path, level: int | None, solver: str, integrator: str,
+                 order: str = "full"):
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
@@ -132,18 +139,29 @@ class PaperRunner:
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         missing = [n for n in [*OUTPUTS.values(), "mtu.length", "mtu.velocity", "activation",
                                "compartment.superficial.drive", "compartment.deep.drive",
-                               "mesh.level", "solver.method", "integrator"] if n not in self.vr]
+                               "mesh.level", "solver.method", "integrator", "model.order"] if n not in self.vr]
         if missing:
             raise KeyError(f"FMU lacks variables {missing}")
         if level is None:
             start = next(v.start for v in self.md.modelVariables if v.name == "mesh.level")
             level = int(start)
-        self.config = {"mesh_level": int(level), "solver": solver, "integrator": integrator}
+        self.config = {"mesh_level": int(level), "solver": solver, "integrator": integrator,
+                       "model_order": order}
+        self.warnings: list[str] = []
         self.unzipdir = extract(str(self.fmu_path))
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName="paper")
-        self.slave.instantiate()
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        def logger(env, name, status, category, message):
+            if status == 1:  # fmi2Warning: e.g. the reduced model handing over to the full one
+                self.warnings.append(message.decode())
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = self._logger
+        self.slave.instantiate(callbacks=callbacks)
         self.out_vrs = [self.vr[n] for n in OUTPUTS.values()]
 
     def close(self) -> None:
@@ -180,6 +198,7 @@ class PaperRunner:
         s.setInteger([self.vr["mesh.level"], self.vr["solver.method"], self.vr["integrator"]],
                      [self.config["mesh_level"], SOLVERS[self.config["solver"]],
                       INTEGRATORS[self.config["integrator"]]])
+        s.setInteger([self.vr["model.order"]], [ORDERS[self.config["model_order"]]])
         s.enterInitializationMode()
         self._set(mtu_length=length_m, mtu_velocity=0.0, activation=0.0,
                   superficial=superficial, deep=deep)
@@ -199,7 +218,8 @@ class PaperRunner:
 
 
 def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton",
-                 integrator: str = "houbolt", progress: bool = True) -> dict:
+                 integrator: str = "houbolt", progress: bool = True,
+                 order: str = "full") -> dict:
     t0 = time.perf_counter()
     runs = ([("passive", th) for th in PASSIVE_ANGLES]
             + [("isometric", a) for a in ACTIVATIONS]
@@ -208,7 +228,7 @@ def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton
     result = {"source": "fmu", "config": None, "passive": [], "isometric": [],
               "compartments": {}}
     drives = {"deep_only": (0.0, 1.0), "superficial_only": (1.0, 0.0)}
-    with PaperRunner(fmu_path, level, solver, integrator) as runner:
+    with PaperRunner(fmu_path, level, solver, integrator, order) as runner:
         result["config"] = runner.config
         for kind, x in runs:
             if kind == "passive":
@@ -228,6 +248,7 @@ def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton
                 sup, deep = drives[x]
                 result["compartments"][x] = runner.isometric(1.0, superficial=sup, deep=deep)
             bar.advance()
+        result["fmu_warnings"] = list(runner.warnings)
     bar.finish()
     c = result["compartments"]
     p = next(r["tendon_force_n"] for r in result["passive"] if r["theta_deg"] == ISO_ANGLE)
@@ -440,12 +461,14 @@ def main(argv=None) -> int:
                     help="mesh level (default: the FMU's start value)")
     ap.add_argument("--solver", choices=sorted(SOLVERS), default="newton")
     ap.add_argument("--integrator", choices=sorted(INTEGRATORS), default="houbolt")
+    ap.add_argument("--model-order", choices=sorted(ORDERS), default="full",
+                    help="full finite-element model or the reduced-order model (model.order)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
     try:
         res = run_protocol(args.fmu, args.level, args.solver, args.integrator,
-                           progress=not args.quiet)
+                           progress=not args.quiet, order=args.model_order)
     except Exception as e:  # a real error: FMU missing, a call failed, ...
         sys.stderr.write(f"\npaper_fmu: {type(e).__name__}: {e}\n")
         return 1

@@ -862,7 +862,10 @@ fn reduced_ramped_steps_follow_the_ramp_and_a_failed_step_keeps_the_state() {
 /// the full model continues from the lifted state as if it had run all along. On the
 /// complete mixed basis (the reduced model is the full model there) the force after the
 /// hand-over must agree with a full run of the whole trajectory, which needs the lifted
-/// displacements, Houbolt history, fibre memories and element pressures all right.
+/// displacements, Houbolt history and fibre memories right; the element pressures after
+/// the hand-over step must be the full run's (the full model's volume updates reach them
+/// from the lifted pressures, or from zero multipliers alike: measured 4e-8 of 2.3 MPa
+/// both ways, so the lifted pressures are only the better first iterate).
 #[test]
 fn the_full_model_takes_over_from_the_lifted_reduced_state() {
     use myofem::model::{InputRates, Inputs, OutputSet};
@@ -899,8 +902,25 @@ fn the_full_model_takes_over_from_the_lifted_reduced_state() {
         red.step_ramped(t, h, u, &none).unwrap();
         full.step_ramped(t, h, u, &none).unwrap();
         if let Some(n) = red.take_notice() {
+            // The element pressures the full model carries on with are the full run's.
+            let p = |m: &Muscle| -> Vec<f64> {
+                let sys = &m.simulation().sys;
+                (0..sys.lambda.len())
+                    .map(|e| sys.vol[e].pressure(sys.elem_state[e].theta, sys.lambda[e]))
+                    .collect()
+            };
+            let (pa, pb) = (p(red.full_model_built().unwrap()), p(&full));
+            let scale = pb.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let gap = pa
+                .iter()
+                .zip(&pb)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(gap < 1e-3 * scale, "pressures {gap:.3e} of {scale:.3e}");
             assert!(handed.is_none(), "one hand-over: {n}");
-            assert!(n.contains("outside the trained") && n.contains("mtu.length"), "{n}");
+            assert!(
+                n.contains("outside the trained") && n.contains("mtu.length"),
+                "{n}"
+            );
             handed = Some(k);
         }
         let (a, b) = (
@@ -912,7 +932,6 @@ fn the_full_model_takes_over_from_the_lifted_reduced_state() {
     let k = handed.expect("the trajectory leaves the envelope");
     assert_eq!(k, 11, "the first input beyond 315 mm");
     assert!(red.on_full_model());
-    println!("worst {worst:.3e}");
     assert!(worst < 1e-3, "after the hand-over: {worst:.2e}");
     // The state is now the full model's: it round-trips, and a new initialisation
     // inside the envelope returns to the reduced model.
@@ -931,26 +950,36 @@ fn memories_of_unsampled_fibres_are_kept_for_a_hand_over() {
     let cfg = tiny();
     let (basis, sampling) = tiny_mixed_ecsw(&cfg);
     let mut rom = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
-    rom.initialize(&Inputs::held(305.0, 0.0, &[1.0, 1.0])).unwrap();
+    rom.initialize(&Inputs::held(305.0, 0.0, &[1.0, 1.0]))
+        .unwrap();
     let mesh = &Muscle::new(&cfg).unwrap().simulation().sys.mesh.clone();
     let active: Vec<usize> = (0..mesh.lines.len())
         .filter(|&i| matches!(mesh.lines[i].kind, myofem::mesh::LineKind::Active { .. }))
         .collect();
     let sampled: std::collections::HashSet<usize> = sampling.elements.iter().copied().collect();
     assert!(
-        active.iter().any(|&i| !sampled.contains(&mesh.lines[i].host)),
+        active
+            .iter()
+            .any(|&i| !sampled.contains(&mesh.lines[i].host)),
         "some fibres lie outside the sampled elements"
     );
-    rom.step(0.0, 0.01, &Inputs::held(305.0, 0.5, &[1.0, 1.0])).unwrap();
-    rom.step(0.01, 0.01, &Inputs::held(305.0, 0.5, &[1.0, 1.0])).unwrap();
+    rom.step(0.0, 0.01, &Inputs::held(305.0, 0.5, &[1.0, 1.0]))
+        .unwrap();
+    rom.step(0.01, 0.01, &Inputs::held(305.0, 0.5, &[1.0, 1.0]))
+        .unwrap();
     let (st, _, p) = rom.lifted_state();
     assert!(p.is_some(), "the mixed form lifts its pressures");
     for &i in &active {
         let r = st.memory[i].expect("every active fibre remembers its onset length");
         assert!(r > 0.5 && r < 1.5, "fibre {i}: r0 = {r}");
     }
-    rom.step(0.02, 0.01, &Inputs::held(305.0, 0.0, &[1.0, 1.0])).unwrap();
-    rom.step(0.03, 0.01, &Inputs::held(305.0, 0.0, &[1.0, 1.0])).unwrap();
+    rom.step(0.02, 0.01, &Inputs::held(305.0, 0.0, &[1.0, 1.0]))
+        .unwrap();
+    rom.step(0.03, 0.01, &Inputs::held(305.0, 0.0, &[1.0, 1.0]))
+        .unwrap();
     let (st, _, _) = rom.lifted_state();
-    assert!(active.iter().all(|&i| st.memory[i].is_none()), "forgotten at a = 0");
+    assert!(
+        active.iter().all(|&i| st.memory[i].is_none()),
+        "forgotten at a = 0"
+    );
 }

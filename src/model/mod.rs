@@ -590,8 +590,18 @@ impl Muscle {
     /// fibre memories and activation from `st`; the time, the tendon-end displacement
     /// (mm) and the inputs of that state. With `pressures` (the mixed reduced form's
     /// element pressures), the multipliers are set so that the full model's element
-    /// pressures λ_e + κ_e(Θ_e − 1) at this state are those pressures. The state must not
-    /// invert an element.
+    /// pressures λ_e + κ_e(Θ_e − 1) at this state are those pressures.
+    ///
+    /// Houbolt steps go on from that state (their inertia carries the lifted history).
+    /// Without inertia the lifted state must be a full equilibrium first, and it may not
+    /// be close to one: the reduced space leaves element volume errors of ≈ 1e-2 (the
+    /// full model's are ≈ 1e-5), and the full model's volume updates from there need not
+    /// converge. So it is equilibrated statically at the same tendon end, activation and
+    /// memories; if that fails, the full model restarts from its passive equilibrium at
+    /// that length with the lifted memories, and the next step takes the activation on
+    /// as an activation step (its rate history is then the passive state's); if the
+    /// passive equilibrium fails too, the take-over fails with `NotConverged` and
+    /// nothing changes.
     pub(crate) fn take_over(
         &mut self,
         st: &BodyState,
@@ -601,12 +611,10 @@ impl Muscle {
         pressures: Option<&[f64]>,
     ) -> Result<(), ModelError> {
         self.check_inputs(inputs)?;
-        self.init_cache.clear();
-        let backup = self.sim.state();
+        let backup = (self.sim.state(),);
         let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("take-over: {e}"));
         self.sim.set_state(st).map_err(|e| bad(&e))?;
-        let nf = self.sim.sys.n_free();
-        let mut r = vec![0.0; nf];
+        let mut r = vec![0.0; self.sim.sys.n_free()];
         let load = self.sim.static_load();
         let u = self.sim.u.clone();
         let mut eval = |sim: &mut Simulation| sim.sys.evaluate(&u, &load, &mut r, false, None);
@@ -621,8 +629,28 @@ impl Muscle {
             Ok(())
         });
         if let Err(e) = done {
-            self.sim.set_state(&backup).map_err(|e| bad(&e))?;
+            self.sim.set_state(&backup.0).map_err(|e| bad(&e))?;
             return Err(bad(&e));
+        }
+        if self.cfg.time.integrator == crate::params::IntegratorKind::QuasiStatic {
+            let lifted = self.sim.state();
+            let from_lifted = self.equilibrate(time, bc_mm);
+            let res = from_lifted.or_else(|_| {
+                // From the passive equilibrium at this length, with the lifted memories.
+                let mut passive = inputs.clone();
+                passive.mtu_length = (bc_mm + self.l_mt_ref_mm) * 1e-3;
+                passive.activation = 0.0;
+                self.initialize(&passive)?;
+                let mut s = self.sim.state();
+                s.memory.clone_from(&lifted.memory);
+                self.sim.set_state(&s).map_err(|e| bad(&e))
+            });
+            if let Err(e) = res {
+                self.sim.set_state(&backup.0).map_err(|e| bad(&e))?;
+                return Err(ModelError::NotConverged(format!(
+                    "the full model's equilibrium at the reduced state: {e}"
+                )));
+            }
         }
         self.time = time;
         self.bc_mm = bc_mm;
@@ -630,6 +658,25 @@ impl Muscle {
         self.last = StepReport::default();
         self.cache = None;
         Ok(())
+    }
+
+    /// A static step (no rates, no inertia) to the tendon end at `bc_mm` with the present
+    /// activation and memories, with at least the default iteration and cut-back limits.
+    fn equilibrate(&mut self, time: f64, bc_mm: f64) -> Result<(), ModelError> {
+        let act = self.sim.activation.clone();
+        let ends = &self.tendon_end;
+        let bc = |_: f64, out: &mut [f64]| set_tendon_end(ends, bc_mm, out);
+        let (settings, cutbacks) = (self.sim.settings.clone(), self.sim.max_cutbacks);
+        let d = NonlinearSolver::default();
+        self.sim.settings.max_iterations = settings.max_iterations.max(d.max_iterations);
+        self.sim.max_cutbacks = cutbacks.max(d.max_cutbacks);
+        let res = self
+            .sim
+            .advance(time, time + 1.0, &bc, &act, Mode::Static, 1.0);
+        self.sim.settings = settings;
+        self.sim.max_cutbacks = cutbacks;
+        res.map(|_| ())
+            .map_err(|e| ModelError::NotConverged(e.to_string()))
     }
 
     /// Back to the state right after `new` (for sweeps through `fmi2Reset`).

@@ -123,11 +123,16 @@ impl Envelope {
 
     /// The envelope of the given inputs.
     fn of(inputs: &[Inputs], lengths: &[f64]) -> Envelope {
-        let ls = inputs.iter().map(|u| u.mtu_length).chain(lengths.iter().copied());
+        let ls = inputs
+            .iter()
+            .map(|u| u.mtu_length)
+            .chain(lengths.iter().copied());
         let (lo, hi) = ls.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| {
             (a.min(l), b.max(l))
         });
-        let speed = inputs.iter().fold(0.0f64, |m, u| m.max(u.mtu_velocity.abs()));
+        let speed = inputs
+            .iter()
+            .fold(0.0f64, |m, u| m.max(u.mtu_velocity.abs()));
         Envelope {
             length: (lo, hi),
             speed,

@@ -90,6 +90,11 @@ impl ReducedMuscle {
         self.on_full
     }
 
+    /// The full model, once a fallback has built it.
+    pub fn full_model_built(&self) -> Option<&Muscle> {
+        self.full.as_deref()
+    }
+
     /// The training envelope.
     pub fn envelope(&self) -> Envelope {
         self.envelope

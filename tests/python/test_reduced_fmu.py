@@ -44,11 +44,11 @@ def unzip(tmp_path):
 
 
 def gait_signal(stop, h=0.01):
-    """A gait-like cycle (1 s): MTU length 300 ± 12 mm with its rate, and two activation
-    bursts (swing and loading), both compartments driven."""
+    """A gait-like cycle (1 s): MTU length 306 ± 10 mm with its rate (inside the training
+    envelope), and two activation bursts (swing and loading), both compartments driven."""
     t = np.arange(0.0, stop + 1e-9, h)
-    length = 0.300 + 0.012 * np.sin(2 * np.pi * t)
-    speed = 0.012 * 2 * np.pi * np.cos(2 * np.pi * t)
+    length = 0.306 + 0.010 * np.sin(2 * np.pi * t)
+    speed = 0.010 * 2 * np.pi * np.cos(2 * np.pi * t)
     burst = lambda c, w: np.where(np.abs(t - c) < w, 0.5 * (1 + np.cos(np.pi * (t - c) / w)), 0.0)
     act = np.clip(0.8 * burst(0.15, 0.12) + 0.5 * burst(0.65, 0.15), 0.0, 1.0)
     return np.array(
@@ -61,10 +61,15 @@ OUT = ["tendon.force", "fascicle.superficial.length", "fascicle.deep.pennation",
        "tendon.stiffness", "solver.factorizations"]
 
 
-def run(fidelity, order, stop):
+def run(fidelity, order, stop, said=None):
+    """simulate_fmu on the gait signal; the FMU's messages are appended to `said`."""
+    def logger(env, name, status, category, message):
+        if said is not None:
+            said.append((status, message.decode()))
     return simulate_fmu(
         str(FMU), stop_time=stop, output_interval=0.01, input=gait_signal(stop),
         start_values={"fidelity": FIDELITY[fidelity], "model.order": order}, output=OUT,
+        debug_logging=True, logger=logger,
     )
 
 
@@ -75,8 +80,12 @@ def test_reduced_model_gives_the_full_models_outputs_on_a_gait_cycle(fidelity, s
     angle: 0.16 deg measured on `fast`, well under the resolution of ultrasound pennation
     measurements), stiffness within 5 %, with under a fifth of the full model's
     factorisations."""
-    full, red = run(fidelity, 1, stop), run(fidelity, REDUCED, stop)
+    said = []
+    full, red = run(fidelity, 1, stop), run(fidelity, REDUCED, stop, said)
     assert red["time"][-1] == pytest.approx(stop)
+    text = "\n".join(m for _, m in said)
+    assert f"reduced model from resources/rom/{fidelity}.rom" in text, text
+    assert "full model takes over" not in text, text
     for name in OUT[:4]:
         assert np.all(np.isfinite(red[name])), name
     peak = np.max(np.abs(full["tendon.force"]))
@@ -188,3 +197,43 @@ def test_a_missing_or_corrupted_basis_is_refused(md, vr, tmp_path):
     shutil.rmtree(rom)
     text = refused(md, vr, folder)
     assert "no trained reduced models" in text, text
+
+
+@pytest.mark.parametrize("fidelity", ["default", "fast"])
+def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_path, fidelity):
+    """A shortening below the shortest trained MTU length (292.6 mm) while active: the
+    reduced model hands the muscle to the full model with a Warning naming the length,
+    and no step is discarded. On `default` (Houbolt) the full model goes on from the
+    lifted state and the forces stay within 1 % of an instance on the full model
+    throughout. On `fast` (quasi-static) the lifted state is no full equilibrium and the
+    full model restarts from its passive state at that length with the lifted memories:
+    the force dips for a few steps (measured 101 -> 58 N, back within 2 % after 50 ms),
+    and must be within 3 % of the full instance from 50 ms after the hand-over on."""
+    folder = unzip(tmp_path)
+    red, full = instance(md, folder, "reduced"), instance(md, folder, "full")
+    start = {"mtu.length": 0.300}  # no length gap to blend out in the first step
+    initialise(red, vr, fidelity=fidelity, reals=start)
+    initialise(full, vr, order=1, fidelity=fidelity, reals=start)
+    forces = []
+    for k in range(30):
+        t = 0.01 * k
+        for f in (red, full):
+            # activation ramped to 0.5 over 50 ms (a jump is a harder test of the reduced
+            # model itself: docs/rom/README.md), then held
+            f.setReal([vr["mtu.length"], vr["mtu.velocity"], vr["activation"]],
+                      [0.300 - 0.05 * t, -0.05, min(0.5, 10.0 * (t + 0.01))])
+            f.doStep(t, 0.01)
+        forces.append([f.getReal([vr["tendon.force"]])[0] for f in (red, full)])
+    warnings = [m for s, m in red.log.items if s == 1]
+    assert any("full model takes over" in m and "mtu.length" in m for m in warnings), red.log.text()
+    f = np.array(forces)
+    gap = np.abs(f[:, 0] - f[:, 1]) / np.max(np.abs(f[:, 1]))
+    handed = 15  # the first step starting below 292.6 mm
+    assert np.max(gap[:handed]) < 0.01, gap
+    if fidelity == "default":
+        assert np.max(gap) < 0.01, gap
+    else:
+        assert np.max(gap[handed + 5:]) < 0.03, gap
+    for x in (red, full):
+        x.terminate()
+        x.freeInstance()
