@@ -145,8 +145,8 @@ class PaperRunner:
         if level is None:
             start = next(v.start for v in self.md.modelVariables if v.name == "mesh.level")
             level = int(start)
-        self.config = {"mesh_level": int(level), "solver": solver, "integrator": integrator,
-                       "model_order": order}
+        self.config = {"mesh_level": int(level), "solver": solver, "integrator": integrator}
+        self.order = order
         self.warnings: list[str] = []
         self.unzipdir = extract(str(self.fmu_path))
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
@@ -198,7 +198,7 @@ class PaperRunner:
         s.setInteger([self.vr["mesh.level"], self.vr["solver.method"], self.vr["integrator"]],
                      [self.config["mesh_level"], SOLVERS[self.config["solver"]],
                       INTEGRATORS[self.config["integrator"]]])
-        s.setInteger([self.vr["model.order"]], [ORDERS[self.config["model_order"]]])
+        s.setInteger([self.vr["model.order"]], [ORDERS[self.order]])
         s.enterInitializationMode()
         self._set(mtu_length=length_m, mtu_velocity=0.0, activation=0.0,
                   superficial=superficial, deep=deep)
@@ -225,8 +225,8 @@ def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton
             + [("isometric", a) for a in ACTIVATIONS]
             + [("compartment", c) for c in ("deep_only", "superficial_only")])
     bar = Progress(len(runs), enabled=progress)
-    result = {"source": "fmu", "config": None, "passive": [], "isometric": [],
-              "compartments": {}}
+    result = {"source": "fmu", "config": None, "model_order": order, "passive": [],
+              "isometric": [], "compartments": {}}
     drives = {"deep_only": (0.0, 1.0), "superficial_only": (1.0, 0.0)}
     with PaperRunner(fmu_path, level, solver, integrator, order) as runner:
         result["config"] = runner.config

@@ -41,11 +41,12 @@ commands:
                        --fidelity replaces the preset's fields of it, and --level,
                        --solver, --integrator, --max-step, --step-tol, --abs-tol override
                        both.
-  bench [--runs N] [--scenes paper,gait,step] [--settings NAME,..|none] [--rom FILE,..] [--out DIR]
+  bench [--runs N] [--scenes paper,gait,step] [--settings NAME,..|none] [--rom FILE[@TOL],..] [--out DIR]
                        run time against error over fidelity settings; writes DIR/bench.csv,
                        DIR/bench.json (default DIR: results/bench); --settings runs only the
                        named ones (none: only the reduced models); --rom adds a row per
-                       trained reduced model (`train-rom`) on the gait and step scenes
+                       trained reduced model (`train-rom`) on the gait and step scenes,
+                       FILE@TOL with error-controlled steps of TOL mm (time.tolerance)
   stress [--level N] [--random-steps N (1000)] [--seed S] [--out DIR]
                        long stability checks (activation jumps, 0.1–5 m/s, steps 1e-5–0.1 s,
                        the whole length range, random input sequences) on level N
@@ -266,11 +267,34 @@ fn bench(args: &[String]) -> CliResult<()> {
                 )
             }
             "--rom" => {
-                for f in val()?.split(',') {
+                for item in val()?.split(',') {
+                    // FILE or FILE@TOL: TOL (mm) the reduced model's time.tolerance.
+                    let (f, tol) = match item.split_once('@') {
+                        Some((f, t)) => {
+                            let tol: f64 = t.parse().map_err(|_| {
+                                format!("--rom {item}: '{t}' is not a tolerance in mm")
+                            })?;
+                            if !(tol.is_finite() && tol >= 0.0) {
+                                return Err(
+                                    format!("--rom {item}: the tolerance must be ≥ 0").into()
+                                );
+                            }
+                            (f, Some(tol))
+                        }
+                        None => (item, None),
+                    };
                     let path = PathBuf::from(f);
-                    let trained = myofem::rom::TrainedRom::read(&path)?;
+                    let mut trained = myofem::rom::TrainedRom::read(&path)?;
                     let stem = path.file_stem().map_or(f.into(), |s| s.to_string_lossy());
-                    roms.push((format!("rom {stem}"), trained));
+                    let mut name = format!("rom {stem}");
+                    if let Some(tol) = tol {
+                        let mut cfg: myofem::model::ModelConfig =
+                            serde_json::from_str(&trained.config)?;
+                        cfg.time.tolerance = tol;
+                        trained.config = serde_json::to_string(&cfg)?;
+                        name = format!("rom {stem} tol {tol} mm");
+                    }
+                    roms.push((name, trained));
                 }
             }
             "--scenes" => {

@@ -983,3 +983,40 @@ fn memories_of_unsampled_fibres_are_kept_for_a_hand_over() {
         "forgotten at a = 0"
     );
 }
+
+/// Error-controlled reduced steps (`time.tolerance` > 0 on Houbolt): on the complete
+/// mixed basis the reduced model's error estimate is the full model's (the lifted
+/// displacements are the full ones), so both take the same internal steps, rejections
+/// included, and give the same forces on a trajectory with activation jumps; with the
+/// tolerance the steps are shorter than the fixed ones at a jump (rejections counted).
+#[test]
+fn error_controlled_reduced_steps_follow_the_full_models() {
+    let mut cfg = tiny();
+    cfg.time.tolerance = 0.01;
+    let tr = random_trajectory("t", 13, 0.12, 0.01, (0.298, 0.325), 2);
+    let full = run_full(&cfg, &tr, None).unwrap();
+    assert!(full.failure.is_none());
+    let m = Muscle::new(&cfg).unwrap();
+    let sys = &m.simulation().sys;
+    let mut basis = Basis::complete(sys, linear_lifting(&cfg).unwrap());
+    basis.pressure = Basis::complete_pressure(sys);
+    let mut rom = Rom::new(&cfg, basis.clone(), None).unwrap();
+    let red = run_rom(&mut rom, &tr).unwrap();
+    assert!(red.failure.is_none(), "{:?}", red.failure);
+    assert!(
+        rom.work.rejected > 0,
+        "the tolerance must reject some steps"
+    );
+    let fe = max_rel_err(&red.force, &full.force);
+    assert!(fe < 1e-4, "force {fe:.2e}");
+    let mut fixed_cfg = cfg.clone();
+    fixed_cfg.time.tolerance = 0.0;
+    let mut fixed = Rom::new(&fixed_cfg, basis, None).unwrap();
+    let _ = run_rom(&mut fixed, &tr).unwrap();
+    assert!(
+        rom.work.steps > fixed.work.steps,
+        "controlled {} against fixed {} internal steps",
+        rom.work.steps,
+        fixed.work.steps
+    );
+}

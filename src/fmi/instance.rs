@@ -15,7 +15,6 @@ use super::types::{escalate, Fmi2CallbackFunctions, Status};
 use super::variables::{self, vr, Causality, Kind, Variable, GUID, LOG_CATEGORIES, VARIABLES};
 use super::worker::{threads_for, Pool};
 use crate::model::{InputRates, Inputs, ModelConfig, ModelError, OutputSet, Outputs};
-use crate::params::ModelOrder;
 
 /// The most internal steps one `fmi2DoStep` may take: a longer step is refused rather
 /// than left to run for hours.
@@ -341,13 +340,6 @@ impl Instance {
         })??;
         if let Some(what) = built {
             self.event(&format!("muscle built: {what}"));
-            if self.config.order == ModelOrder::Reduced && self.config.time.tolerance > 0.0 {
-                self.warning(&format!(
-                    "time.tolerance = {} mm: the reduced model takes fixed internal steps of \
-                     time.max_step = {} s; the tolerance is not used",
-                    self.config.time.tolerance, self.config.time.max_step
-                ));
-            }
         }
         let inputs = self.inputs.clone();
         let notice = self.compute(|slot| {

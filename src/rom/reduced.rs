@@ -48,7 +48,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
 /// Layout version of the reduced model's state (`crate::codec`, content `RomState`).
-const ROM_STATE_VERSION: u32 = 2;
+const ROM_STATE_VERSION: u32 = 3;
 
 /// Lifting and modes of a reduced model.
 #[derive(Clone, Debug)]
@@ -139,6 +139,8 @@ pub struct RomWork {
     /// Evaluations with the tangent (and its factorisation).
     pub tangents: usize,
     pub cutbacks: usize,
+    /// Internal steps repeated shorter by the error control.
+    pub rejected: usize,
 }
 
 /// One sampled element: its weight and its rows of ℓ and V.
@@ -322,6 +324,9 @@ pub struct Rom {
     max_cutbacks: usize,
     integrator: IntegratorKind,
     max_step: f64,
+    /// Local error tolerance of the Houbolt steps (mm; `time.tolerance`, 0: fixed steps),
+    /// as the full model's: see [`Rom::step_error`].
+    step_tol: f64,
     // State.
     q: Vec<f64>,
     /// Mixed form: the pressure coordinates π (p = Φp π).
@@ -346,6 +351,9 @@ pub struct Rom {
     /// Reduced iterations and tangents (factorisations) of the last step or
     /// initialisation, the FMU's solver counters.
     step_counts: [u64; 2],
+    /// The step the error control proposes for the next internal step (s; 0: none yet).
+    /// Part of the state, as the full model's.
+    next_step: f64,
     pub work: RomWork,
 }
 
@@ -376,6 +384,7 @@ struct SavedState {
     lambda: Vec<f64>,
     factor: Option<Factor>,
     step_counts: [u64; 2],
+    next_step: f64,
 }
 
 /// Per-step data of the reduced residual.
@@ -392,6 +401,13 @@ struct StepData {
 /// Tendon-end displacement (mm) of the stiffness' central difference along the
 /// linearised direction, the full model's (`Muscle::tendon_stiffness_n_per_mm`).
 const STIFFNESS_STEP_MM: f64 = 1e-4;
+
+/// The largest ratio of step lengths over which a kept factorisation is reused (a
+/// documented choice, measured on the gait cycle with error-controlled steps of 0.01 /
+/// 0.03 mm: 427 / 214 factorisations at 1 (none across lengths), 229 / 119 at 1.25, 161 /
+/// 84 at 1.5, 131 / 66 at 2.5, the iterations rising 1173 → 2391 and the force the same
+/// to 1e-5; wall time best at 1.25 within the machine's noise).
+const REUSE_DT_RATIO: f64 = 1.25;
 
 /// A step's time and length: finite, and h > 0.
 fn check_step(t: f64, h: f64) -> Result<(), ModelError> {
@@ -606,6 +622,7 @@ impl Rom {
             max_cutbacks,
             integrator,
             max_step,
+            step_tol: c.time.tolerance,
             q: vec![0.0; k],
             pi: vec![0.0; kp],
             d: 0.0,
@@ -620,6 +637,7 @@ impl Rom {
             reuse_tangent: true,
             factor: None,
             step_counts: [0; 2],
+            next_step: 0.0,
             work: RomWork::default(),
             muscle,
         })
@@ -1130,10 +1148,15 @@ impl Rom {
             inertia: inertia.clone(),
             dt,
         };
-        // A factorisation is kept for steps of the same length (to rounding: planned
-        // sub-steps are differences of their sums).
+        // A factorisation is kept for steps of about the same length: its inertia and rate
+        // coefficients go with 1/dt² and 1/dt, and the chord and Broyden iterations on it
+        // converge on the true residual while the step changes by at most
+        // `REUSE_DT_RATIO` (the error control changes it a little at every step; a
+        // cut-back, a halving, always refactorises). Fixed steps differ by rounding only
+        // (planned sub-steps are differences of their sums).
+        let ratio = REUSE_DT_RATIO;
         let same = |a: Option<f64>, b: Option<f64>| match (a, b) {
-            (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+            (Some(a), Some(b)) => a.max(b) <= ratio * a.min(b) * (1.0 + 1e-9),
             (None, None) => true,
             _ => false,
         };
@@ -1269,6 +1292,7 @@ impl Rom {
     pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
         self.muscle.check_inputs(u)?;
         self.factor = None;
+        self.next_step = 0.0;
         let work0 = (self.work.iterations, self.work.tangents);
         let k = self.basis.k();
         self.q = vec![0.0; k];
@@ -1446,6 +1470,19 @@ impl Rom {
         let (l0, v) = (u.mtu_length * 1e3 - self.l_ref_mm, u.mtu_velocity * 1e3);
         let gap = self.bc_mm - l0;
         let bc = |tau: f64| l0 + v * (tau - t) + gap * (1.0 - (tau - t) / h);
+        if self.step_tol > 0.0 && self.integrator == IntegratorKind::Houbolt && plan.is_none() {
+            let r = self.advance_controlled(t, h, &bc, act_at);
+            if let Err(e) = r {
+                self.load_state(&backup)
+                    .expect("the state saved at the start of the step");
+                return Err(ModelError::NotConverged(format!(
+                    "reduced step t = {t} s, h = {h} s: {e}"
+                )));
+            }
+            self.bc_mm = l0 + v * h;
+            self.step_counts = self.counts_since(work0);
+            return Ok(());
+        }
         let n = ((h / self.max_step) * (1.0 - 1e-9)).ceil().max(1.0) as usize;
         let dt = h / n as f64;
         let (mut tau, mut hh, mut level) = (t, dt, 0usize);
@@ -1507,6 +1544,90 @@ impl Rom {
         Ok(())
     }
 
+    /// The error-controlled internal steps of [`Rom::advance`] (Houbolt, a positive
+    /// `time.tolerance`), as the full model's (`Simulation::advance_controlled`): the step error is
+    /// [`Rom::step_error`], a step above the tolerance is repeated shorter, the next step
+    /// is scaled by 0.9 (tol / e)^⅓ within [0.2, 2], at most `time.max_step`, at least
+    /// `time.max_step` / 2^`max_cutbacks`; a step that does not converge is halved. The
+    /// proposed step carries over to the next call. On `Err` the caller restores the state.
+    fn advance_controlled(
+        &mut self,
+        t: f64,
+        h: f64,
+        bc: &dyn Fn(f64) -> f64,
+        act_at: &dyn Fn(f64) -> Vec<f64>,
+    ) -> Result<(), String> {
+        let max_dt = self.max_step;
+        let h_min = max_dt / (1u64 << self.max_cutbacks.min(30)) as f64;
+        let mut h_ctrl = if self.next_step > 0.0 {
+            self.next_step.clamp(h_min, max_dt)
+        } else {
+            max_dt
+        };
+        let (t1, end) = (t + h, 1e-12 * h);
+        let (mut tau, mut failures, mut cap) = (t, 0usize, max_dt);
+        while tau < t1 - end {
+            let rest = t1 - tau;
+            h_ctrl = h_ctrl.min(cap);
+            let n = (rest / h_ctrl * (1.0 - 1e-9)).ceil().max(1.0);
+            let hs = rest / n;
+            let te = if n == 1.0 { t1 } else { tau + hs };
+            let predicted = self.hist.extrapolate(hs);
+            let before = self.save_state();
+            match self.step_internal(bc(te), &act_at(te), Some(te - tau)) {
+                Ok(()) => {
+                    let e = self.step_error(&predicted);
+                    let tol = self.step_tol;
+                    let factor = if e > 0.0 {
+                        (0.9 * (tol / e).cbrt()).clamp(0.2, 2.0)
+                    } else {
+                        2.0
+                    };
+                    if e > tol && hs > h_min * (1.0 + 1e-9) {
+                        self.load_state(&before).expect("the state saved above");
+                        self.work.rejected += 1;
+                        h_ctrl = (hs * factor).max(h_min);
+                        continue;
+                    }
+                    tau = te;
+                    failures = 0;
+                    h_ctrl = (hs * factor).clamp(h_min, max_dt);
+                }
+                Err(e) => {
+                    failures += 1;
+                    if failures > self.max_cutbacks || hs <= h_min * (1.0 + 1e-9) {
+                        return Err(e);
+                    }
+                    self.work.cutbacks += 1;
+                    h_ctrl = (0.5 * hs).max(h_min);
+                    cap = h_ctrl;
+                }
+            }
+        }
+        self.next_step = h_ctrl;
+        Ok(())
+    }
+
+    /// The local error estimate of the last internal step against its `predicted`
+    /// reduced coordinates z = (q, d) (the quadratic through the history): the root mean
+    /// square over the free displacements of the difference, V Δq + ℓ_f Δd, in mm, the
+    /// full model's estimate (`Simulation::step_error`) on the reduced state.
+    fn step_error(&self, predicted: &[f64]) -> f64 {
+        let k = self.basis.k();
+        let dq: Vec<f64> = self.q.iter().zip(predicted).map(|(a, b)| a - b).collect();
+        let dd = self.d - predicted[k];
+        let free = &self.system().dofs.free_dofs;
+        let mut sq = 0.0;
+        for (i, &g) in free.iter().enumerate() {
+            let mut x = self.basis.lift[g] * dd;
+            for (j, m) in self.basis.modes.iter().enumerate() {
+                x += m[i] * dq[j];
+            }
+            sq += x * x;
+        }
+        (sq / free.len().max(1) as f64).sqrt()
+    }
+
     /// Iterations and tangents since the work counters read `work0`.
     fn counts_since(&self, work0: (usize, usize)) -> [u64; 2] {
         [
@@ -1558,6 +1679,7 @@ impl Rom {
         }
         w.u64(self.step_counts[0]);
         w.u64(self.step_counts[1]);
+        w.f64(self.next_step);
         w.seal(Content::RomState, ROM_STATE_VERSION)
     }
 
@@ -1598,6 +1720,7 @@ impl Rom {
                 None
             };
             let step_counts = [r.u64()?, r.u64()?];
+            let next_step = r.f64()?;
             Ok(SavedState {
                 k,
                 kp,
@@ -1614,6 +1737,7 @@ impl Rom {
                 lambda,
                 factor,
                 step_counts,
+                next_step,
             })
         };
         let st = read().map_err(|e| bad(&e))?;
@@ -1651,6 +1775,7 @@ impl Rom {
         self.muscle.simulation_mut().sys.lambda = st.lambda;
         self.factor = st.factor;
         self.step_counts = st.step_counts;
+        self.next_step = st.next_step;
         self.last_step = None;
         Ok(())
     }

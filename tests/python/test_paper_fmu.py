@@ -133,8 +133,10 @@ def test_script_exit_code_table_and_progress(runs, fmu_result):
 
 def test_json_schema(fmu_result, config):
     r = fmu_result
-    assert set(r) == {"source", "config", "passive", "isometric", "compartments", "wall_time_s"}
+    assert set(r) == {"source", "config", "model_order", "passive", "isometric", "compartments",
+                      "wall_time_s", "fmu_warnings"}
     assert r["source"] == "fmu"
+    assert (r["model_order"], r["fmu_warnings"]) == ("full", [])
     assert r["config"] == config
     assert [p["theta_deg"] for p in r["passive"]] == [-10.0, 0.0, 10.0, 20.0, 30.0]
     for p in r["passive"]:
