@@ -1,7 +1,10 @@
 //! Communication-step dependence of the gait cycle, split into its two causes: the
 //! importer's sampling of the inputs, and the internal time step.
 //!
-//! `cargo run --release --example comm_step -- [PRESET] [MAX_STEP_MS[:TOL_MM] ...]`
+//! `cargo run --release --example comm_step -- [PRESET[-reduced]] [MAX_STEP_MS[:TOL_MM] ...]`
+//!
+//! `PRESET-reduced` (e.g. `default-reduced`) runs the reduced-order model shipped in
+//! `rom/` (`model.order = reduced`) instead of the full model.
 //!
 //! `TOL_MM` sets `time.tolerance` (the local error tolerance of the internal steps, mm;
 //! 0 or absent: fixed steps of at most `MAX_STEP_MS`).
@@ -18,30 +21,40 @@
 //!
 //! Errors are the largest difference over the cycle relative to the peak force.
 
-use myofem::model::{Inputs, ModelConfig, Muscle};
-use myofem::params::Fidelity;
+use myofem::fmi::body::Body;
+use myofem::model::{InputRates, Inputs, ModelConfig, OutputSet};
+use myofem::params::{Fidelity, ModelOrder};
 use myofem::scenes::gait_inputs;
 
 fn run(cfg: &ModelConfig, h: f64, n: usize, u: &dyn Fn(f64) -> Inputs) -> (Vec<f64>, f64, u64) {
-    let mut counts = [0usize; 3];
-    let mut m = Muscle::new(cfg).expect("model");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut m = Body::build(cfg, Some(root)).expect("model");
     m.initialize(&u(0.0)).expect("initial equilibrium");
     let mut f = Vec::with_capacity(n);
     let mut facts = 0u64;
+    let mut counts = [0usize; 3];
     let t0 = std::time::Instant::now();
     for k in 0..n {
         let t = k as f64 * h;
-        m.step(t, h, &u(t)).expect("step");
-        let r = m.last_report();
-        facts += r.factorizations as u64;
-        counts[0] += r.substeps;
-        counts[1] += r.rejected;
-        counts[2] += r.cutbacks;
-        f.push(m.tendon_force());
+        m.step_ramped(t, h, &u(t), &InputRates::default())
+            .expect("step");
+        if let Some(n) = m.take_notice() {
+            eprintln!("  {n}");
+        }
+        if let Body::Full(full) = &m {
+            let r = full.last_report();
+            counts[0] += r.substeps;
+            counts[1] += r.rejected;
+            counts[2] += r.cutbacks;
+        }
+        let o = m.outputs_selected(OutputSet::default());
+        facts += o.factorizations;
+        f.push(o.tendon_force);
     }
     if std::env::var_os("COMM_STEP_COUNTS").is_some() {
         eprintln!(
-            "  h = {h} s: {} internal steps, {} rejected, {} cut-backs, {facts} factorisations",
+            "  h = {h} s: {} internal steps, {} rejected, {} cut-backs, {facts} factorisations \
+             (the counts: full model only)",
             counts[0], counts[1], counts[2]
         );
     }
@@ -51,8 +64,15 @@ fn run(cfg: &ModelConfig, h: f64, n: usize, u: &dyn Fn(f64) -> Inputs) -> (Vec<f
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let preset = a.first().map(|s| s.as_str()).unwrap_or("default");
-    let fid: Fidelity = preset.parse().expect("preset: fast, default or reference");
-    let base = ModelConfig::preset(fid);
+    let (name, reduced) = match preset.strip_suffix("-reduced") {
+        Some(p) => (p, true),
+        None => (preset, false),
+    };
+    let fid: Fidelity = name.parse().expect("preset: fast, default or reference");
+    let mut base = ModelConfig::preset(fid);
+    if reduced {
+        base.order = ModelOrder::Reduced;
+    }
     let steps: Vec<(f64, f64)> = if a.len() > 1 {
         a[1..]
             .iter()
