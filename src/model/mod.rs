@@ -611,7 +611,7 @@ impl Muscle {
         pressures: Option<&[f64]>,
     ) -> Result<(), ModelError> {
         self.check_inputs(inputs)?;
-        let backup = (self.sim.state(),);
+        let backup = self.sim.state();
         let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("take-over: {e}"));
         self.sim.set_state(st).map_err(|e| bad(&e))?;
         let mut r = vec![0.0; self.sim.sys.n_free()];
@@ -629,7 +629,7 @@ impl Muscle {
             Ok(())
         });
         if let Err(e) = done {
-            self.sim.set_state(&backup.0).map_err(|e| bad(&e))?;
+            self.sim.set_state(&backup).map_err(|e| bad(&e))?;
             return Err(bad(&e));
         }
         if self.cfg.time.integrator == crate::params::IntegratorKind::QuasiStatic {
@@ -646,7 +646,7 @@ impl Muscle {
                 self.sim.set_state(&s).map_err(|e| bad(&e))
             });
             if let Err(e) = res {
-                self.sim.set_state(&backup.0).map_err(|e| bad(&e))?;
+                self.sim.set_state(&backup).map_err(|e| bad(&e))?;
                 return Err(ModelError::NotConverged(format!(
                     "the full model's equilibrium at the reduced state: {e}"
                 )));
