@@ -595,12 +595,13 @@ impl Muscle {
     /// Houbolt steps go on from that state (their inertia carries the lifted history).
     /// Without inertia the lifted state must be a full equilibrium first, and it may not
     /// be close to one: the reduced space leaves element volume errors of ≈ 1e-2 (the
-    /// full model's are ≈ 1e-5), and the full model's volume updates from there need not
-    /// converge. So it is equilibrated statically at the same tendon end, activation and
-    /// memories; if that fails, the full model restarts from its passive equilibrium at
-    /// that length with the lifted memories, and the next step takes the activation on
-    /// as an activation step (its rate history is then the passive state's); if the
-    /// passive equilibrium fails too, the take-over fails with `NotConverged` and
+    /// full model's are ≈ 1e-5), and a static solve from there stalls (|R| ≈ 5e4 N on the
+    /// shipped `fast` model). So it is equilibrated at the same tendon end, activation
+    /// and memories: statically; failing that, after 10 ms of Houbolt relaxation at rest
+    /// (1 ms steps: the inertia regularises the first iterations); failing that, the full
+    /// model restarts from its passive equilibrium at that length with the lifted
+    /// memories, and the next step takes the activation on as an activation step. If
+    /// the passive equilibrium fails too, the take-over fails with `NotConverged` and
     /// nothing changes.
     pub(crate) fn take_over(
         &mut self,
@@ -634,7 +635,10 @@ impl Muscle {
         }
         if self.cfg.time.integrator == crate::params::IntegratorKind::QuasiStatic {
             let lifted = self.sim.state();
-            let from_lifted = self.equilibrate(time, bc_mm);
+            let from_lifted = self.equilibrate(time, bc_mm).or_else(|_| {
+                self.sim.set_state(&lifted).map_err(|e| bad(&e))?;
+                self.relax(time, bc_mm)
+            });
             let res = from_lifted.or_else(|_| {
                 // From the passive equilibrium at this length, with the lifted memories.
                 let mut passive = inputs.clone();
@@ -658,6 +662,22 @@ impl Muscle {
         self.last = StepReport::default();
         self.cache = None;
         Ok(())
+    }
+
+    /// Relaxes the present state at rest towards equilibrium with Houbolt steps of 1 ms
+    /// over 10 ms at the tendon end `bc_mm` (inertia regularises the first iterations),
+    /// then a static step from there; the history is then at rest.
+    fn relax(&mut self, time: f64, bc_mm: f64) -> Result<(), ModelError> {
+        let act = self.sim.activation.clone();
+        let ends = &self.tendon_end;
+        let bc = |_: f64, out: &mut [f64]| set_tendon_end(ends, bc_mm, out);
+        self.sim.settle();
+        let dt = 1e-3;
+        let res = self
+            .sim
+            .advance(time, time + 0.01, &bc, &act, Mode::Houbolt { dt }, dt);
+        res.map_err(|e| ModelError::NotConverged(e.to_string()))?;
+        self.equilibrate(time, bc_mm)
     }
 
     /// A static step (no rates, no inertia) to the tendon end at `bc_mm` with the present

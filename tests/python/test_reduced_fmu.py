@@ -205,10 +205,10 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     reduced model hands the muscle to the full model with a Warning naming the length,
     and no step is discarded. On `default` (Houbolt) the full model goes on from the
     lifted state and the forces stay within 1 % of an instance on the full model
-    throughout. On `fast` (quasi-static) the lifted state is no full equilibrium and the
-    full model restarts from its passive state at that length with the lifted memories:
-    the force dips for a few steps (measured 101 -> 58 N, back within 2 % after 50 ms),
-    and must be within 3 % of the full instance from 50 ms after the hand-over on."""
+    throughout. On `fast` (quasi-static) the lifted state is no full equilibrium; the full
+    model relaxes it (Houbolt at rest, then a static solve) and goes on: the force of the
+    hand-over step must be within 3 % of the full instance's (measured 1.8 %), and within
+    0.5 % from 50 ms after it (measured 0.14 %)."""
     folder = unzip(tmp_path)
     red, full = instance(md, folder, "reduced"), instance(md, folder, "full")
     start = {"mtu.length": 0.300}  # no length gap to blend out in the first step
@@ -233,7 +233,8 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     if fidelity == "default":
         assert np.max(gap) < 0.01, gap
     else:
-        assert np.max(gap[handed + 5:]) < 0.03, gap
+        assert np.max(gap[handed:]) < 0.03, gap
+        assert np.max(gap[handed + 5:]) < 0.005, gap
     for x in (red, full):
         x.terminate()
         x.freeInstance()
