@@ -1346,3 +1346,39 @@ fn the_description_declares_no_feedthrough_interpolation_and_metadata() {
         assert!(xml.contains(attr), "{attr}");
     }
 }
+
+/// The packager ships the trained reduced models of `rom/` in `resources/rom/`, and
+/// refuses a folder with a file trained for no preset's model (with its training
+/// command) or a corrupted one.
+#[test]
+fn write_fmu_ships_the_reduced_models_and_refuses_a_stale_or_corrupted_one() {
+    use myofem::fmi::package::{write_fmu_with, Options, SHIPPED_ROM_DIR};
+    use myofem::rom::TrainedRom;
+    let dir = std::env::temp_dir().join(format!("myofem-fmu-rom-{}", std::process::id()));
+    let path = write_fmu_with(&dir, &Options::default()).expect("write_fmu");
+    let mut zip = zip::ZipArchive::new(std::fs::File::open(&path).unwrap()).unwrap();
+    for name in ["resources/rom/fast.rom", "resources/rom/default.rom"] {
+        assert!(zip.by_name(name).is_ok(), "{name} not packed");
+    }
+    let roms = dir.join("roms");
+    std::fs::create_dir_all(&roms).unwrap();
+    let shipped = std::path::Path::new(SHIPPED_ROM_DIR).join("fast.rom");
+    let mut stale = TrainedRom::read(&shipped).unwrap();
+    stale.hash ^= 1;
+    stale.write(&roms.join("old.rom")).unwrap();
+    let opts = Options {
+        rom_dir: Some(roms.clone()),
+        ..Options::default()
+    };
+    let e = write_fmu_with(&dir, &opts).expect_err("a stale basis is refused");
+    let text = e.to_string();
+    assert!(text.contains("old.rom") && text.contains("no preset's model"), "{text}");
+    assert!(text.contains("train-rom --fidelity fast"), "{text}");
+    let mut bytes = std::fs::read(&shipped).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(roms.join("old.rom"), &bytes).unwrap();
+    let e = write_fmu_with(&dir, &opts).expect_err("a corrupted basis is refused");
+    assert!(e.to_string().contains("old.rom"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

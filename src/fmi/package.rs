@@ -314,7 +314,8 @@ fn shipped_roms(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, PackageError> {
                 .find_map(|l| l.strip_prefix("command: "))
                 .unwrap_or("myofem train-rom");
             return Err(bad(format!(
-                "trained for model hash {:016x}, which is no preset's model now ({}): the mesh,                  geometry or materials changed since; retrain it with `{command}`",
+                "trained for model hash {:016x}, which is no preset's model now ({}): the mesh, \
+                 geometry or materials changed since; retrain it with `{command}`",
                 t.hash,
                 presets
                     .iter()
