@@ -1372,7 +1372,10 @@ fn write_fmu_ships_the_reduced_models_and_refuses_a_stale_or_corrupted_one() {
     };
     let e = write_fmu_with(&dir, &opts).expect_err("a stale basis is refused");
     let text = e.to_string();
-    assert!(text.contains("old.rom") && text.contains("no preset's model"), "{text}");
+    assert!(
+        text.contains("old.rom") && text.contains("no preset's model"),
+        "{text}"
+    );
     assert!(text.contains("train-rom --fidelity fast"), "{text}");
     let mut bytes = std::fs::read(&shipped).unwrap();
     let mid = bytes.len() / 2;
