@@ -1,0 +1,82 @@
+//! The shipped `default` reduced model (`rom/default.rom`) on held-out random trajectories
+//! (seeds 2000–2003, 1 s, not the training seeds 1000–1003), against its full model with
+//! the same time settings: on fixed 5 ms steps and on error-controlled steps
+//! (`time.tolerance` 0.03 mm). Worst case over the trajectories of the largest force
+//! difference relative to the full model's peak, and of the fascicle length; and the
+//! force difference away from activation jumps (steps at least 30 ms after a change of
+//! activation by more than 0.05 within one 10 ms step), where the largest ones sit.
+//!
+//!     cargo run --release --example rom_heldout [-- SEEDS]   # e.g. 2000,2001
+
+use myofem::model::ModelConfig;
+use myofem::params::Fidelity;
+use myofem::rom::find_trained;
+use myofem::rom::train::{max_rel_err, random_trajectory, run_full, run_rom};
+
+fn main() {
+    let seeds: Vec<u64> = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "2000,2001,2002,2003".into())
+        .split(',')
+        .map(|s| s.parse().expect("seed"))
+        .collect();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rom");
+    println!("tol_mm  seed  F_err_%  L_err_%  F_err_away_%  full_s  reduced_s");
+    for tol in [0.0, 0.03] {
+        let mut cfg = ModelConfig::preset(Fidelity::Default);
+        cfg.time.tolerance = tol;
+        let (trained, _) = find_trained(&cfg, &dir).expect("shipped reduced model");
+        let (mut worst_f, mut worst_l, mut worst_away) = (0.0f64, 0.0f64, 0.0f64);
+        for &seed in &seeds {
+            let tr = random_trajectory("held out", seed, 1.0, 0.01, (0.296, 0.330), 2);
+            let full = run_full(&cfg, &tr, None).expect("full run");
+            let mut rom = trained.rom(&cfg).expect("reduced model");
+            let red = run_rom(&mut rom, &tr).expect("reduced run");
+            if full.failure.is_some() || red.failure.is_some() {
+                println!(
+                    "{tol:6}  {seed}  failed: {:?} {:?}",
+                    full.failure, red.failure
+                );
+                continue;
+            }
+            let fe = max_rel_err(&red.force, &full.force);
+            let le = max_rel_err(&red.fascicle_sup, &full.fascicle_sup);
+            // Steps at least 3 steps after the last activation jump.
+            let peak = full.force.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let mut since = usize::MAX / 2;
+            let mut away = 0.0f64;
+            for k in 0..full.force.len() {
+                let prev = if k == 0 {
+                    0.0
+                } else {
+                    tr.inputs[k - 1].activation
+                };
+                if (tr.inputs[k].activation - prev).abs() > 0.05 {
+                    since = 0;
+                } else {
+                    since += 1;
+                }
+                if since >= 3 {
+                    away = away.max((red.force[k] - full.force[k]).abs() / peak);
+                }
+            }
+            worst_f = worst_f.max(fe);
+            worst_l = worst_l.max(le);
+            worst_away = worst_away.max(away);
+            println!(
+                "{tol:6}  {seed}  {:7.3}  {:7.3}  {:12.3}  {:6.1}  {:9.2}",
+                100.0 * fe,
+                100.0 * le,
+                100.0 * away,
+                full.step_wall_s,
+                red.step_wall_s
+            );
+        }
+        println!(
+            "{tol:6}  worst {:7.3}  {:7.3}  {:12.3}",
+            100.0 * worst_f,
+            100.0 * worst_l,
+            100.0 * worst_away
+        );
+    }
+}
