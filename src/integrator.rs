@@ -94,6 +94,17 @@ impl History {
 /// Houbolt coefficients for step Δt: ü₊ = ACC·u₊ + acc_hist, u̇₊ = VEL·u₊ + vel_hist.
 pub struct Houbolt;
 
+/// The error controller's factor on the next step after a step with local error `e`
+/// against the tolerance `tol`: 0.9 (tol / e)^⅓ (the estimate is ≈ h³ |d³u/dt³|), kept
+/// within [0.2, 2]; 2 for an error of zero. Shared by the full and the reduced model.
+pub fn step_factor(tol: f64, e: f64) -> f64 {
+    if e > 0.0 {
+        (0.9 * (tol / e).cbrt()).clamp(0.2, 2.0)
+    } else {
+        2.0
+    }
+}
+
 impl Houbolt {
     pub fn acc_coef(dt: f64) -> f64 {
         2.0 / (dt * dt)

@@ -1330,11 +1330,7 @@ impl Simulation {
             match self.step_with(&target, act, mode.with_dt(h), failures >= 1) {
                 Ok(r) => {
                     let e = self.step_error(&predicted);
-                    let factor = if e > 0.0 {
-                        (0.9 * (tol / e).cbrt()).clamp(0.2, 2.0)
-                    } else {
-                        2.0
-                    };
+                    let factor = crate::integrator::step_factor(tol, e);
                     if let Some(tr) = self.trace.as_mut() {
                         tr.push(format!("  error estimate {e:.2e} mm (tolerance {tol:.1e})"));
                     }

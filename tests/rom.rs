@@ -56,6 +56,16 @@ fn tiny_mixed_ecsw(cfg: &ModelConfig) -> (Basis, Sampling) {
     (basis, rep.sampling)
 }
 
+/// The complete basis of the free dofs with one pressure mode per element: the mixed
+/// reduced model is then the full model's perturbed-Lagrangian form.
+fn complete_mixed_basis(cfg: &ModelConfig) -> Basis {
+    let m = Muscle::new(cfg).unwrap();
+    let sys = &m.simulation().sys;
+    let mut basis = Basis::complete(sys, linear_lifting(cfg).unwrap());
+    basis.pressure = Basis::complete_pressure(sys);
+    basis
+}
+
 fn training(cfg: &ModelConfig, seed: u64, secs: f64) -> (Trajectory, Vec<Snapshot>) {
     let tr = random_trajectory("t", seed, secs, 0.01, (0.298, 0.325), 2);
     let mut snaps = Vec::new();
@@ -337,10 +347,7 @@ fn complete_mixed_basis_reproduces_the_full_model() {
     let tr = random_trajectory("t", 11, 0.15, 0.01, (0.298, 0.325), 2);
     let full = run_full(&cfg, &tr, None).unwrap();
     assert!(full.failure.is_none());
-    let m = Muscle::new(&cfg).unwrap();
-    let sys = &m.simulation().sys;
-    let mut basis = Basis::complete(sys, linear_lifting(&cfg).unwrap());
-    basis.pressure = Basis::complete_pressure(sys);
+    let basis = complete_mixed_basis(&cfg);
     let mut rom = Rom::new(&cfg, basis, None).unwrap();
     let red = run_rom(&mut rom, &tr).unwrap();
     assert!(red.failure.is_none(), "{:?}", red.failure);
@@ -872,10 +879,7 @@ fn the_full_model_takes_over_from_the_lifted_reduced_state() {
     use myofem::rom::{Envelope, ReducedMuscle};
     let cfg = tiny();
     let mut trained = complete_trained(&cfg);
-    {
-        let m = Muscle::new(&cfg).unwrap();
-        trained.basis.pressure = Basis::complete_pressure(&m.simulation().sys);
-    }
+    trained.basis = complete_mixed_basis(&cfg);
     trained.envelope = Envelope {
         length: (0.29, 0.315),
         speed: 1.0,
@@ -996,10 +1000,7 @@ fn error_controlled_reduced_steps_follow_the_full_models() {
     let tr = random_trajectory("t", 13, 0.12, 0.01, (0.298, 0.325), 2);
     let full = run_full(&cfg, &tr, None).unwrap();
     assert!(full.failure.is_none());
-    let m = Muscle::new(&cfg).unwrap();
-    let sys = &m.simulation().sys;
-    let mut basis = Basis::complete(sys, linear_lifting(&cfg).unwrap());
-    basis.pressure = Basis::complete_pressure(sys);
+    let basis = complete_mixed_basis(&cfg);
     let mut rom = Rom::new(&cfg, basis.clone(), None).unwrap();
     let red = run_rom(&mut rom, &tr).unwrap();
     assert!(red.failure.is_none(), "{:?}", red.failure);

@@ -289,12 +289,7 @@ fn shipped_roms(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, PackageError> {
     use crate::model::ModelConfig;
     use crate::params::Fidelity;
     use crate::rom::{model_hash, TrainedRom};
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(io("read the reduced models in", dir))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "rom"))
-        .collect();
-    paths.sort();
+    let paths = crate::rom::file::rom_files(dir).map_err(io("read the reduced models in", dir))?;
     let presets: Vec<(Fidelity, u64)> = Fidelity::ALL
         .into_iter()
         .map(|f| (f, model_hash(&ModelConfig::preset(f))))

@@ -315,15 +315,9 @@ impl Muscle {
         // The initial equilibrium is solved with at least the default iteration and
         // cut-back limits: settings meant to make steps cheap (or to provoke discards)
         // must not make the instance impossible to initialise.
-        let (settings, cutbacks) = (self.sim.settings.clone(), self.sim.max_cutbacks);
-        let d = NonlinearSolver::default();
-        self.sim.settings.max_iterations = settings.max_iterations.max(d.max_iterations);
-        self.sim.max_cutbacks = cutbacks.max(d.max_cutbacks);
-        let res = self
-            .sim
-            .advance(0.0, 1.0, &bc, &zero, Mode::Static, 1.0 / n);
-        self.sim.settings = settings;
-        self.sim.max_cutbacks = cutbacks;
+        let res = with_default_limits(&mut self.sim, |sim| {
+            sim.advance(0.0, 1.0, &bc, &zero, Mode::Static, 1.0 / n)
+        });
         match res {
             Ok(rep) => {
                 self.sim.settle();
@@ -535,12 +529,8 @@ impl Muscle {
                 sim.sys.evaluate(&u, &load, &mut r, false, None)?;
                 Ok(sim.sys.reaction(&self.tendon_end, [1.0, 0.0, 0.0]))
             };
-            match (force(eps), force(-eps)) {
-                (Ok(a), Ok(b)) => Ok((a - b) / (2.0 * eps)),
-                (Ok(a), Err(_)) => Ok((a - f0) / eps),
-                (Err(_), Ok(b)) => Ok((f0 - b) / eps),
-                (Err(e), Err(_)) => Err(StiffnessError::Perturbed(e)),
-            }
+            let (plus, minus) = (force(eps), force(-eps));
+            difference(plus, minus, f0, eps).map_err(StiffnessError::Perturbed)
         });
         (sim.sys.f_int, sim.sys.elem_state) = saved;
         k
@@ -668,35 +658,28 @@ impl Muscle {
     /// over 10 ms at the tendon end `bc_mm` (inertia regularises the first iterations),
     /// then a static step from there; the history is then at rest.
     fn relax(&mut self, time: f64, bc_mm: f64) -> Result<(), ModelError> {
-        let act = self.sim.activation.clone();
-        let ends = &self.tendon_end;
-        let bc = |_: f64, out: &mut [f64]| set_tendon_end(ends, bc_mm, out);
         self.sim.settle();
         let dt = 1e-3;
-        let res = self
-            .sim
-            .advance(time, time + 0.01, &bc, &act, Mode::Houbolt { dt }, dt);
-        res.map_err(|e| ModelError::NotConverged(e.to_string()))?;
+        let houbolt = Mode::Houbolt { dt };
+        hold_tendon_end(
+            &mut self.sim,
+            &self.tendon_end,
+            time,
+            0.01,
+            bc_mm,
+            houbolt,
+            dt,
+        )?;
         self.equilibrate(time, bc_mm)
     }
 
     /// A static step (no rates, no inertia) to the tendon end at `bc_mm` with the present
     /// activation and memories, with at least the default iteration and cut-back limits.
     fn equilibrate(&mut self, time: f64, bc_mm: f64) -> Result<(), ModelError> {
-        let act = self.sim.activation.clone();
         let ends = &self.tendon_end;
-        let bc = |_: f64, out: &mut [f64]| set_tendon_end(ends, bc_mm, out);
-        let (settings, cutbacks) = (self.sim.settings.clone(), self.sim.max_cutbacks);
-        let d = NonlinearSolver::default();
-        self.sim.settings.max_iterations = settings.max_iterations.max(d.max_iterations);
-        self.sim.max_cutbacks = cutbacks.max(d.max_cutbacks);
-        let res = self
-            .sim
-            .advance(time, time + 1.0, &bc, &act, Mode::Static, 1.0);
-        self.sim.settings = settings;
-        self.sim.max_cutbacks = cutbacks;
-        res.map(|_| ())
-            .map_err(|e| ModelError::NotConverged(e.to_string()))
+        with_default_limits(&mut self.sim, |sim| {
+            hold_tendon_end(sim, ends, time, 1.0, bc_mm, Mode::Static, 1.0)
+        })
     }
 
     /// Back to the state right after `new` (for sweeps through `fmi2Reset`).
@@ -710,6 +693,54 @@ impl Muscle {
         self.last = StepReport::default();
         self.cache = None;
     }
+}
+
+/// dF/dx from F(x + h) and F(x − h): the central difference, or the one-sided one with
+/// F(x) = `f0` where one side could not be evaluated; the error of `plus` if neither
+/// could. Shared by the full and the reduced model's tendon stiffness.
+pub(crate) fn difference<E>(
+    plus: Result<f64, E>,
+    minus: Result<f64, E>,
+    f0: f64,
+    h: f64,
+) -> Result<f64, E> {
+    match (plus, minus) {
+        (Ok(a), Ok(b)) => Ok((a - b) / (2.0 * h)),
+        (Ok(a), Err(_)) => Ok((a - f0) / h),
+        (Err(_), Ok(b)) => Ok((f0 - b) / h),
+        (Err(e), Err(_)) => Err(e),
+    }
+}
+
+/// Runs `f` with at least the default nonlinear-iteration and cut-back limits on `sim`,
+/// and puts the configured ones back afterwards.
+fn with_default_limits<R>(sim: &mut Simulation, f: impl FnOnce(&mut Simulation) -> R) -> R {
+    let (settings, cutbacks) = (sim.settings.clone(), sim.max_cutbacks);
+    let d = NonlinearSolver::default();
+    sim.settings.max_iterations = settings.max_iterations.max(d.max_iterations);
+    sim.max_cutbacks = cutbacks.max(d.max_cutbacks);
+    let r = f(sim);
+    sim.settings = settings;
+    sim.max_cutbacks = cutbacks;
+    r
+}
+
+/// Advances `sim` for `span` s from `time` with the tendon end (`ends`) held at `bc_mm`
+/// (mm) and the present activation, in `mode` on internal steps of at most `max_step`.
+fn hold_tendon_end(
+    sim: &mut Simulation,
+    ends: &[usize],
+    time: f64,
+    span: f64,
+    bc_mm: f64,
+    mode: Mode,
+    max_step: f64,
+) -> Result<(), ModelError> {
+    let act = sim.activation.clone();
+    let bc = |_: f64, out: &mut [f64]| set_tendon_end(ends, bc_mm, out);
+    sim.advance(time, time + span, &bc, &act, mode, max_step)
+        .map(|_| ())
+        .map_err(|e| ModelError::NotConverged(e.to_string()))
 }
 
 /// The geometry outputs of the body at positions `x` (fascicle lengths and pennation,

@@ -140,6 +140,17 @@ impl Envelope {
     }
 }
 
+/// The `.rom` files of `dir`, in name order (the order in which a trained model is
+/// chosen and packed).
+pub fn rom_files(dir: &std::path::Path) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let mut paths: Vec<_> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "rom"))
+        .collect();
+    paths.sort();
+    Ok(paths)
+}
+
 /// A trained reduced model.
 #[derive(Clone, Debug)]
 pub struct TrainedRom {

@@ -247,17 +247,12 @@ impl ReducedMuscle {
 /// trains a matching one.
 pub fn find_trained(cfg: &ModelConfig, dir: &Path) -> Result<(TrainedRom, String), ModelError> {
     let want = model_hash(cfg);
-    let mut names: Vec<_> = std::fs::read_dir(dir)
-        .map_err(|e| {
-            ModelError::InvalidParameter(format!(
-                "model.order = reduced: no trained reduced models at {} ({e})",
-                dir.display()
-            ))
-        })?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "rom"))
-        .collect();
-    names.sort();
+    let names = super::file::rom_files(dir).map_err(|e| {
+        ModelError::InvalidParameter(format!(
+            "model.order = reduced: no trained reduced models at {} ({e})",
+            dir.display()
+        ))
+    })?;
     let mut seen = Vec::new();
     for p in &names {
         let name = p

@@ -1350,17 +1350,7 @@ impl Rom {
         self.pi = pi.to_vec();
         let mut z = self.q.clone();
         z.push(self.d);
-        let sd = StepData {
-            d: self.d,
-            load: Load {
-                activation: self.activation.clone(),
-                r0: self.memory.iter().map(|m| m.r0()).collect(),
-                rate: None,
-                inertia: None,
-            },
-            inertia: None,
-            dt: None,
-        };
+        let sd = self.static_step();
         let zq: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
         if let Err(e) = self.evaluate(&zq, &sd, false) {
             self.q = q0;
@@ -1578,11 +1568,7 @@ impl Rom {
                 Ok(()) => {
                     let e = self.step_error(&predicted);
                     let tol = self.step_tol;
-                    let factor = if e > 0.0 {
-                        (0.9 * (tol / e).cbrt()).clamp(0.2, 2.0)
-                    } else {
-                        2.0
-                    };
+                    let factor = crate::integrator::step_factor(tol, e);
                     if e > tol && hs > h_min * (1.0 + 1e-9) {
                         self.load_state(&before).expect("the state saved above");
                         self.work.rejected += 1;
@@ -1799,6 +1785,22 @@ impl Rom {
         self.reaction
     }
 
+    /// The step data of a static equilibrium at the converged state: the tendon end where
+    /// it is, the present activation and memories, no rate, no inertia.
+    fn static_step(&self) -> StepData {
+        StepData {
+            d: self.d,
+            load: Load {
+                activation: self.activation.clone(),
+                r0: self.memory.iter().map(|m| m.r0()).collect(),
+                rate: None,
+                inertia: None,
+            },
+            inertia: None,
+            dt: None,
+        }
+    }
+
     /// The converged state lifted to the full mesh, for the full model to take over
     /// (`Muscle::take_over`): displacements and Houbolt history ℓ d + V q, the fibre
     /// memories (of every active line, see `untracked`), the activation and the
@@ -1862,17 +1864,7 @@ impl Rom {
     /// direction (one-sided where one side cannot be evaluated). The state is left as it
     /// was.
     pub fn tendon_stiffness_n_per_mm(&mut self) -> Result<f64, ModelError> {
-        let sd = StepData {
-            d: self.d,
-            load: Load {
-                activation: self.activation.clone(),
-                r0: self.memory.iter().map(|m| m.r0()).collect(),
-                rate: None,
-                inertia: None,
-            },
-            inertia: None,
-            dt: None,
-        };
+        let sd = self.static_step();
         let z0: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
         let n = z0.len();
         let kept = (self.reaction, self.reaction_var, self.theta.clone());
@@ -1898,12 +1890,8 @@ impl Rom {
                 };
                 self.evaluate(&z, &sd, false).map(|_| self.reaction_var)
             };
-            match (force(h), force(-h)) {
-                (Ok(a), Ok(b)) => Ok((a - b) / (2.0 * h)),
-                (Ok(a), Err(_)) => Ok((a - f0) / h),
-                (Err(_), Ok(b)) => Ok((f0 - b) / h),
-                (Err(e), Err(_)) => Err(fail(&e)),
-            }
+            let (plus, minus) = (force(h), force(-h));
+            crate::model::difference(plus, minus, f0, h).map_err(|e| fail(&e))
         })();
         (self.reaction, self.reaction_var, self.theta) = kept;
         result
@@ -1977,12 +1965,7 @@ impl Rom {
     /// V_e p_e (Θ_e − 1) of the mixed one.
     pub fn volume_diagnostics(&self) -> (f64, f64) {
         let sys = self.system();
-        let load = Load {
-            activation: self.activation.clone(),
-            r0: self.memory.iter().map(|m| m.r0()).collect(),
-            rate: None,
-            inertia: None,
-        };
+        let load = self.static_step().load;
         let p = self.pressures();
         let free_vol = Volumetric { kappa: 0.0 };
         let mut f = Vec24::zeros();
