@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
@@ -61,29 +61,58 @@ OUT = ["tendon.force", "fascicle.superficial.length", "fascicle.deep.pennation",
        "tendon.stiffness", "solver.factorizations"]
 
 
-def run(fidelity, order, stop, said=None):
-    """simulate_fmu on the gait signal; the FMU's messages are appended to `said`."""
-    def logger(env, name, status, category, message):
-        if said is not None:
-            said.append((status, message.decode()))
-    return simulate_fmu(
-        str(FMU), stop_time=stop, output_interval=0.01, input=gait_signal(stop),
-        start_values={"fidelity": FIDELITY[fidelity], "model.order": order}, output=OUT,
-        debug_logging=True, logger=logger,
-    )
+def run(md, vr, folder, fidelity, order, stop):
+    """The gait signal through an FMU2Slave of `folder` (the inputs of row k set before the
+    step from t_k, as simulate_fmu applies them): the outputs after initialisation and
+    after every step, and the FMU's messages. (Not simulate_fmu with its `logger`
+    argument: that leaves fmpy's logger proxy on a freed callback, and a later
+    simulate_fmu in the same process that gets a message then crashes.)"""
+    sig = gait_signal(stop)
+    fmu = instance(md, folder, f"gait_{fidelity}_{order}")
+    inputs = [vr["mtu.length"], vr["mtu.velocity"], vr["activation"]]
+    reals, ints = [vr[n] for n in OUT[:-1]], [vr[OUT[-1]]]
+    rows = []
+
+    def record():
+        rows.append(fmu.getReal(reals) + fmu.getInteger(ints))
+
+    def set_row(k):
+        fmu.setReal(inputs, [float(sig[n][k]) for n in ("mtu.length", "mtu.velocity", "activation")])
+
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setInteger([vr["fidelity"], vr["model.order"]], [FIDELITY[fidelity], order])
+    fmu.enterInitializationMode()
+    set_row(0)
+    fmu.exitInitializationMode()
+    record()
+    for k in range(len(sig) - 1):
+        set_row(k)
+        fmu.doStep(float(sig["time"][k]), 0.01)
+        record()
+    text = fmu.log.text()
+    fmu.terminate()
+    fmu.freeInstance()
+    data = np.array(rows)
+    out = {name: data[:, i] for i, name in enumerate(OUT)}
+    out["time"] = sig["time"]
+    return out, text
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    return unzip(tmp_path_factory.mktemp("reduced"))
 
 
 @pytest.mark.parametrize("fidelity,stop", [("fast", 1.0), ("default", 0.3)])
-def test_reduced_model_gives_the_full_models_outputs_on_a_gait_cycle(fidelity, stop):
+def test_reduced_model_gives_the_full_models_outputs_on_a_gait_cycle(md, vr, folder, fidelity, stop):
     """Held out (the cycle is not a training trajectory): force within 1 % of the full
     model's peak, fascicle length within 0.5 %, pennation within 0.3 degrees (a local
     angle: 0.16 deg measured on `fast`, well under the resolution of ultrasound pennation
     measurements), stiffness within 5 %, with under a fifth of the full model's
     factorisations."""
-    said = []
-    full, red = run(fidelity, 1, stop), run(fidelity, REDUCED, stop, said)
+    full, _ = run(md, vr, folder, fidelity, 1, stop)
+    red, text = run(md, vr, folder, fidelity, REDUCED, stop)
     assert red["time"][-1] == pytest.approx(stop)
-    text = "\n".join(m for _, m in said)
     assert f"reduced model from resources/rom/{fidelity}.rom" in text, text
     assert "full model takes over" not in text, text
     for name in OUT[:4]:
