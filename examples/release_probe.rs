@@ -7,7 +7,8 @@
 //! scale β; `--max-step S` the largest internal step (s); `--step-tol T` the local error
 //! tolerance of the internal steps (mm, `time.tolerance`); `--v0 V` the maximal
 //! shortening velocity (optimal lengths per second: a large one makes the force–velocity
-//! factor ≈ 1, a diagnostic of how much the factor is behind a failure); `--confinement C`
+//! factor ≈ 1, a diagnostic of how much the factor is behind a failure); `--damping B` the
+//! passive fibre damping β (`materials.fibre_damping`); `--confinement C`
 //! what holds the belly besides its origins (`geometry.confinement`: none, fascia,
 //! compartment); `--residual-ls` Newton's line search on ‖R‖ instead of the step's
 //! potential (the earlier method).
@@ -50,6 +51,9 @@ fn main() {
         cfg.geometry.confinement =
             serde_json::from_value(serde_json::Value::String(args[i + 1].clone()))
                 .expect("--confinement: none, fascia or compartment");
+    }
+    if let Some(i) = args.iter().position(|a| a == "--damping") {
+        cfg.materials.fibre_damping = args[i + 1].parse().expect("--damping: beta");
     }
     if let Some(i) = args.iter().position(|a| a == "--step-tol") {
         cfg.time.tolerance = args[i + 1].parse().expect("--step-tol: mm");

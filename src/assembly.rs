@@ -318,6 +318,7 @@ impl FeSystem {
             active: ActiveLaw {
                 k_min: mat.k_min,
                 v0_per_lopt: mat.v0_per_lopt,
+                damping: mat.fibre_damping,
             },
             parallel: false,
             formulation: Formulation::Mixed,
@@ -371,18 +372,27 @@ impl FeSystem {
                 )
             }
             LineKind::Active { area, l_opt, .. } => {
+                // Fibre rate ℓ̇ and dℓ̇/dℓ (steps with rates only).
+                let rate = load.rate.as_ref().map(|(c0, hist)| (c0 * l + hist[i], *c0));
+                // The passive damper acts whatever the activation.
+                let damper = match rate {
+                    Some((ldot, c0)) if self.active.damping > 0.0 => {
+                        let (s, ds) = self.active.damping_stress(ldot, l_opt);
+                        (s * area, ds * c0 * area)
+                    }
+                    _ => (0.0, 0.0),
+                };
                 let a = load.activation.get(i).copied().unwrap_or(0.0);
                 let Some(r0) = load.r0.get(i).copied().flatten() else {
-                    return (0.0, 0.0);
+                    return damper;
                 };
                 if a <= 0.0 {
-                    return (0.0, 0.0);
+                    return damper;
                 }
                 let r = l / l_opt;
                 // Shortening speed over v₀ and its derivative with respect to ℓ.
-                let (fv, dfv_dl) = match &load.rate {
-                    Some((c0, hist)) => {
-                        let ldot = c0 * l + hist[i];
+                let (fv, dfv_dl) = match rate {
+                    Some((ldot, c0)) => {
                         let v0 = self.active.v0_per_lopt * l_opt;
                         let (fv, dfv) = force_velocity(-ldot / v0);
                         (fv, dfv * (-c0 / v0))
@@ -390,7 +400,10 @@ impl FeSystem {
                     None => (1.0, 0.0),
                 };
                 let (s, ds_dr) = self.active.stress(a, r, r0, 1.0);
-                (s * fv * area, (ds_dr / l_opt * fv + s * dfv_dl) * area)
+                (
+                    s * fv * area + damper.0,
+                    (ds_dr / l_opt * fv + s * dfv_dl) * area + damper.1,
+                )
             }
         }
     }

@@ -17,6 +17,11 @@
 
 use serde::{Deserialize, Serialize};
 
+/// serde's `skip_serializing_if` for a parameter whose zero means "off".
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 /// `ModelConfig::materials` (`materials.*`): Mooney–Rivlin shear moduli μ (MPa) per
 /// tissue (Lemos et al. 2005) and the a/b split, the tendon law, the active fibre law.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,6 +43,13 @@ pub struct Materials {
     pub k_min: f64,
     /// Maximal shortening velocity v₀ in optimal lengths per second (v₀ = this × L_opt / s).
     pub v0_per_lopt: f64,
+    /// Passive fibre damping β: a linear damper in parallel with every fibre segment,
+    /// σ_d = β·f(1)·ℓ̇/(v₀ℓ_opt) ([`crate::material::active::ActiveLaw::damping_stress`];
+    /// Millard et al. 2013's form, β = 0.1 there). 0 (no damping, Lemos et al.'s model)
+    /// by default; a zero is left out of the serialised configuration, so that the model
+    /// hash of a configuration without damping is the one it had before this field.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub fibre_damping: f64,
     /// Density (t/mm³).
     pub density: f64,
 }
@@ -56,6 +68,7 @@ impl Default for Materials {
             tendon_w: 0.15,
             k_min: 0.05,
             v0_per_lopt: 10.0,
+            fibre_damping: 0.0,
             density: 1.06e-9,
         }
     }

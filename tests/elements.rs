@@ -124,6 +124,22 @@ fn embedded_line_force_and_stiffness_match_finite_differences() {
 /// own scale and not on that of the tendon's, ~10³ times larger.
 #[test]
 fn assembled_jacobian_matches_finite_differences_with_fibres_memory_rate_and_inertia() {
+    assembled_jacobian_check(&Materials::default(), 0.7);
+}
+
+/// The same with the passive fibre damper on: with activation (damper and active law
+/// together) and without (the damper alone carries the fibres' force).
+#[test]
+fn assembled_jacobian_matches_finite_differences_with_fibre_damping() {
+    let mat = Materials {
+        fibre_damping: 0.3,
+        ..Materials::default()
+    };
+    assembled_jacobian_check(&mat, 0.7);
+    assembled_jacobian_check(&mat, 0.0);
+}
+
+fn assembled_jacobian_check(mat: &Materials, activation: f64) {
     let mut mesh = Mesh::block([3, 1, 1], [30.0, 10.0, 10.0], Tissue::Muscle);
     mesh.hexes[2].tissue = Tissue::Tendon;
     mesh.compartments = vec!["all".into()];
@@ -148,7 +164,7 @@ fn assembled_jacobian_matches_finite_differences_with_fibres_memory_rate_and_ine
         });
     }
     let m = mask(&mesh, &[("x0", &[0, 1, 2])]);
-    let mut sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
+    let mut sys = FeSystem::new(mesh, mat, &m).unwrap();
     let mut rng = Rng(9);
     let n = 3 * sys.mesh.nodes.len();
     let u: Vec<f64> = (0..n)
@@ -170,8 +186,8 @@ fn assembled_jacobian_matches_finite_differences_with_fibres_memory_rate_and_ine
     }
     let nl = sys.mesh.lines.len();
     let load = Load {
-        activation: vec![0.7; nl],
-        r0: vec![Some(1.05); nl],
+        activation: vec![activation; nl],
+        r0: vec![(activation > 0.0).then_some(1.05); nl],
         rate: Some((100.0, (0..nl).map(|i| -90.0 * 10.0 - i as f64).collect())),
         inertia: Some((4.0e4, (0..n).map(|d| 0.1 * d as f64).collect())),
     };

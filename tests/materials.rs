@@ -137,6 +137,7 @@ fn active_stiffness_is_positive_on_the_descending_limb() {
     let law = ActiveLaw {
         k_min: 0.05,
         v0_per_lopt: 10.0,
+        damping: 0.0,
     };
     for i in 0..=120 {
         let r0 = 0.4 + i as f64 * 0.01;
@@ -196,4 +197,29 @@ fn force_velocity_derivative_matches_finite_differences_at_nonzero_speed() {
         assert!(dfv < 0.0 && dfv > -1.0, "fv'({x}) = {dfv}");
         assert!((force_velocity(-x).0 - (2.0 - fv)).abs() < 1e-14);
     }
+}
+
+#[test]
+fn fibre_damping_is_millards_normalised_damper() {
+    use myofem::material::active::{force_length, PEAK_STRESS};
+    // The normalising stress is the parabola's peak f(1).
+    assert!((PEAK_STRESS - force_length(1.0)).abs() < 1e-12);
+    let law = ActiveLaw {
+        k_min: 0.05,
+        v0_per_lopt: 10.0,
+        damping: 0.1,
+    };
+    // At ℓ̇ = v₀ℓ_opt (one maximal velocity) the damper carries β·f(1); linear in ℓ̇,
+    // odd (it resists lengthening and shortening alike), and its slope is σ/ℓ̇.
+    let l_opt = 85.6;
+    let vmax = 10.0 * l_opt;
+    let (s, ds) = law.damping_stress(vmax, l_opt);
+    assert!((s - 0.1 * 0.278).abs() < 1e-12, "{s}");
+    assert!((ds * vmax - s).abs() < 1e-15);
+    assert!((law.damping_stress(-0.3 * vmax, l_opt).0 + 0.3 * s).abs() < 1e-15);
+    let off = ActiveLaw {
+        damping: 0.0,
+        ..law
+    };
+    assert_eq!(off.damping_stress(vmax, l_opt), (0.0, 0.0));
 }

@@ -216,15 +216,20 @@ fn factorizations(m: &Muscle) -> u64 {
 /// Runs the grid on one preset. With `continuation = false` the within-step
 /// continuation is switched off (the method before it, for comparison); with
 /// `potential_search = false` Newton's line search works on ‖R‖ on every step (the
-/// earlier method, see `Settings::energy_line_search`).
+/// earlier method, see `Settings::energy_line_search`). `fibre_damping` sets
+/// `materials.fibre_damping` (None: the preset's).
 pub fn sweep(
     preset: Fidelity,
     grid: &Grid,
     continuation: bool,
     potential_search: bool,
+    fibre_damping: Option<f64>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<CaseRow>, ModelError> {
-    let cfg = ModelConfig::preset(preset);
+    let mut cfg = ModelConfig::preset(preset);
+    if let Some(b) = fibre_damping {
+        cfg.materials.fibre_damping = b;
+    }
     let mut m = Muscle::new(&cfg)?;
     if !potential_search {
         m.set_energy_line_search(false);

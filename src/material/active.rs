@@ -16,14 +16,20 @@
 //! that an active fibre never has a negative stiffness (a negative one makes the
 //! equilibrium of fibres in series unstable and the tangent indefinite).
 
-/// Parameters of the active law.
+/// Parameters of the fibre law.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ActiveLaw {
     /// Floor of k(r₀) (N/mm² per unit r).
     pub k_min: f64,
     /// v₀ in optimal lengths per second.
     pub v0_per_lopt: f64,
+    /// Passive fibre damping β ([`ActiveLaw::damping_stress`]); 0: none.
+    pub damping: f64,
 }
+
+/// Peak of the force–length parabola, f(1) (N/mm²): the isometric stress the damping is
+/// normalised by.
+pub const PEAK_STRESS: f64 = 0.278;
 
 pub const R_MIN: f64 = 0.4;
 pub const R_MAX: f64 = 1.6;
@@ -49,6 +55,22 @@ pub fn force_velocity(v_over_v0: f64) -> (f64, f64) {
 }
 
 impl ActiveLaw {
+    /// Nominal stress of the linear fibre damper in parallel with the fibre, active or
+    /// not, and its derivative with respect to ℓ̇:
+    ///
+    /// ```text
+    /// σ_d = β · f(1) · ℓ̇ / (v₀ ℓ_opt),
+    /// ```
+    ///
+    /// the normalised damping of Millard et al. 2013 (J Biomech Eng 135:021005; their
+    /// β = 0.1 is OpenSim's `fiber_damping` default), the force F₀ = f(1)·A and the
+    /// velocity v_max·ℓ_opt of that form taken as this law's peak stress and v₀. `ldot`
+    /// and `l_opt` in mm/s and mm.
+    pub fn damping_stress(&self, ldot: f64, l_opt: f64) -> (f64, f64) {
+        let c = self.damping * PEAK_STRESS / (self.v0_per_lopt * l_opt);
+        (c * ldot, c)
+    }
+
     /// k(r₀) = max(f′(r₀), k_min) > 0.
     pub fn stiffness(&self, r0: f64) -> f64 {
         force_length_slope(r0).max(self.k_min)

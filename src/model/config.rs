@@ -106,6 +106,12 @@ impl ModelConfig {
                 )));
             }
         }
+        let beta = m.fibre_damping;
+        if !(beta.is_finite() && (0.0..=10.0).contains(&beta)) {
+            return Err(ModelError::InvalidParameter(format!(
+                "materials.fibre_damping = {beta} must lie in [0, 10] (0: no damping)"
+            )));
+        }
         let tol = self.time.tolerance;
         if !(tol.is_finite() && (0.0..=10.0).contains(&tol)) {
             return Err(ModelError::InvalidParameter(format!(
