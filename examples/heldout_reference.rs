@@ -7,8 +7,10 @@
 //! reference.
 //!
 //!     cargo run --release --example heldout_reference -- [SEEDS] [--ref-step H]
-//!         [--check-step H2] [--csv FILE]
+//!         [--check-step H2] [--damping B] [--csv FILE]
 //!
+//! `--damping` sets `materials.fibre_damping` on every run; the reduced runs need a
+//! shipped reduced model trained for that configuration and are left out without one.
 //! SEEDS e.g. 2001,2002 (default 2000–2003). `--csv` writes every run's force per
 //! communication step (for `examples/plot_heldout_reference.py`). Errors: the largest
 //! force difference over the trajectory relative to the reference's peak, and the same
@@ -72,7 +74,10 @@ fn main() {
     let h_ref: f64 = opt("--ref-step").map_or(5e-4, |s| s.parse().expect("--ref-step: s"));
     let h_check: Option<f64> = opt("--check-step").map(|s| s.parse().expect("--check-step: s"));
     let csv_path = opt("--csv");
-    let base = ModelConfig::preset(Fidelity::Default);
+    let mut base = ModelConfig::preset(Fidelity::Default);
+    if let Some(b) = opt("--damping") {
+        base.materials.fibre_damping = b.parse().expect("--damping: beta");
+    }
     let h_nominal = base.time.max_step;
     let mut runs = vec![
         Run {
@@ -132,7 +137,8 @@ fn main() {
         "{:>5}  {:<24} {:>8} {:>8} {:>8}",
         "seed", "run", "F_err", "away", "wall_s"
     );
-    let mut worst: Vec<(f64, f64)> = vec![(0.0, 0.0); runs.len()];
+    // The worst case of every run over the seeds (None: it never ran).
+    let mut worst: Vec<Option<(f64, f64)>> = vec![None; runs.len()];
     for &seed in &seeds {
         let tr = random_trajectory("held out", seed, 1.0, 0.01, (0.296, 0.330), 2);
         let mut cfg = base.clone();
@@ -155,7 +161,7 @@ fn main() {
                 for (k, v) in t.force.iter().enumerate() {
                     writeln!(
                         f,
-                        "{seed},{label},{k},{:.3},{},{v}",
+                        "{seed},\"{label}\",{k},{:.3},{},{v}",
                         k as f64 * tr.h,
                         tr.inputs[k].activation
                     )
@@ -169,7 +175,13 @@ fn main() {
             cfg.time.max_step = run.max_step;
             cfg.time.tolerance = run.tol;
             let out = if run.reduced {
-                let (trained, _) = find_trained(&cfg, &dir).expect("shipped reduced model");
+                let Ok((trained, _)) = find_trained(&cfg, &dir) else {
+                    println!(
+                        "{seed:>5}  {:<24} no reduced model trained for this configuration",
+                        run.label
+                    );
+                    continue;
+                };
                 let mut rom = trained.rom(&cfg).expect("reduced model");
                 run_rom(&mut rom, &tr)
             } else {
@@ -188,8 +200,9 @@ fn main() {
             };
             let fe = max_rel_err(&out.force, &reference.force);
             let away = away_from_jumps(&out.force, &reference.force, &tr);
-            worst[i].0 = worst[i].0.max(fe);
-            worst[i].1 = worst[i].1.max(away);
+            let w = worst[i].get_or_insert((0.0, 0.0));
+            w.0 = w.0.max(fe);
+            w.1 = w.1.max(away);
             println!(
                 "{seed:>5}  {:<24} {:>8.3} {:>8.3} {:>8.1}",
                 run.label,
@@ -201,11 +214,14 @@ fn main() {
         }
     }
     for (run, w) in runs.iter().zip(&worst) {
-        println!(
-            "worst  {:<24} {:>8.3} {:>8.3}",
-            run.label,
-            100.0 * w.0,
-            100.0 * w.1
-        );
+        match w {
+            Some(w) => println!(
+                "worst  {:<24} {:>8.3} {:>8.3}",
+                run.label,
+                100.0 * w.0,
+                100.0 * w.1
+            ),
+            None => println!("worst  {:<24} {:>8} {:>8}", run.label, "-", "-"),
+        }
     }
 }

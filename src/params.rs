@@ -198,8 +198,11 @@ named_enum!(
 /// at about twice the factorisations; but after a release the muscle then rings on its
 /// tendon (±5 N at ≈ 70 Hz, still ±4 N 200 ms later; `examples/release_ringing.py`,
 /// `docs/bench/release_ringing.png`), which the fixed 5 ms steps damp numerically within
-/// 20 ms: the model has no tissue viscosity, and the resolved solution shows it. A
-/// sourced passive damping comes first.
+/// 20 ms: Lemos et al.'s model has no tissue viscosity, and the resolved solution shows
+/// it. The passive fibre damper (`Materials::fibre_damping`, β = 0.1) removes the ringing
+/// and gives the held-out trajectories a time-converged answer (README, "Fibre
+/// damping"); it is not the default yet, since the shipped reduced models and the
+/// measured figures are those of the undamped model.
 ///
 /// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]

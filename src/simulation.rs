@@ -667,9 +667,21 @@ impl Simulation {
         let (mut lam, mut dlam) = (0.0f64, 0.5f64);
         let mut stages = 0usize;
         let mut last_err = None;
+        // Attempts that failed, as (the stage they started from, their λ). A stage accepted
+        // without an iteration leaves u where it was, and the attempt after it can be
+        // one that already failed from there; it would fail again the same way (the
+        // solve is deterministic), so it is not repeated.
+        let mut failed: Vec<(f64, f64)> = Vec::new();
         while stages < self.continuation_stages {
             let next = (lam + dlam).min(1.0);
             let last = next >= 1.0;
+            if failed.contains(&(lam, next)) {
+                dlam = 0.5 * (next - lam);
+                if dlam < CONTINUATION_MIN_DLAMBDA {
+                    break;
+                }
+                continue;
+            }
             for d in 0..u.len() {
                 if free[d] == u32::MAX {
                     stage_target[d] = base[d] + next * (target[d] - base[d]);
@@ -699,8 +711,18 @@ impl Simulation {
                     rep.volume_updates += r.volume_updates;
                     rep.max_volume_error = r.max_volume_error;
                     rep.residuals = r.residuals;
+                    // Where u did not move, the failures from the old stage are those
+                    // from this one.
+                    let moved = full != u;
                     u = full;
                     dlam = next - lam;
+                    if moved {
+                        failed.clear();
+                    } else {
+                        for f in failed.iter_mut().filter(|f| f.0 == lam) {
+                            f.0 = next;
+                        }
+                    }
                     lam = next;
                     if last {
                         rep.continuation_stages = stages;
@@ -716,6 +738,7 @@ impl Simulation {
                     }
                     self.sys.lambda = lambda_backup;
                     last_err = Some(e);
+                    failed.push((lam, next));
                     dlam = 0.5 * (next - lam);
                     if dlam < CONTINUATION_MIN_DLAMBDA {
                         break;
