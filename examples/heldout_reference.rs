@@ -7,10 +7,11 @@
 //! reference.
 //!
 //!     cargo run --release --example heldout_reference -- [SEEDS] [--ref-step H]
-//!         [--check-step H2] [--damping B] [--csv FILE]
+//!         [--check-step H2] [--damping B] [--rom-dir DIR] [--csv FILE]
 //!
 //! `--damping` sets `materials.fibre_damping` on every run; the reduced runs need a
-//! shipped reduced model trained for that configuration and are left out without one.
+//! reduced model trained for that configuration in `--rom-dir` (default: the shipped
+//! ones, `rom/`) and are left out without one.
 //! SEEDS e.g. 2001,2002 (default 2000–2003). `--csv` writes every run's force per
 //! communication step (for `examples/plot_heldout_reference.py`). Errors: the largest
 //! force difference over the trajectory relative to the reference's peak, and the same
@@ -122,7 +123,10 @@ fn main() {
             },
         );
     }
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rom");
+    let dir = opt("--rom-dir").map_or_else(
+        || std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rom"),
+        std::path::PathBuf::from,
+    );
     let mut csv = csv_path.as_ref().map(|p| {
         let mut f = std::fs::File::create(p).expect("--csv: a writable file");
         writeln!(f, "seed,run,k,t_s,activation,force_n").expect("write");

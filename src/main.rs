@@ -741,6 +741,11 @@ fn train_rom(args: &[String]) -> CliResult<()> {
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    // `--help` / `-h` anywhere (also after a command): the usage on stdout, success.
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        println!("{USAGE}");
+        return ExitCode::SUCCESS;
+    }
     let r = match args.first().map(String::as_str) {
         Some("fmu") => fmu(&args[1..]),
         Some("paper") => paper(&args[1..]),
