@@ -1,10 +1,13 @@
 //! Communication-step dependence of the gait cycle, split into its two causes: the
 //! importer's sampling of the inputs, and the internal time step.
 //!
-//! `cargo run --release --example comm_step -- [PRESET[-reduced]] [MAX_STEP_MS[:TOL_MM] ...]`
+//! `cargo run --release --example comm_step -- [PRESET[-reduced]] [MAX_STEP_MS[:TOL_MM] ...]
+//!     [--damping B] [--resources DIR]`
 //!
 //! `PRESET-reduced` (e.g. `default-reduced`) runs the reduced-order model shipped in
-//! `rom/` (`model.order = reduced`) instead of the full model.
+//! `rom/` (`model.order = reduced`) instead of the full model. `--damping` sets
+//! `materials.fibre_damping`; `--resources` a folder whose `rom/` holds the reduced model
+//! trained for that configuration (default: this repository, whose `rom/` is shipped).
 //!
 //! `TOL_MM` sets `time.tolerance` (the local error tolerance of the internal steps, mm;
 //! 0 or absent: fixed steps of at most `MAX_STEP_MS`).
@@ -26,8 +29,13 @@ use myofem::model::{InputRates, Inputs, ModelConfig, OutputSet};
 use myofem::params::{Fidelity, ModelOrder};
 use myofem::scenes::gait_inputs;
 
-fn run(cfg: &ModelConfig, h: f64, n: usize, u: &dyn Fn(f64) -> Inputs) -> (Vec<f64>, f64, u64) {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+fn run(
+    cfg: &ModelConfig,
+    root: &std::path::Path,
+    h: f64,
+    n: usize,
+    u: &dyn Fn(f64) -> Inputs,
+) -> (Vec<f64>, f64, u64) {
     let mut m = Body::build(cfg, Some(root)).expect("model");
     m.initialize(&u(0.0)).expect("initial equilibrium");
     let mut f = Vec::with_capacity(n);
@@ -62,7 +70,22 @@ fn run(cfg: &ModelConfig, h: f64, n: usize, u: &dyn Fn(f64) -> Inputs) -> (Vec<f
 }
 
 fn main() {
-    let a: Vec<String> = std::env::args().skip(1).collect();
+    let mut a: Vec<String> = std::env::args().skip(1).collect();
+    let mut take = |name: &str| {
+        a.iter().position(|x| x == name).map(|i| {
+            let v = a
+                .get(i + 1)
+                .unwrap_or_else(|| panic!("{name}: a value"))
+                .clone();
+            a.drain(i..i + 2);
+            v
+        })
+    };
+    let damping: Option<f64> = take("--damping").map(|v| v.parse().expect("--damping: beta"));
+    let root = take("--resources").map_or_else(
+        || std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")),
+        std::path::PathBuf::from,
+    );
     let preset = a.first().map(|s| s.as_str()).unwrap_or("default");
     let (name, reduced) = match preset.strip_suffix("-reduced") {
         Some(p) => (p, true),
@@ -72,6 +95,9 @@ fn main() {
     let mut base = ModelConfig::preset(fid);
     if reduced {
         base.order = ModelOrder::Reduced;
+    }
+    if let Some(b) = damping {
+        base.materials.fibre_damping = b;
     }
     let steps: Vec<(f64, f64)> = if a.len() > 1 {
         a[1..]
@@ -95,7 +121,8 @@ fn main() {
         u
     };
     println!(
-        "preset {preset}: gait cycle 1 s, tendon force; differences relative to the peak force"
+        "preset {preset}: gait cycle 1 s, tendon force; differences relative to the peak force{}",
+        damping.map_or(String::new(), |b| format!("; fibre damping {b}"))
     );
     println!(
         "{:>12} {:>9} {:>10} {:>10} {:>8} {:>16} {:>16} {:>10}",
@@ -112,9 +139,9 @@ fn main() {
         let mut cfg = base.clone();
         cfg.time.max_step = ms;
         cfg.time.tolerance = tol;
-        let (f10, w10, n10) = run(&cfg, 0.01, 100, &gait_inputs);
-        let (f1s, w1, _) = run(&cfg, 0.001, 1000, &held);
-        let (f1r, _, _) = run(&cfg, 0.001, 1000, &gait_inputs);
+        let (f10, w10, n10) = run(&cfg, &root, 0.01, 100, &gait_inputs);
+        let (f1s, w1, _) = run(&cfg, &root, 0.001, 1000, &held);
+        let (f1r, _, _) = run(&cfg, &root, 0.001, 1000, &gait_inputs);
         let peak = f10.iter().cloned().fold(0.0, f64::max);
         let d = |g: &[f64]| {
             (0..100)

@@ -20,7 +20,9 @@
 use myofem::model::ModelConfig;
 use myofem::params::Fidelity;
 use myofem::rom::find_trained;
-use myofem::rom::train::{max_rel_err, random_trajectory, run_full, run_rom, RunTrace, Trajectory};
+use myofem::rom::train::{
+    max_rel_err, max_rel_err_away_from_jumps, random_trajectory, run_full, run_rom, RunTrace,
+};
 use std::io::Write;
 
 /// A run: label, internal step (s), local error tolerance (mm), reduced or full.
@@ -29,30 +31,6 @@ struct Run {
     max_step: f64,
     tol: f64,
     reduced: bool,
-}
-
-/// Largest |a − r| relative to r's peak over the steps at least 3 steps after an
-/// activation change of more than 0.05.
-fn away_from_jumps(a: &[f64], r: &[f64], tr: &Trajectory) -> f64 {
-    let peak = r.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
-    let mut since = usize::MAX / 2;
-    let mut away = 0.0f64;
-    for k in 0..a.len().min(r.len()) {
-        let prev = if k == 0 {
-            0.0
-        } else {
-            tr.inputs[k - 1].activation
-        };
-        if (tr.inputs[k].activation - prev).abs() > 0.05 {
-            since = 0;
-        } else {
-            since += 1;
-        }
-        if since >= 3 {
-            away = away.max((a[k] - r[k]).abs() / peak);
-        }
-    }
-    away
 }
 
 fn main() {
@@ -203,7 +181,7 @@ fn main() {
                 }
             };
             let fe = max_rel_err(&out.force, &reference.force);
-            let away = away_from_jumps(&out.force, &reference.force, &tr);
+            let away = max_rel_err_away_from_jumps(&out.force, &reference.force, &tr, 3);
             let w = worst[i].get_or_insert((0.0, 0.0));
             w.0 = w.0.max(fe);
             w.1 = w.1.max(away);

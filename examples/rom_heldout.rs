@@ -11,7 +11,9 @@
 use myofem::model::ModelConfig;
 use myofem::params::Fidelity;
 use myofem::rom::find_trained;
-use myofem::rom::train::{max_rel_err, random_trajectory, run_full, run_rom};
+use myofem::rom::train::{
+    max_rel_err, max_rel_err_away_from_jumps, random_trajectory, run_full, run_rom,
+};
 
 fn main() {
     let seeds: Vec<u64> = std::env::args()
@@ -42,24 +44,7 @@ fn main() {
             let fe = max_rel_err(&red.force, &full.force);
             let le = max_rel_err(&red.fascicle_sup, &full.fascicle_sup);
             // Steps at least 3 steps after the last activation jump.
-            let peak = full.force.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let mut since = usize::MAX / 2;
-            let mut away = 0.0f64;
-            for k in 0..full.force.len() {
-                let prev = if k == 0 {
-                    0.0
-                } else {
-                    tr.inputs[k - 1].activation
-                };
-                if (tr.inputs[k].activation - prev).abs() > 0.05 {
-                    since = 0;
-                } else {
-                    since += 1;
-                }
-                if since >= 3 {
-                    away = away.max((red.force[k] - full.force[k]).abs() / peak);
-                }
-            }
+            let away = max_rel_err_away_from_jumps(&red.force, &full.force, &tr, 3);
             worst_f = worst_f.max(fe);
             worst_l = worst_l.max(le);
             worst_away = worst_away.max(away);

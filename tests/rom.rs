@@ -1021,3 +1021,41 @@ fn error_controlled_reduced_steps_follow_the_full_models() {
         fixed.work.steps
     );
 }
+
+/// The held-out studies' "away from jumps" error: only steps at least `lag` steps after an
+/// activation change of more than 0.05 count, on the reference's peak as the scale.
+#[test]
+fn the_error_away_from_jumps_leaves_out_the_steps_after_a_jump() {
+    use myofem::model::Inputs;
+    use myofem::rom::train::{max_rel_err, max_rel_err_away_from_jumps, Trajectory};
+    let inputs = |a: f64| Inputs {
+        mtu_length: 0.31,
+        mtu_velocity: 0.0,
+        activation: a,
+        drives: vec![1.0, 1.0],
+    };
+    // Activation jumps 0 → 0.5 at step 5; a 0.01 change at step 12 is no jump.
+    let traj = Trajectory {
+        name: "jumps".into(),
+        h: 0.01,
+        inputs: (0..20)
+            .map(|k| {
+                inputs(if k < 5 {
+                    0.0
+                } else if k < 12 {
+                    0.5
+                } else {
+                    0.51
+                })
+            })
+            .collect(),
+    };
+    let reference = vec![100.0; 20];
+    let mut a = reference.clone();
+    a[6] += 10.0; // one step after the jump: left out
+    a[13] += 2.0; // after the small change: counted
+    assert!((max_rel_err(&a, &reference) - 0.10).abs() < 1e-12);
+    assert!((max_rel_err_away_from_jumps(&a, &reference, &traj, 3) - 0.02).abs() < 1e-12);
+    // With lag 1 the step right after the jump counts as well.
+    assert!((max_rel_err_away_from_jumps(&a, &reference, &traj, 1) - 0.10).abs() < 1e-12);
+}

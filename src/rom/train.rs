@@ -708,6 +708,35 @@ pub fn train_ecsw(rom: &Rom, snaps: &[Snapshot], tol: f64) -> EcswReport {
     }
 }
 
+/// [`max_rel_err`] restricted to the communication steps at least `lag` steps after the
+/// last change of `traj`'s activation by more than 0.05 (the scale is still the
+/// reference's peak over the whole trace): the error away from activation jumps.
+pub fn max_rel_err_away_from_jumps(a: &[f64], r: &[f64], traj: &Trajectory, lag: usize) -> f64 {
+    let n = a.len().min(r.len()).min(traj.inputs.len());
+    let peak = r[..n]
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(1e-300);
+    let mut since = usize::MAX / 2;
+    let mut away = 0.0f64;
+    for k in 0..n {
+        let prev = if k == 0 {
+            0.0
+        } else {
+            traj.inputs[k - 1].activation
+        };
+        if (traj.inputs[k].activation - prev).abs() > 0.05 {
+            since = 0;
+        } else {
+            since += 1;
+        }
+        if since >= lag {
+            away = away.max((a[k] - r[k]).abs() / peak);
+        }
+    }
+    away
+}
+
 /// Maximum absolute difference over the maximum magnitude of the reference (the bench's
 /// error measure), over the common length of the two traces.
 pub fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
