@@ -17,11 +17,6 @@
 
 use serde::{Deserialize, Serialize};
 
-/// serde's `skip_serializing_if` for a parameter whose zero means "off".
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
-}
-
 /// `ModelConfig::materials` (`materials.*`): Mooney–Rivlin shear moduli μ (MPa) per
 /// tissue (Lemos et al. 2005) and the a/b split, the tendon law, the active fibre law.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -46,9 +41,8 @@ pub struct Materials {
     /// Passive fibre damping β: a linear damper in parallel with every fibre segment,
     /// σ_d = β·f(1)·ℓ̇/(v₀ℓ_opt) ([`crate::material::active::ActiveLaw::damping_stress`];
     /// Millard et al. 2013's form, β = 0.1 there). 0 (no damping, Lemos et al.'s model)
-    /// by default; a zero is left out of the serialised configuration, so that the model
-    /// hash of a configuration without damping is the one it had before this field.
-    #[serde(skip_serializing_if = "is_zero")]
+    /// by default; a zero does not enter the reduced models' model hash
+    /// (`rom::file::model_hash`), so files trained before this field stay valid.
     pub fibre_damping: f64,
     /// Density (t/mm³).
     pub density: f64,

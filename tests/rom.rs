@@ -1059,3 +1059,20 @@ fn the_error_away_from_jumps_leaves_out_the_steps_after_a_jump() {
     // With lag 1 the step right after the jump counts as well.
     assert!((max_rel_err_away_from_jumps(&a, &reference, &traj, 1) - 0.10).abs() < 1e-12);
 }
+
+/// The fibre damper enters the model hash only when it is on: the shipped files, trained
+/// without it, stay those of the undamped model, and a damped model needs its own.
+#[test]
+fn fibre_damping_enters_the_model_hash_only_when_on() {
+    use myofem::rom::file::model_hash;
+    let undamped = ModelConfig::default();
+    let mut damped = undamped.clone();
+    damped.materials.fibre_damping = 0.1;
+    assert_ne!(model_hash(&undamped), model_hash(&damped));
+    let mut other = damped.clone();
+    other.materials.fibre_damping = 0.2;
+    assert_ne!(model_hash(&damped), model_hash(&other));
+    // The serialised configuration always shows the field.
+    let json = serde_json::to_value(&undamped).unwrap();
+    assert_eq!(json["materials"]["fibre_damping"], serde_json::json!(0.0));
+}

@@ -27,13 +27,23 @@ const ROM_FILE_VERSION: u32 = 2;
 /// divisions, heads), the geometry and the materials. The solver and the time stepping
 /// are not part of it: the bases span displacements and pressures, and the reduced model
 /// takes its own tolerances and steps from the configuration it runs with.
+///
+/// A material parameter added after models were trained enters it only when it is on
+/// (`materials.fibre_damping` ≠ 0), so that a file trained before it keeps the hash of
+/// the same model.
 pub fn model_hash(cfg: &ModelConfig) -> u64 {
+    let mut materials = serde_json::to_value(&cfg.materials).expect("materials serialise");
+    if cfg.materials.fibre_damping == 0.0 {
+        if let Some(m) = materials.as_object_mut() {
+            m.remove("fibre_damping");
+        }
+    }
     let key = serde_json::json!({
         "mesh_level": cfg.mesh_level,
         "divisions": cfg.divisions,
         "three_heads": cfg.three_heads,
         "geometry": cfg.geometry,
-        "materials": cfg.materials,
+        "materials": materials,
     });
     fnv1a64(key.to_string().as_bytes())
 }
