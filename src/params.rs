@@ -195,8 +195,9 @@ named_enum!(
 /// 20 ms: Lemos et al.'s model has no tissue viscosity, and the resolved solution shows
 /// it. The passive fibre damper (`Materials::fibre_damping`, β = 0.1) removes the ringing
 /// and gives the held-out trajectories a time-converged answer (README, "Fibre
-/// damping"); it is not the default yet, since the shipped reduced models and the
-/// measured figures are those of the undamped model.
+/// damping"); it is not the default yet: it carries compression through slack fibres
+/// (a passive muscle shortened at 1 m/s pushes on its tendon), and the shipped reduced
+/// models and the measured figures are those of the undamped model.
 ///
 /// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
