@@ -11,7 +11,7 @@ fn a_failed_continuation_attempt_is_not_repeated_from_the_same_state() {
     let mut m = Muscle::new(&ModelConfig::preset(Fidelity::Default)).unwrap();
     let drives = vec![1.0; m.compartment_names().len()];
     let inputs = |a: f64| Inputs {
-        mtu_length: 0.318,
+        mtu_length: 318.0 / 1000.0,
         mtu_velocity: 0.0,
         activation: a,
         drives: drives.clone(),
