@@ -667,15 +667,15 @@ impl Simulation {
         let (mut lam, mut dlam) = (0.0f64, 0.5f64);
         let mut stages = 0usize;
         let mut last_err = None;
-        // Attempts that failed, as (the stage they started from, their λ). A stage accepted
-        // without an iteration leaves u where it was, and the attempt after it can be
-        // one that already failed from there; it would fail again the same way (the
-        // solve is deterministic), so it is not repeated.
-        let mut failed: Vec<(f64, f64)> = Vec::new();
+        // The λ of the attempts that failed from the present u (an attempt depends only on
+        // u and its λ). A stage accepted without an iteration leaves u where it was, and
+        // the attempt after it can be one that already failed from there; it would fail
+        // again the same way (the solve is deterministic), so it is not repeated.
+        let mut failed: Vec<f64> = Vec::new();
         while stages < self.continuation_stages {
             let next = (lam + dlam).min(1.0);
             let last = next >= 1.0;
-            if failed.contains(&(lam, next)) {
+            if failed.contains(&next) {
                 dlam = 0.5 * (next - lam);
                 if dlam < CONTINUATION_MIN_DLAMBDA {
                     break;
@@ -711,18 +711,12 @@ impl Simulation {
                     rep.volume_updates += r.volume_updates;
                     rep.max_volume_error = r.max_volume_error;
                     rep.residuals = r.residuals;
-                    // Where u did not move, the failures from the old stage are those
-                    // from this one.
-                    let moved = full != u;
+                    // Where u did not move, the failures from it still stand.
+                    if full != u {
+                        failed.clear();
+                    }
                     u = full;
                     dlam = next - lam;
-                    if moved {
-                        failed.clear();
-                    } else {
-                        for f in failed.iter_mut().filter(|f| f.0 == lam) {
-                            f.0 = next;
-                        }
-                    }
                     lam = next;
                     if last {
                         rep.continuation_stages = stages;
@@ -738,7 +732,7 @@ impl Simulation {
                     }
                     self.sys.lambda = lambda_backup;
                     last_err = Some(e);
-                    failed.push((lam, next));
+                    failed.push(next);
                     dlam = 0.5 * (next - lam);
                     if dlam < CONTINUATION_MIN_DLAMBDA {
                         break;

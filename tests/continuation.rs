@@ -10,12 +10,7 @@ use myofem::params::Fidelity;
 fn a_failed_continuation_attempt_is_not_repeated_from_the_same_state() {
     let mut m = Muscle::new(&ModelConfig::preset(Fidelity::Default)).unwrap();
     let drives = vec![1.0; m.compartment_names().len()];
-    let inputs = |a: f64| Inputs {
-        mtu_length: 318.0 / 1000.0,
-        mtu_velocity: 0.0,
-        activation: a,
-        drives: drives.clone(),
-    };
+    let inputs = |a: f64| Inputs::held(318.0, a, &drives);
     m.initialize(&inputs(0.0)).unwrap();
     // Activation ramped to 1 over 50 ms, then released within one 10 ms step.
     let mut t = 0.0;

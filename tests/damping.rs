@@ -18,12 +18,7 @@ fn release(beta: f64) -> (f64, Vec<f64>) {
     cfg.materials.fibre_damping = beta;
     let mut m = Muscle::new(&cfg).unwrap();
     let drives = vec![1.0; m.compartment_names().len()];
-    let inputs = |a: f64| Inputs {
-        mtu_length: 0.313,
-        mtu_velocity: 0.0,
-        activation: a,
-        drives: drives.clone(),
-    };
+    let inputs = |a: f64| Inputs::held(313.0, a, &drives);
     m.initialize(&inputs(0.0)).unwrap();
     let passive = m.outputs().tendon_force;
     let h = 1e-3;

@@ -1028,12 +1028,7 @@ fn error_controlled_reduced_steps_follow_the_full_models() {
 fn the_error_away_from_jumps_leaves_out_the_steps_after_a_jump() {
     use myofem::model::Inputs;
     use myofem::rom::train::{max_rel_err, max_rel_err_away_from_jumps, Trajectory};
-    let inputs = |a: f64| Inputs {
-        mtu_length: 0.31,
-        mtu_velocity: 0.0,
-        activation: a,
-        drives: vec![1.0, 1.0],
-    };
+    let inputs = |a: f64| Inputs::held(310.0, a, &[1.0, 1.0]);
     // Activation jumps 0 → 0.5 at step 5; a 0.01 change at step 12 is no jump.
     let traj = Trajectory {
         name: "jumps".into(),
