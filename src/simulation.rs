@@ -471,9 +471,10 @@ impl Simulation {
         act: &[f64],
         mode: Mode,
     ) -> Result<StepReport, StepError> {
-        // With inertia a cut-back is itself a continuation (the mass term 2M/Δt² grows
-        // as the step shrinks, and bounds the first iterates), and cheaper than one
-        // within the step; without inertia it is no help (see `continuation`).
+        // With inertia the first attempt has the relaxation (`relax`) but not the
+        // continuation in λ: a cut-back, whose mass term 2M/Δt² grows as the step
+        // shrinks, is the cheaper last resort there; without inertia a cut-back is no
+        // help (see `continuation`).
         let continuation = !matches!(mode, Mode::Houbolt { .. });
         self.step_with(target, act, mode, continuation)
     }
@@ -551,8 +552,10 @@ impl Simulation {
         old_mem: &[Memory],
         continuation: bool,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
-        // The relaxation replaces inertia by a pseudo-inertia: only for steps without.
-        let relax = continuation && self.pseudo_transient > 0.0 && load.inertia.is_none();
+        // Without inertia the relaxation is one of the within-step remedies (with the
+        // passive start and the continuation); with inertia (Houbolt) it is tried on
+        // every attempt whose direct solve fails, before a cut-back (see `relax`).
+        let relax = self.pseudo_transient > 0.0 && (continuation || load.inertia.is_some());
         let passive_start = continuation && self.passive_starts && load.inertia.is_none();
         let continuation = continuation && self.continuation_stages > 0;
         // Work is counted on the solver objects: every factorisation and evaluation.
@@ -748,29 +751,42 @@ impl Simulation {
         )
     }
 
-    /// Pseudo-transient relaxation for a step without inertia (quasi-static or static).
-    /// First the step under the held activation (`held`), which carries the prescribed
-    /// increment while the fibres are still stiff; then stages that each solve the
-    /// step's own equations with a pseudo-inertia about the previous stage's state,
+    /// Pseudo-transient relaxation of a step whose direct solve failed. First the step
+    /// under the held activation (`held`), which carries the prescribed increment while
+    /// the fibres are still stiff (skipped when the activation has not changed); then
+    /// stages that each solve the step's own equations with a pseudo-inertia about the
+    /// previous stage's state,
     ///
     /// ```text
     /// R(u) + c M (u − u_k) = 0,
     /// ```
+    ///
+    /// where R includes the step's own inertia, if any (Houbolt: the pseudo-inertia is
+    /// added to its 2M/Δt²),
     ///
     /// from c₀ = β · mean diag K / mean nodal mass (β = [`Simulation::pseudo_transient`]),
     /// c reduced after each stage by switched evolution relaxation on the step's own
     /// residual, c ← c · ‖R(u_{k+1})‖/‖R(u_k)‖ (clamped to [0.05, 0.5]), and raised
     /// tenfold after a stage that failed. Once ‖R‖ < [`PTC_FINAL`] (or c is negligible)
     /// the last stage is the plain step solve from the relaxed state with the usual
-    /// tolerances and volume updates, so the result is the exact quasi-static
-    /// equilibrium; if that fails the relaxation goes on to a lower ‖R‖.
+    /// tolerances and volume updates, so the result is the exact solution of the step's
+    /// equations (the quasi-static equilibrium, or the Houbolt step at its full Δt); if
+    /// that fails the relaxation goes on to a lower ‖R‖.
     ///
     /// Why: after a release only the very soft passive matrix resists along the
     /// fascicles, and the released equilibrium lies far along that soft mode. Newton,
     /// linearised there, overshoots into distorted elements from anywhere but very close
     /// (at |R| ≈ 9 N its first step still jumps to ~7·10⁴ N), and with no inertia a
     /// shorter time step does not change that. The pseudo-inertia bounds each stage's
-    /// motion, and each stage converges in 2–6 iterations.
+    /// motion, and each stage converges in 2–6 iterations. With Houbolt the step's own
+    /// mass term does not bound it: at Δt = 5 ms, 2/Δt² = 8·10⁴ s⁻² against the
+    /// relaxation's c₀ ≈ 2·10⁷ s⁻² on level 1 (the mass term of a 0.3 ms step), so
+    /// the first iterates of a release still jump to |R| ≈ 2·10⁴ N, and halving Δt
+    /// raises the mass term only 4× per cut-back. Relaxed, the dearest `default`
+    /// release (1 → 0 at 318 mm, isometric, one 10 ms step) takes its two 5 ms steps
+    /// without a cut-back: 69 factorisations with the fibre damper against 143 by
+    /// cut-backs and continuation (`cargo run --release --example release_probe --
+    /// default 1 0 0 0.01 0.318 --damping 0.1`).
     fn relax(
         &mut self,
         target: &[f64],
@@ -781,8 +797,18 @@ impl Simulation {
         let start = self.u.clone();
         let mut s = self.settings.clone();
         s.diverged_after = DIVERGED_AFTER;
-        let (mut u, r) = self.solve_from(&start, target, held, &s, false, None)?;
-        rep.iterations += r.iterations;
+        let mut u = if held.activation == load.activation {
+            // Nothing to hold: the stages start from the converged state (the first
+            // one with the predictor of the prescribed increment).
+            start.clone()
+        } else {
+            if load.inertia.is_some() {
+                s.diverged_after = usize::MAX;
+            }
+            let (u, r) = self.solve_from(&start, target, held, &s, false, None)?;
+            rep.iterations += r.iterations;
+            u
+        };
         // Shift scale: the mean tangent diagonal per unit mass (of the held step's last
         // factorised tangent), times β.
         let beta = self.pseudo_transient;
@@ -816,13 +842,20 @@ impl Simulation {
             let (l, st) = if last {
                 (load.clone(), self.settings.clone())
             } else {
-                let hist = u.iter().map(|v| -c * v).collect();
+                // The pseudo-inertia c M (u − u_k), on top of the step's own inertia.
+                let inertia = match &load.inertia {
+                    None => (c, u.iter().map(|v| -c * v).collect()),
+                    Some((ch, hh)) => (
+                        ch + c,
+                        hh.iter().zip(&u).map(|(h, v)| h - c * v).collect(),
+                    ),
+                };
                 // Each stage is solved well below the imbalance it relaxes.
                 let mut st = stage.clone();
                 st.abs_tol = st.abs_tol.max(PTC_STAGE_REDUCTION * rn);
                 (
                     Load {
-                        inertia: Some((c, hist)),
+                        inertia: Some(inertia),
                         ..load.clone()
                     },
                     st,

@@ -1,7 +1,9 @@
 //! The within-step continuation never repeats an attempt that has already failed from
 //! the same state: the dearest release of the `default` stability map (1 → 0 at 318 mm,
 //! isometric, one 10 ms step), whose continuation stages below the stages' tolerance
-//! are accepted without an iteration, traced.
+//! are accepted without an iteration, traced. The pseudo-transient relaxation, which
+//! solves that release before any continuation (`tests/houbolt_relaxation.rs`), is
+//! switched off here so that the continuation is what runs.
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::params::Fidelity;
@@ -18,6 +20,7 @@ fn a_failed_continuation_attempt_is_not_repeated_from_the_same_state() {
         m.step(t, 0.01, &inputs(k as f64 / 5.0)).unwrap();
         t += 0.01;
     }
+    m.set_pseudo_transient(0.0);
     m.set_trace(true);
     m.step(t, 0.01, &inputs(0.0)).unwrap();
     let trace = m.simulation().trace.clone().unwrap();

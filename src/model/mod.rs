@@ -189,9 +189,10 @@ impl Muscle {
         self.sim.continuation_stages = stages;
     }
 
-    /// Scale β of the pseudo-transient relaxation of steps without inertia (see
-    /// `Simulation::pseudo_transient`; 0 switches it off, which the stress and envelope
-    /// tools compare against). The cached initial equilibria are dropped.
+    /// Scale β of the pseudo-transient relaxation of a step whose direct solve failed
+    /// (see `Simulation::pseudo_transient`; quasi-static and Houbolt steps; 0 switches it
+    /// off, which the stress and envelope tools compare against). The cached initial
+    /// equilibria are dropped.
     pub fn set_pseudo_transient(&mut self, beta: f64) {
         self.init_cache.clear();
         self.cache = None;
