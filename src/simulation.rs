@@ -211,6 +211,20 @@ struct PassiveStart {
 const PASSIVE_STARTS: usize = 16;
 const PASSIVE_SPACING: f64 = 0.5;
 
+/// What a step attempt may try when its direct solve fails, before it counts as failed
+/// (and its caller cuts the step back).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Remedies {
+    /// Nothing.
+    None,
+    /// The pseudo-transient relaxation ([`Simulation::relax`]) only: the first attempt of
+    /// a fixed Houbolt step.
+    Relaxation,
+    /// The passive start and the relaxation (steps without inertia), then the
+    /// continuation in λ ([`Simulation::continuation`]).
+    All,
+}
+
 /// Iteration limit and absolute tolerance (N) of an intermediate continuation stage.
 const CONTINUATION_ITERATIONS: usize = 8;
 const CONTINUATION_TOL: f64 = 10.0;
@@ -475,22 +489,26 @@ impl Simulation {
         // continuation in λ: a cut-back, whose mass term 2M/Δt² grows as the step
         // shrinks, is the cheaper last resort there; without inertia a cut-back is no
         // help (see `continuation`).
-        let continuation = !matches!(mode, Mode::Houbolt { .. });
-        self.step_with(target, act, mode, continuation)
+        let remedies = if matches!(mode, Mode::Houbolt { .. }) {
+            Remedies::Relaxation
+        } else {
+            Remedies::All
+        };
+        self.step_with(target, act, mode, remedies)
     }
 
-    /// [`Simulation::step`] with the within-step continuation allowed or not.
+    /// [`Simulation::step`] with the given remedies for a failed direct solve.
     fn step_with(
         &mut self,
         target: &[f64],
         act: &[f64],
         mode: Mode,
-        continuation: bool,
+        remedies: Remedies,
     ) -> Result<StepReport, StepError> {
         let hist_backup = self.hist.clone();
         let lambda_backup = self.sys.lambda.clone();
         let (load, old_mem) = self.build_load(act, mode);
-        let res = self.solve_with_load(target, &load, &old_mem, continuation);
+        let res = self.solve_with_load(target, &load, &old_mem, remedies);
         match res {
             Ok((u, rep)) => {
                 if !matches!(mode, Mode::Static) {
@@ -526,7 +544,7 @@ impl Simulation {
         target: &[f64],
         load: &Load,
         old_mem: &[Memory],
-        continuation: bool,
+        remedies: Remedies,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
         // The line search on the potential is used on steps with inertia (Houbolt), where
         // it removed the `reference` dead end and cut the dearest `default` releases ≈ 3×.
@@ -539,7 +557,7 @@ impl Simulation {
         // (The relaxation's pseudo-inertia does not count: the step's own load decides.)
         let keep = self.settings.energy_line_search;
         self.settings.energy_line_search &= load.inertia.is_some();
-        let res = self.solve_with_load_searched(target, load, old_mem, continuation);
+        let res = self.solve_with_load_searched(target, load, old_mem, remedies);
         self.settings.energy_line_search = keep;
         res
     }
@@ -550,14 +568,12 @@ impl Simulation {
         target: &[f64],
         load: &Load,
         old_mem: &[Memory],
-        continuation: bool,
+        remedies: Remedies,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
-        // Without inertia the relaxation is one of the within-step remedies (with the
-        // passive start and the continuation); with inertia (Houbolt) it is tried on
-        // every attempt whose direct solve fails, before a cut-back (see `relax`).
-        let relax = self.pseudo_transient > 0.0 && (continuation || load.inertia.is_some());
-        let passive_start = continuation && self.passive_starts && load.inertia.is_none();
-        let continuation = continuation && self.continuation_stages > 0;
+        let all = remedies == Remedies::All;
+        let relax = self.pseudo_transient > 0.0 && remedies != Remedies::None;
+        let passive_start = all && self.passive_starts && load.inertia.is_none();
+        let continuation = all && self.continuation_stages > 0;
         // Work is counted on the solver objects: every factorisation and evaluation.
         let work = self.work();
         let start = self.u.clone();
@@ -1261,8 +1277,12 @@ impl Simulation {
             // 141 factorisations this way, 620 with the continuation only at the last
             // cut-back, a Discard with none.)
             let last_resort = level >= 1;
-            let continuation = !matches!(mode, Mode::Houbolt { .. }) || last_resort;
-            match self.step_with(&target, act, mode.with_dt(te - t), continuation) {
+            let remedies = if !matches!(mode, Mode::Houbolt { .. }) || last_resort {
+                Remedies::All
+            } else {
+                Remedies::Relaxation
+            };
+            match self.step_with(&target, act, mode.with_dt(te - t), remedies) {
                 Ok(r) => {
                     rep.accumulate(r);
                     rep.substeps += 1;
@@ -1377,7 +1397,15 @@ impl Simulation {
             let predicted = self.hist.extrapolate(h);
             let before = self.state();
             self.trace_substep(t, te);
-            match self.step_with(&target, act, mode.with_dt(h), failures >= 1) {
+            // The first attempt of a step has no remedy: a failure shrinks the step, which
+            // the error control would often have to do anyway (a relaxed first attempt
+            // took the dearest `default` release 558 → 740 factorisations at 0.03 mm).
+            let remedies = if failures >= 1 {
+                Remedies::All
+            } else {
+                Remedies::None
+            };
+            match self.step_with(&target, act, mode.with_dt(h), remedies) {
                 Ok(r) => {
                     let e = self.step_error(&predicted);
                     let factor = crate::integrator::step_factor(tol, e);
