@@ -61,8 +61,8 @@ commands:
                        and, with .venv present, DIR/convergence.png (default DIR:
                        docs/convergence)
   envelope [--presets fast,default,reference] [--reduced P,..] [--tiny P,..] [--no-continuation]
-           [--residual-search] [--fibre-damping B] [--random-steps N (2000)] [--seed S]
-           [--out DIR]
+           [--residual-search] [--fibre-damping B] [--step-tol MM] [--random-steps N (2000)]
+           [--seed S] [--out DIR]
                        stability map: one step with an activation change (0 → a, a → 0,
                        0.9 → 0.1) over lengths, MTU velocities −1…1 m/s and steps 1–20 ms,
                        per preset (those in --reduced, default: default, on a smaller
@@ -72,7 +72,8 @@ commands:
                        results/envelope); --no-continuation measures the method without
                        the within-step relaxation and continuation, --residual-search
                        with Newton's line search on |R| on every step (the earlier one),
-                       --fibre-damping with materials.fibre_damping = B on the presets
+                       --fibre-damping with materials.fibre_damping = B on the presets,
+                       --step-tol with time.tolerance = MM (error-controlled steps)
   train-rom [MODEL OPTIONS] [--trajectories N (4)] [--duration S (1.5)] [--seed S]
             [--modes K (30)] [--pressure-modes KP (10)] [--ecsw-tol T (1e-2)] [--out FILE]
                        train a reduced-order model of the configuration (the model options
@@ -563,7 +564,7 @@ fn envelope(args: &[String]) -> CliResult<()> {
     let mut tiny = vec![Fidelity::Reference];
     let (mut continuation, mut out) = (true, PathBuf::from("results/envelope"));
     let mut potential_search = true;
-    let mut fibre_damping = None;
+    let mut edits = cli::envelope::Edits::default();
     let (mut n, mut seed) = (2000usize, 0x5EED_1234_u64);
     let list = |v: String| -> Result<Vec<Fidelity>, String> {
         v.split(',')
@@ -581,11 +582,14 @@ fn envelope(args: &[String]) -> CliResult<()> {
             "--no-continuation" => continuation = false,
             "--residual-search" => potential_search = false,
             "--fibre-damping" => {
-                fibre_damping = Some(
+                edits.fibre_damping = Some(
                     val()?
                         .parse()
                         .map_err(|e| format!("--fibre-damping: {e}"))?,
                 )
+            }
+            "--step-tol" => {
+                edits.step_tol = Some(val()?.parse().map_err(|e| format!("--step-tol: {e}"))?)
             }
             "--random-steps" => n = val()?.parse().map_err(|e| format!("--random-steps: {e}"))?,
             "--seed" => seed = val()?.parse().map_err(|e| format!("--seed: {e}"))?,
@@ -614,7 +618,7 @@ fn envelope(args: &[String]) -> CliResult<()> {
                 &grid,
                 continuation,
                 potential_search,
-                fibre_damping,
+                &edits,
                 &mut progress_bar_owned(p.name()),
             )
             .map_err(|e| e.to_string())?,

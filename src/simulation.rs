@@ -861,10 +861,7 @@ impl Simulation {
                 // The pseudo-inertia c M (u − u_k), on top of the step's own inertia.
                 let inertia = match &load.inertia {
                     None => (c, u.iter().map(|v| -c * v).collect()),
-                    Some((ch, hh)) => (
-                        ch + c,
-                        hh.iter().zip(&u).map(|(h, v)| h - c * v).collect(),
-                    ),
+                    Some((ch, hh)) => (ch + c, hh.iter().zip(&u).map(|(h, v)| h - c * v).collect()),
                 };
                 // Each stage is solved well below the imbalance it relaxes.
                 let mut st = stage.clone();

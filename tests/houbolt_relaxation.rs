@@ -42,7 +42,10 @@ fn a_houbolt_release_is_relaxed_at_the_full_internal_step() {
     // relaxation's doing, not an easy case).
     plain.step(t, 0.01, &released).unwrap();
     let p = plain.last_report().clone();
-    assert!(p.cutbacks >= 1, "the plain solve did not need a cut-back: {p:?}");
+    assert!(
+        p.cutbacks >= 1,
+        "the plain solve did not need a cut-back: {p:?}"
+    );
     assert!(
         r.factorizations < p.factorizations,
         "relaxed {} against {} factorisations",
@@ -52,7 +55,10 @@ fn a_houbolt_release_is_relaxed_at_the_full_internal_step() {
 
     // The released force has fallen from the active one and is still a pull.
     let f = relaxed.tendon_force();
-    assert!(f > 0.0 && f < 0.5 * f_active, "{f} N after release from {f_active} N");
+    assert!(
+        f > 0.0 && f < 0.5 * f_active,
+        "{f} N after release from {f_active} N"
+    );
     println!(
         "released: {f:.2} N ({} factorisations; without the relaxation {:.2} N, {})",
         r.factorizations,
@@ -61,19 +67,29 @@ fn a_houbolt_release_is_relaxed_at_the_full_internal_step() {
     );
 }
 
-/// Releasing in one 10 ms communication step and in two of 5 ms (activation held at 0
-/// over both) sets up the same two Houbolt steps; relaxed at the full internal step,
-/// both solve the same equations and end on the same state.
+/// The relaxation's path does not decide its answer: with shift scales β 3.3× apart
+/// (`Simulation::pseudo_transient`, c₀ ∝ β) the stages differ, and both end on the same
+/// solution of the two 5 ms Houbolt steps, without a cut-back.
 #[test]
-fn the_relaxed_release_does_not_depend_on_the_communication_step() {
-    let (mut one, t) = activated(true);
-    let (mut two, _) = activated(true);
-    let drives = vec![1.0; one.compartment_names().len()];
+fn the_relaxed_release_does_not_depend_on_the_relaxation_path() {
+    let (mut a, t) = activated(true);
+    let (mut b, _) = activated(true);
+    b.set_pseudo_transient(3e-6);
+    let drives = vec![1.0; a.compartment_names().len()];
     let released = Inputs::held(318.0, 0.0, &drives);
-    one.step(t, 0.01, &released).unwrap();
-    two.step(t, 0.005, &released).unwrap();
-    two.step(t + 0.005, 0.005, &released).unwrap();
-    let (f1, f2) = (one.tendon_force(), two.tendon_force());
+    a.step(t, 0.01, &released).unwrap();
+    b.step(t, 0.01, &released).unwrap();
+    let (ra, rb) = (a.last_report().clone(), b.last_report().clone());
+    assert_eq!((ra.cutbacks, rb.cutbacks), (0, 0), "{ra:?}\n{rb:?}");
+    assert!(ra.pseudo_transient >= 1 && rb.pseudo_transient >= 1);
+    let (fa, fb) = (a.tendon_force(), b.tendon_force());
     // The solver tolerance (1e-3 N on the residual) bounds the difference.
-    assert!((f1 - f2).abs() < 1e-2, "10 ms: {f1} N, 2 × 5 ms: {f2} N");
+    assert!(
+        (fa - fb).abs() < 1e-2,
+        "beta 1e-5: {fa} N, beta 3e-6: {fb} N"
+    );
+    println!(
+        "beta 1e-5: {fa:.4} N ({} factorisations), 3e-6: {fb:.4} N ({})",
+        ra.factorizations, rb.factorizations
+    );
 }

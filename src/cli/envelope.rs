@@ -213,22 +213,34 @@ fn factorizations(m: &Muscle) -> u64 {
     m.simulation().chol.factorizations
 }
 
+/// Changes of a preset's configuration for a map (None: the preset's value).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Edits {
+    /// `materials.fibre_damping` β.
+    pub fibre_damping: Option<f64>,
+    /// `time.tolerance`, the local error tolerance of the internal steps (mm).
+    pub step_tol: Option<f64>,
+}
+
 /// Runs the grid on one preset. With `continuation = false` the within-step
 /// continuation is switched off (the method before it, for comparison); with
 /// `potential_search = false` Newton's line search works on ‖R‖ on every step (the
-/// earlier method, see `Settings::energy_line_search`). `fibre_damping` sets
-/// `materials.fibre_damping` (None: the preset's).
+/// earlier method, see `Settings::energy_line_search`). `edits` changes the preset's
+/// configuration.
 pub fn sweep(
     preset: Fidelity,
     grid: &Grid,
     continuation: bool,
     potential_search: bool,
-    fibre_damping: Option<f64>,
+    edits: &Edits,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<CaseRow>, ModelError> {
     let mut cfg = ModelConfig::preset(preset);
-    if let Some(b) = fibre_damping {
+    if let Some(b) = edits.fibre_damping {
         cfg.materials.fibre_damping = b;
+    }
+    if let Some(t) = edits.step_tol {
+        cfg.time.tolerance = t;
     }
     let mut m = Muscle::new(&cfg)?;
     if !potential_search {
