@@ -769,7 +769,8 @@ impl Simulation {
 
     /// Pseudo-transient relaxation of a step whose direct solve failed. First the step
     /// under the held activation (`held`), which carries the prescribed increment while
-    /// the fibres are still stiff (skipped when the activation has not changed); then
+    /// the fibres are still stiff (skipped on a Houbolt step whose activation has not
+    /// changed); then
     /// stages that each solve the step's own equations with a pseudo-inertia about the
     /// previous stage's state,
     ///
@@ -813,9 +814,12 @@ impl Simulation {
         let start = self.u.clone();
         let mut s = self.settings.clone();
         s.diverged_after = DIVERGED_AFTER;
-        let mut u = if held.activation == load.activation {
-            // Nothing to hold: the stages start from the converged state (the first
-            // one with the predictor of the prescribed increment).
+        let mut u = if load.inertia.is_some() && held.activation == load.activation {
+            // Nothing to hold: the held solve would repeat the failed direct one. The
+            // stages start from the converged state (the first one with the predictor
+            // of the prescribed increment). (Without inertia the held solve, which has
+            // no volume updates, is kept: skipping it there made the `fast` map dearer,
+            // 43 219 → 48 291 factorisations, the ordinary 20 ms step 22 → 35.)
             start.clone()
         } else {
             if load.inertia.is_some() {
