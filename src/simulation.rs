@@ -220,8 +220,8 @@ enum Remedies {
     /// The pseudo-transient relaxation ([`Simulation::relax`]) only: the first attempt of
     /// a fixed Houbolt step.
     Relaxation,
-    /// The passive start and the relaxation (steps without inertia), then the
-    /// continuation in λ ([`Simulation::continuation`]).
+    /// The passive start (steps without inertia), the relaxation, then the continuation
+    /// in λ ([`Simulation::continuation`]).
     All,
 }
 
@@ -823,14 +823,17 @@ impl Simulation {
             start.clone()
         } else {
             if load.inertia.is_some() {
+                // A Houbolt held solve converges, but from |R| ≈ 12 N not tenfold within
+                // 4 iterations (12 → 1.9e3 → 1.5e3 → 12 → 5.4 → … → 2e-3 N): it runs
+                // to the iteration limit.
                 s.diverged_after = usize::MAX;
             }
             let (u, r) = self.solve_from(&start, target, held, &s, false, None)?;
             rep.iterations += r.iterations;
             u
         };
-        // Shift scale: the mean tangent diagonal per unit mass (of the held step's last
-        // factorised tangent), times β.
+        // Shift scale: the mean tangent diagonal per unit mass (of the last factorised
+        // tangent: the held step's, or the failed direct solve's), times β.
         let beta = self.pseudo_transient;
         let (mut kd, mut md) = (0.0, 0.0);
         for (i, &d) in self.sys.dofs.free_dofs.iter().enumerate() {
