@@ -215,13 +215,10 @@ const PASSIVE_SPACING: f64 = 0.5;
 /// (and its caller cuts the step back).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Remedies {
-    /// Nothing.
+    /// Nothing: the first attempt of a Houbolt step, fixed or error-controlled.
     None,
-    /// The pseudo-transient relaxation ([`Simulation::relax`]) only: the first attempt of
-    /// a fixed Houbolt step.
-    Relaxation,
-    /// The passive start (steps without inertia), the relaxation, then the continuation
-    /// in λ ([`Simulation::continuation`]).
+    /// The passive start (steps without inertia), the pseudo-transient relaxation
+    /// ([`Simulation::relax`]), then the continuation in λ ([`Simulation::continuation`]).
     All,
 }
 
@@ -485,12 +482,12 @@ impl Simulation {
         act: &[f64],
         mode: Mode,
     ) -> Result<StepReport, StepError> {
-        // With inertia the first attempt has the relaxation (`relax`) but not the
-        // continuation in λ: a cut-back, whose mass term 2M/Δt² grows as the step
-        // shrinks, is the cheaper last resort there; without inertia a cut-back is no
-        // help (see `continuation`).
+        // With inertia the first attempt is the plain solve: when it fails, the step is
+        // cut back (`advance_fixed`), which keeps short steps where the response is
+        // fast (an activation jump), and the cut-back attempts have the remedies.
+        // Without inertia a cut-back is no help (see `continuation`).
         let remedies = if matches!(mode, Mode::Houbolt { .. }) {
-            Remedies::Relaxation
+            Remedies::None
         } else {
             Remedies::All
         };
@@ -571,7 +568,7 @@ impl Simulation {
         remedies: Remedies,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
         let all = remedies == Remedies::All;
-        let relax = self.pseudo_transient > 0.0 && remedies != Remedies::None;
+        let relax = all && self.pseudo_transient > 0.0;
         let passive_start = all && self.passive_starts && load.inertia.is_none();
         let continuation = all && self.continuation_stages > 0;
         // Work is counted on the solver objects: every factorisation and evaluation.
@@ -1284,7 +1281,7 @@ impl Simulation {
             let remedies = if !matches!(mode, Mode::Houbolt { .. }) || last_resort {
                 Remedies::All
             } else {
-                Remedies::Relaxation
+                Remedies::None
             };
             match self.step_with(&target, act, mode.with_dt(te - t), remedies) {
                 Ok(r) => {

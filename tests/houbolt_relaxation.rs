@@ -1,17 +1,16 @@
-//! The pseudo-transient relaxation of Houbolt steps: the dearest release of the
+//! The pseudo-transient relaxation of Houbolt steps: on the dearest release of the
 //! `default` stability map (1 → 0 at 318 mm, isometric, one 10 ms communication step
-//! on level 1) is solved at the preset's own 5 ms internal step, without a cut-back,
-//! where without the relaxation every attempt of 5 ms fails and the step is cut back.
+//! on level 1) the first 5 ms attempt is the plain solve, fails and is cut back, as
+//! without the relaxation; the cut-back attempts are then relaxed before any
+//! continuation in λ, at a fraction of the continuation's cost.
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
 /// The muscle at 318 mm with activation ramped to 1 over 50 ms (5 steps of 10 ms).
-fn activated(relaxation: bool) -> (Muscle, f64) {
+fn activated(beta: f64) -> (Muscle, f64) {
     let mut m = Muscle::new(&ModelConfig::preset(Fidelity::Default)).unwrap();
-    if !relaxation {
-        m.set_pseudo_transient(0.0);
-    }
+    m.set_pseudo_transient(beta);
     let drives = vec![1.0; m.compartment_names().len()];
     m.initialize(&Inputs::held(318.0, 0.0, &drives)).unwrap();
     let mut t = 0.0;
@@ -23,31 +22,31 @@ fn activated(relaxation: bool) -> (Muscle, f64) {
     (m, t)
 }
 
+/// The default shift scale β of the relaxation (`Simulation::pseudo_transient`).
+const BETA: f64 = 1e-5;
+
 #[test]
-fn a_houbolt_release_is_relaxed_at_the_full_internal_step() {
-    let (mut relaxed, t) = activated(true);
-    let (mut plain, _) = activated(false);
+fn the_cut_back_attempts_of_a_houbolt_release_are_relaxed() {
+    let (mut relaxed, t) = activated(BETA);
+    let (mut plain, _) = activated(0.0);
     let drives = vec![1.0; relaxed.compartment_names().len()];
     let released = Inputs::held(318.0, 0.0, &drives);
     let f_active = relaxed.tendon_force();
 
     relaxed.step(t, 0.01, &released).unwrap();
     let r = relaxed.last_report().clone();
-    // Two internal steps of the preset's 5 ms, at least one of them relaxed, none cut.
-    assert_eq!(r.cutbacks, 0, "relaxed release cut back: {r:?}");
-    assert_eq!(r.substeps, 2, "{r:?}");
+    // The plain first attempt fails and is cut back; cut-back attempts are relaxed.
+    assert!(r.cutbacks >= 1, "the release did not cut back: {r:?}");
     assert!(r.pseudo_transient >= 1, "no relaxation ran: {r:?}");
 
-    // Without the relaxation the same step needs cut-backs (so the above is the
-    // relaxation's doing, not an easy case).
+    // Without the relaxation the same step cuts back too, and the continuation alone
+    // costs far more (measured: 645 against 153 factorisations).
     plain.step(t, 0.01, &released).unwrap();
     let p = plain.last_report().clone();
+    assert!(p.cutbacks >= 1, "no cut-back without the relaxation: {p:?}");
+    assert_eq!(p.pseudo_transient, 0, "{p:?}");
     assert!(
-        p.cutbacks >= 1,
-        "the plain solve did not need a cut-back: {p:?}"
-    );
-    assert!(
-        r.factorizations < p.factorizations,
+        2 * r.factorizations < p.factorizations,
         "relaxed {} against {} factorisations",
         r.factorizations,
         p.factorizations
@@ -60,36 +59,42 @@ fn a_houbolt_release_is_relaxed_at_the_full_internal_step() {
         "{f} N after release from {f_active} N"
     );
     println!(
-        "released: {f:.2} N ({} factorisations; without the relaxation {:.2} N, {})",
+        "released: {f:.2} N ({} factorisations, {} cut-backs; without the relaxation \
+         {:.2} N, {}, {})",
         r.factorizations,
+        r.cutbacks,
         plain.tendon_force(),
-        p.factorizations
+        p.factorizations,
+        p.cutbacks
     );
 }
 
-/// The relaxation's path does not decide its answer: with shift scales β 3.3× apart
-/// (`Simulation::pseudo_transient`, c₀ ∝ β) the stages differ, and both end on the same
-/// solution of the two 5 ms Houbolt steps, without a cut-back.
+/// A relaxed attempt ends on the solution of its step's equations, whatever the
+/// relaxation's path: the same release with the shift scale β 3.3× lower (other
+/// stages) takes the same sub-steps and ends on the same force.
 #[test]
 fn the_relaxed_release_does_not_depend_on_the_relaxation_path() {
-    let (mut a, t) = activated(true);
-    let (mut b, _) = activated(true);
-    b.set_pseudo_transient(3e-6);
+    let (mut a, t) = activated(BETA);
+    let (mut b, _) = activated(BETA / 3.3);
     let drives = vec![1.0; a.compartment_names().len()];
     let released = Inputs::held(318.0, 0.0, &drives);
     a.step(t, 0.01, &released).unwrap();
     b.step(t, 0.01, &released).unwrap();
     let (ra, rb) = (a.last_report().clone(), b.last_report().clone());
-    assert_eq!((ra.cutbacks, rb.cutbacks), (0, 0), "{ra:?}\n{rb:?}");
     assert!(ra.pseudo_transient >= 1 && rb.pseudo_transient >= 1);
+    assert_eq!(
+        (ra.substeps, ra.cutbacks),
+        (rb.substeps, rb.cutbacks),
+        "{ra:?}\n{rb:?}"
+    );
     let (fa, fb) = (a.tendon_force(), b.tendon_force());
     // The solver tolerance (1e-3 N on the residual) bounds the difference.
     assert!(
         (fa - fb).abs() < 1e-2,
-        "beta 1e-5: {fa} N, beta 3e-6: {fb} N"
+        "beta {BETA}: {fa} N, beta / 3.3: {fb} N"
     );
     println!(
-        "beta 1e-5: {fa:.4} N ({} factorisations), 3e-6: {fb:.4} N ({})",
+        "beta {BETA}: {fa:.4} N ({} factorisations), beta / 3.3: {fb:.4} N ({})",
         ra.factorizations, rb.factorizations
     );
 }

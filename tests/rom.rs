@@ -7,9 +7,9 @@ use myofem::model::{ModelConfig, Muscle};
 use myofem::rng::Rng;
 use myofem::rom::nnls::{nnls, ColMatrix};
 use myofem::rom::train::{
-    build_basis, full_substeps_with, linear_lifting, max_rel_err, mixed_basis, pressure_basis,
-    project, project_pressure, random_trajectory, run_full, run_rom, run_rom_planned, train_ecsw,
-    Snapshot, Trajectory,
+    build_basis, full_substeps, linear_lifting, max_rel_err, mixed_basis, pressure_basis, project,
+    project_pressure, random_trajectory, run_full, run_rom, run_rom_planned, train_ecsw, Snapshot,
+    Trajectory,
 };
 use myofem::rom::{Basis, Rom, Sampling};
 use myofem::ta::geometry::Divisions;
@@ -516,8 +516,7 @@ fn planned_substeps_reproduce_the_step_and_converge_in_time() {
 }
 
 /// The full model's accepted sub-steps as read from its trace: on a full model whose
-/// Newton is limited to 5 iterations and whose Houbolt steps are not relaxed (it cuts
-/// back at an activation jump), every step's
+/// Newton is limited to 5 iterations (it cuts back at an activation jump), every step's
 /// sub-steps sum to the step and are the nominal 5 ms over powers of 2, and the jump's
 /// step has more than two. The reduced model follows such a plan: on it, a mixed reduced
 /// model differs from its own run only from the cut-back step on.
@@ -537,8 +536,7 @@ fn full_model_substeps_are_read_and_followed() {
             })
             .collect(),
     };
-    // Without the relaxation of Houbolt steps, which would solve the jump at 5 ms.
-    let plan = full_substeps_with(&hard, &tr, |m| m.set_pseudo_transient(0.0)).unwrap();
+    let plan = full_substeps(&hard, &tr).unwrap();
     assert_eq!(plan.len(), tr.inputs.len());
     for p in &plan {
         assert!((p.iter().sum::<f64>() - 0.01).abs() < 1e-12, "{p:?}");

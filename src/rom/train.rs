@@ -258,18 +258,7 @@ pub fn run_full(
 /// step trace: an attempt is accepted when the next one starts later, or it is the
 /// step's last; lengths are snapped to the nominal step over a power of 2).
 pub fn full_substeps(cfg: &ModelConfig, traj: &Trajectory) -> Result<Vec<Vec<f64>>, ModelError> {
-    full_substeps_with(cfg, traj, |_| {})
-}
-
-/// [`full_substeps`] of a full model that `prepare` has set up (e.g. with the
-/// relaxation switched off, `Muscle::set_pseudo_transient(0.0)`, so that it cuts back).
-pub fn full_substeps_with(
-    cfg: &ModelConfig,
-    traj: &Trajectory,
-    prepare: impl FnOnce(&mut Muscle),
-) -> Result<Vec<Vec<f64>>, ModelError> {
     let mut m = Muscle::new(cfg)?;
-    prepare(&mut m);
     m.initialize(&traj.inputs[0])?;
     let nominal = {
         let n = ((traj.h / cfg.time.max_step) * (1.0 - 1e-9))
