@@ -796,11 +796,14 @@ impl Simulation {
     /// mass term does not bound it: at Δt = 5 ms, 2/Δt² = 8·10⁴ s⁻² against the
     /// relaxation's c₀ ≈ 2·10⁷ s⁻² on level 1 (the mass term of a 0.3 ms step), so
     /// the first iterates of a release still jump to |R| ≈ 2·10⁴ N, and halving Δt
-    /// raises the mass term only 4× per cut-back. Relaxed, the dearest `default`
-    /// release (1 → 0 at 318 mm, isometric, one 10 ms step) takes its two 5 ms steps
-    /// without a cut-back: 69 factorisations with the fibre damper against 143 by
-    /// cut-backs and continuation (`cargo run --release --example release_probe --
-    /// default 1 0 0 0.01 0.318 --damping 0.1`).
+    /// raises the mass term only 4× per cut-back. With its cut-back attempts relaxed,
+    /// the dearest `default` release (1 → 0 at 318 mm, isometric, one 10 ms step) takes
+    /// 153 factorisations and 4 cut-backs against 645 and 27 by the continuation alone
+    /// (97 against 143 with the fibre damper; `cargo run --release --example
+    /// release_probe -- default 1 0 0 0.01 0.318 [--damping 0.1]`). The first attempt
+    /// of a Houbolt step is not relaxed: at the full 5 ms through an activation jump
+    /// the scheme is far from the time-converged answer, and the cut-back shortens it
+    /// (docs/envelope/README.md).
     fn relax(
         &mut self,
         target: &[f64],
