@@ -10,6 +10,7 @@
 //! differences from the check run (relative to its peak force and longest fascicle).
 use myofem::model::{Inputs, ModelConfig, Muscle, OutputSet};
 use myofem::params::Fidelity;
+use myofem::rom::train::max_rel_err;
 use myofem::scenes::gait_inputs;
 use myofem::ta::ankle::mtu_length_mm;
 
@@ -46,14 +47,6 @@ fn run(cfg: &ModelConfig, relax: bool, n: usize, u: &dyn Fn(f64) -> Inputs) -> R
         r.fascicle.push(o.fascicle_superficial_length);
     }
     r
-}
-
-fn max_rel(a: &[f64], r: &[f64]) -> f64 {
-    let scale = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    a.iter()
-        .zip(r)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
 }
 
 fn main() {
@@ -105,8 +98,8 @@ fn main() {
             "{name:<22} {:>9}  {:>14}  {:>21.3}  {:>16.3}",
             r.cutbacks,
             r.factorizations,
-            100.0 * max_rel(&r.force, &reference.force),
-            100.0 * max_rel(&r.fascicle, &reference.fascicle)
+            100.0 * max_rel_err(&r.force, &reference.force),
+            100.0 * max_rel_err(&r.fascicle, &reference.fascicle)
         );
     }
 }
