@@ -1,7 +1,7 @@
-//! What the relaxation of fixed Houbolt steps changes on a bench scene: the scene run
-//! with it (the default) and without (`Muscle::set_pseudo_transient(0.0)`: a failed
-//! first attempt is cut back, as before the relaxation), each against a run on finer
-//! fixed steps (the time reference).
+//! What the relaxation of Houbolt cut-back attempts changes on a bench scene: the scene
+//! run with it (the default) and without (`Muscle::set_pseudo_transient(0.0)`: the
+//! cut-back attempts have the continuation alone, as before the relaxation), each
+//! against a run on finer fixed steps (the time reference).
 //!
 //!     cargo run --release --example relaxation_effect -- [PRESET] [gait|step] [--check-step S]
 //!
@@ -92,7 +92,10 @@ fn main() {
     println!(
         "run                    cut-backs  factorisations  force err (% of peak)  fascicle err (%)"
     );
-    for (name, relax) in [("relaxed (current)", true), ("cut back (before)", false)] {
+    for (name, relax) in [
+        ("relaxed retries (now)", true),
+        ("continuation only", false),
+    ] {
         let r = run(&cfg, relax, n, &*u);
         println!(
             "{name:<22} {:>9}  {:>14}  {:>21.3}  {:>16.3}",
