@@ -119,7 +119,20 @@ pub fn run_trace(
     n: usize,
     u: &dyn Fn(f64) -> Inputs,
 ) -> Result<Trace, ModelError> {
+    run_trace_with(cfg, h, n, u, &|_| {})
+}
+
+/// [`run_trace`] on a muscle that `prepare` has set up before its initial equilibrium
+/// (e.g. a solver remedy switched off, `Muscle::set_pseudo_transient(0.0)`).
+pub fn run_trace_with(
+    cfg: &ModelConfig,
+    h: f64,
+    n: usize,
+    u: &dyn Fn(f64) -> Inputs,
+    prepare: &dyn Fn(&mut Muscle),
+) -> Result<Trace, ModelError> {
     let mut m = Muscle::new(cfg)?;
+    prepare(&mut m);
     m.initialize(&u(0.0))?;
     let mut tr = Trace::default();
     tr.work.add_initialization(&m);
@@ -139,6 +152,9 @@ pub fn run_trace(
     }
     Ok(tr)
 }
+
+/// Inputs as a function of time (s).
+pub type InputSignal = Box<dyn Fn(f64) -> Inputs>;
 
 /// The scenes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -168,10 +184,32 @@ impl Scene {
             Scene::ActivationStep => 0.3,
         }
     }
+    /// The number of 10 ms communication steps and the inputs of a scene driven step by
+    /// step (None: the paper protocol, which runs its own experiments).
+    pub fn trace_inputs(self) -> Option<(usize, InputSignal)> {
+        match self {
+            Scene::Paper => None,
+            Scene::Gait => Some((100, Box::new(gait_inputs))),
+            Scene::ActivationStep => {
+                let l = mtu_length_mm(10.0) * 1e-3;
+                Some((
+                    30,
+                    Box::new(move |t| Inputs {
+                        mtu_length: l,
+                        mtu_velocity: 0.0,
+                        activation: if t > 0.0 { 1.0 } else { 0.0 },
+                        drives: vec![1.0, 1.0],
+                    }),
+                ))
+            }
+        }
+    }
+
     /// Runs the scene: a trace of (force, fascicle) samples to compare.
     pub fn run(self, cfg: &ModelConfig) -> Result<Trace, ModelError> {
-        match self {
-            Scene::Paper => {
+        match self.trace_inputs() {
+            Some((n, u)) => run_trace(cfg, 0.01, n, &*u),
+            None => {
                 let r = run_paper(cfg, &mut |_, _, _| {})?;
                 let mut tr = Trace {
                     work: r.work.clone(),
@@ -182,16 +220,6 @@ impl Scene {
                     tr.fascicle.push(o.fascicle_superficial_length_m);
                 }
                 Ok(tr)
-            }
-            Scene::Gait => run_trace(cfg, 0.01, 100, &gait_inputs),
-            Scene::ActivationStep => {
-                let l = mtu_length_mm(10.0) * 1e-3;
-                run_trace(cfg, 0.01, 30, &|t| Inputs {
-                    mtu_length: l,
-                    mtu_velocity: 0.0,
-                    activation: if t > 0.0 { 1.0 } else { 0.0 },
-                    drives: vec![1.0, 1.0],
-                })
             }
         }
     }

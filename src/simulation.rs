@@ -215,7 +215,7 @@ const PASSIVE_SPACING: f64 = 0.5;
 /// (and its caller cuts the step back).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Remedies {
-    /// Nothing: the first attempt of a Houbolt step, fixed or error-controlled.
+    /// Nothing: the first attempt of a fixed Houbolt step and of any error-controlled one.
     None,
     /// The passive start (steps without inertia), the pseudo-transient relaxation
     /// ([`Simulation::relax`]), then the continuation in λ ([`Simulation::continuation`]).

@@ -97,22 +97,7 @@ pub fn rom_trace(
     scene: Scene,
     trained: &TrainedRom,
 ) -> Option<Result<(Trace, ModelConfig), ModelError>> {
-    let (n, u): (usize, Box<dyn Fn(f64) -> Inputs>) = match scene {
-        Scene::Paper => return None,
-        Scene::Gait => (100, Box::new(myofem::scenes::gait_inputs)),
-        Scene::ActivationStep => {
-            let l = mtu_length_mm(10.0) * 1e-3;
-            (
-                30,
-                Box::new(move |t| Inputs {
-                    mtu_length: l,
-                    mtu_velocity: 0.0,
-                    activation: if t > 0.0 { 1.0 } else { 0.0 },
-                    drives: vec![1.0, 1.0],
-                }),
-            )
-        }
-    };
+    let (n, u) = scene.trace_inputs()?;
     let run = || -> Result<(Trace, ModelConfig), ModelError> {
         let cfg: ModelConfig = serde_json::from_str(&trained.config)
             .map_err(|e| ModelError::InvalidParameter(format!("reduced-model file: {e}")))?;
