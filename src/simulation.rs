@@ -215,8 +215,21 @@ const PASSIVE_SPACING: f64 = 0.5;
 /// (and its caller cuts the step back).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Remedies {
-    /// Nothing: the first attempt of a fixed Houbolt step and of any error-controlled one.
+    /// Nothing, with the full iteration budget: a step that nothing retries shorter
+    /// ([`Simulation::step`], a fixed sub-step when no cut-back is allowed, an
+    /// error-controlled one at the smallest step).
     None,
+    /// Nothing, and a solve whose ‖R‖ is still above its start after [`DIVERGED_AFTER`]
+    /// iterations is given up, because the caller retries the step shorter: the first
+    /// attempt of a fixed Houbolt sub-step and of an error-controlled one. (The dearest
+    /// `default` release, one 10 ms step: its failing 5 ms attempts each ran 8
+    /// iterations before the stagnation test stopped them, at ‖R‖ 10³× their start;
+    /// given up after 4, the step takes the same sub-steps, 153 → 136 factorisations,
+    /// 47.65 → 47.64 N. Asking for a tenfold gain instead, as the remedies' direct
+    /// solves do, also cut back steps that were converging slowly: a jump 0 → 0.6 from
+    /// rest on level 0 (the hand-over test of tests/rom.rs) was cut back, at 28
+    /// factorisations, and the map's median ordinary 10 ms step rose from 9 to 10.)
+    Shorter,
     /// The passive start (steps without inertia), the pseudo-transient relaxation
     /// ([`Simulation::relax`]), then the continuation in λ ([`Simulation::continuation`]).
     All,
@@ -226,8 +239,19 @@ enum Remedies {
 const CONTINUATION_ITERATIONS: usize = 8;
 const CONTINUATION_TOL: f64 = 10.0;
 /// Iterations after which a solve that has not reduced ‖R‖ tenfold is abandoned (when
-/// a continuation can take over).
+/// a remedy can take over; a [`Remedies::Shorter`] attempt asks only for net progress).
 const DIVERGED_AFTER: usize = 4;
+/// The gain in ‖R‖ a [`Remedies::Shorter`] attempt must show after [`DIVERGED_AFTER`]
+/// iterations (see there).
+const SHORTER_GAIN: f64 = 1.0;
+
+/// `s` for an attempt that a shorter one retries when it fails ([`Remedies::Shorter`];
+/// the reduced model's sub-steps take the same rule): given up when ‖R‖ is still above
+/// its start after [`DIVERGED_AFTER`] iterations.
+pub(crate) fn retried_shorter(s: &mut Settings) {
+    s.diverged_after = s.diverged_after.min(DIVERGED_AFTER);
+    s.diverged_gain = SHORTER_GAIN;
+}
 /// Default shift scale β of [`Simulation::pseudo_transient`].
 const PTC_BETA: f64 = 1e-5;
 /// Most stages of [`Simulation::relax`], and the shift ratio c/c₀ at which it ends.
@@ -238,8 +262,14 @@ const PTC_END: f64 = 1e-6;
 const PTC_FAILURES: usize = 4;
 /// ‖R‖ (N) of the step's equations below which the relaxation tries the plain solve.
 const PTC_FINAL: f64 = 1.0;
-/// A relaxation stage is solved to this fraction of the imbalance it starts from.
+/// A relaxation stage is solved to this fraction of the imbalance it starts from: on
+/// Houbolt steps to a tenth (the dearest `default` release, with the other two cut-back
+/// rules, 124 → 116 factorisations, the same force to 0.01 N; its 0.03 mm
+/// error-controlled run 534 → 513 with a tenfold gain asked of the first attempt), on
+/// quasi-static steps to a hundredth (the `fast` maps were measured with it; not
+/// re-measured at a tenth).
 const PTC_STAGE_REDUCTION: f64 = 1e-2;
+const PTC_STAGE_REDUCTION_HOUBOLT: f64 = 0.1;
 /// Smallest load increment of the continuation.
 const CONTINUATION_MIN_DLAMBDA: f64 = 1.0 / 64.0;
 
@@ -578,6 +608,8 @@ impl Simulation {
         // With a continuation to fall back on, a wandering iteration is stopped early.
         if continuation || relax || passive_start {
             settings.diverged_after = settings.diverged_after.min(DIVERGED_AFTER);
+        } else if remedies == Remedies::Shorter {
+            retried_shorter(&mut settings);
         }
         let lambda_backup = self.sys.lambda.clone();
         let direct = self.solve_from(&start, target, load, &settings, true, None);
@@ -797,10 +829,14 @@ impl Simulation {
     /// relaxation's c₀ ≈ 2·10⁷ s⁻² on level 1 (the mass term of a 0.3 ms step), so
     /// the first iterates of a release still jump to |R| ≈ 2·10⁴ N, and halving Δt
     /// raises the mass term only 4× per cut-back. With its cut-back attempts relaxed,
-    /// the dearest `default` release (1 → 0 at 318 mm, isometric, one 10 ms step) takes
+    /// the dearest `default` release (1 → 0 at 318 mm, isometric, one 10 ms step) took
     /// 153 factorisations and 4 cut-backs against 645 and 27 by the continuation alone
     /// (97 against 143 with the fibre damper; `cargo run --release --example
-    /// release_probe -- default 1 0 0 0.01 0.318 [--damping 0.1]`). The first attempt
+    /// release_probe -- default 1 0 0 0.01 0.318 [--damping 0.1]`); with the first
+    /// attempt given up after 4 iterations ([`Remedies::Shorter`]), the rest of the
+    /// interval kept at the cut-back step (`advance_fixed`) and Houbolt stages solved
+    /// to a tenth ([`PTC_STAGE_REDUCTION_HOUBOLT`]), 116 and 1 (64 with the damper).
+    /// The first attempt
     /// of a Houbolt step is not relaxed: at the full 5 ms through an activation jump
     /// the scheme is far from the time-converged answer, and the cut-back shortens it
     /// (docs/envelope/README.md).
@@ -847,6 +883,11 @@ impl Simulation {
         let mut c = c0;
         let mut stage = self.settings.clone();
         stage.max_iterations = CONTINUATION_ITERATIONS;
+        let reduction = if load.inertia.is_some() {
+            PTC_STAGE_REDUCTION_HOUBOLT
+        } else {
+            PTC_STAGE_REDUCTION
+        };
         let nf = self.sys.n_free();
         let mut rt = vec![0.0; nf];
         // ‖R‖ of the step's own equations at the current relaxed state.
@@ -872,7 +913,7 @@ impl Simulation {
                 };
                 // Each stage is solved well below the imbalance it relaxes.
                 let mut st = stage.clone();
-                st.abs_tol = st.abs_tol.max(PTC_STAGE_REDUCTION * rn);
+                st.abs_tol = st.abs_tol.max(reduction * rn);
                 (
                     Load {
                         inertia: Some(inertia),
@@ -1283,6 +1324,8 @@ impl Simulation {
             let last_resort = level >= 1;
             let remedies = if !matches!(mode, Mode::Houbolt { .. }) || last_resort {
                 Remedies::All
+            } else if self.max_cutbacks > 0 {
+                Remedies::Shorter
             } else {
                 Remedies::None
             };
@@ -1291,11 +1334,16 @@ impl Simulation {
                     rep.accumulate(r);
                     rep.substeps += 1;
                     t = te;
-                    // Grow back towards the nominal step after a successful cut-back.
-                    if level > 0 && h < dt {
-                        h = (2.0 * h).min(dt);
-                        level -= 1;
-                    }
+                    // After a cut-back the rest of the interval stays at the shorter
+                    // step (as on error-controlled steps). Growing back to the nominal
+                    // step after each success retried what had just failed: on the
+                    // undamped `default` map (release within one 10 or 20 ms step) the
+                    // regrown 5 ms attempts failed again in the ringing after a
+                    // release. Growing back, but not again after a regrown attempt had
+                    // failed, cost 15 310 factorisations over the map against 14 857 this
+                    // way (both with a tenfold gain asked of the first attempt), and its
+                    // forces were no closer to those of error-controlled steps (a median
+                    // 4.60 against 4.39 N from them; docs/envelope/README.md).
                 }
                 Err(e) => {
                     if level >= self.max_cutbacks {
@@ -1406,6 +1454,8 @@ impl Simulation {
             // took the dearest `default` release 558 → 740 factorisations at 0.03 mm).
             let remedies = if failures >= 1 {
                 Remedies::All
+            } else if self.max_cutbacks > 0 && h > h_min * (1.0 + 1e-9) {
+                Remedies::Shorter
             } else {
                 Remedies::None
             };

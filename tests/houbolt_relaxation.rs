@@ -39,8 +39,17 @@ fn the_cut_back_attempts_of_a_houbolt_release_are_relaxed() {
     assert!(r.cutbacks >= 1, "the release did not cut back: {r:?}");
     assert!(r.pseudo_transient >= 1, "no relaxation ran: {r:?}");
 
+    // One cut-back, and the rest of the interval stays at the shorter step (four
+    // 2.5 ms sub-steps): growing back to 5 ms retried what had just failed (measured:
+    // 153 factorisations and 4 cut-backs that way, 116 and 1 this way).
+    assert_eq!(
+        (r.cutbacks, r.substeps),
+        (1, 4),
+        "not one cut-back and four half steps: {r:?}"
+    );
+
     // Without the relaxation the same step cuts back too, and the continuation alone
-    // costs far more (measured: 645 against 153 factorisations).
+    // costs far more (measured: 645 against 116 factorisations).
     plain.step(t, 0.01, &released).unwrap();
     let p = plain.last_report().clone();
     assert!(p.cutbacks >= 1, "no cut-back without the relaxation: {p:?}");

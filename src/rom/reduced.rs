@@ -1077,6 +1077,26 @@ impl Rom {
         Ok(self.evaluate(q, &sd, false)?.r)
     }
 
+    /// [`Rom::step_internal`] as an attempt of a sub-step: when a failure would be
+    /// retried shorter (`retried`), a solve whose ‖R‖ is still above its start after
+    /// 4 iterations is given up, as on the full model
+    /// ([`crate::simulation::retried_shorter`]), so that both take the same sub-steps.
+    fn attempt(
+        &mut self,
+        d: f64,
+        act: &[f64],
+        dt: Option<f64>,
+        retried: bool,
+    ) -> Result<(), String> {
+        let keep = (self.settings.diverged_after, self.settings.diverged_gain);
+        if retried {
+            crate::simulation::retried_shorter(&mut self.settings);
+        }
+        let r = self.step_internal(d, act, dt);
+        (self.settings.diverged_after, self.settings.diverged_gain) = keep;
+        r
+    }
+
     /// One internal step to tendon-end displacement `d` with per-line activation `act`;
     /// `dt` None is a static step. On error the state is unchanged.
     fn step_internal(&mut self, d: f64, act: &[f64], dt: Option<f64>) -> Result<(), String> {
@@ -1498,7 +1518,8 @@ impl Rom {
                 None => (tau + hh).min(t1),
             };
             let act = act_at(te);
-            match self.step_internal(bc(te), &act, Some(te - tau)) {
+            let retried = level < self.max_cutbacks;
+            match self.attempt(bc(te), &act, Some(te - tau), retried) {
                 Ok(()) => {
                     tau = te;
                     if let Some(e) = ends.as_mut() {
@@ -1510,10 +1531,8 @@ impl Rom {
                         }
                         continue;
                     }
-                    if level > 0 && hh < dt {
-                        hh = (2.0 * hh).min(dt);
-                        level -= 1;
-                    }
+                    // After a cut-back the rest of the interval stays at the shorter
+                    // step, as on the full model (`Simulation::advance_fixed`).
                 }
                 Err(e) => {
                     if level >= self.max_cutbacks {
@@ -1564,7 +1583,8 @@ impl Rom {
             let te = if n == 1.0 { t1 } else { tau + hs };
             let predicted = self.hist.extrapolate(hs);
             let before = self.save_state();
-            match self.step_internal(bc(te), &act_at(te), Some(te - tau)) {
+            let retried = failures < self.max_cutbacks && hs > h_min * (1.0 + 1e-9);
+            match self.attempt(bc(te), &act_at(te), Some(te - tau), retried) {
                 Ok(()) => {
                     let e = self.step_error(&predicted);
                     let tol = self.step_tol;

@@ -75,6 +75,9 @@ pub struct Settings {
     /// iterations: an iteration that has not gained an order of magnitude by then is
     /// wandering, and the caller has a better remedy (continuation) than more iterations.
     pub diverged_after: usize,
+    /// The gain in ‖R‖ that [`Settings::diverged_after`] asks for: given up when ‖R‖ is
+    /// still above ‖R₀‖ / `diverged_gain` (10: an order of magnitude; 1: no net progress).
+    pub diverged_gain: f64,
     /// Monotone line search (Armijo against the current ‖R‖) after the first step,
     /// instead of the non-monotone one.
     pub monotone: bool,
@@ -95,6 +98,7 @@ impl Default for Settings {
             max_updates: 12,
             full_first_step: true,
             diverged_after: usize::MAX,
+            diverged_gain: 10.0,
             monotone: false,
             energy_line_search: true,
         }
@@ -332,7 +336,9 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         if converged(s, rn, r0, du) {
             return Ok(st);
         }
-        if stagnates(&st.residuals) || (st.iterations >= s.diverged_after && rn > 0.1 * r0) {
+        if stagnates(&st.residuals)
+            || (st.iterations >= s.diverged_after && rn * s.diverged_gain > r0)
+        {
             break;
         }
     }
