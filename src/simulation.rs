@@ -233,6 +233,11 @@ enum Remedies {
     /// The passive start (steps without inertia), the pseudo-transient relaxation
     /// ([`Simulation::relax`]), then the continuation in λ ([`Simulation::continuation`]).
     All,
+    /// [`Remedies::All`] without the direct solve first: straight to the relaxation. A
+    /// fixed Houbolt sub-step after a cut-back whose previous sub-step in the same
+    /// interval needed the relaxation (the ringing after a release, in which the direct
+    /// solve of the next sub-step fails the same way; see `advance_fixed`).
+    Relaxed,
 }
 
 /// Iteration limit and absolute tolerance (N) of an intermediate continuation stage.
@@ -597,8 +602,10 @@ impl Simulation {
         old_mem: &[Memory],
         remedies: Remedies,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
-        let all = remedies == Remedies::All;
+        let all = matches!(remedies, Remedies::All | Remedies::Relaxed);
         let relax = all && self.pseudo_transient > 0.0;
+        // Straight to the relaxation only when there is one (else the direct solve).
+        let skip_direct = relax && remedies == Remedies::Relaxed;
         let passive_start = all && self.passive_starts && load.inertia.is_none();
         let continuation = all && self.continuation_stages > 0;
         // Work is counted on the solver objects: every factorisation and evaluation.
@@ -612,16 +619,28 @@ impl Simulation {
             retried_shorter(&mut settings);
         }
         let lambda_backup = self.sys.lambda.clone();
-        let direct = self.solve_from(&start, target, load, &settings, true, None);
+        // `None`: the direct solve was skipped.
+        let direct = (!skip_direct)
+            .then(|| self.solve_from(&start, target, load, &settings, true, None));
         let direct = match direct {
-            Err(e) if passive_start && self.is_release(load) => {
+            Some(Err(e)) if passive_start && self.is_release(load) => {
                 self.sys.lambda = lambda_backup.clone();
-                self.solve_from_passive(target, load, &settings).ok_or(e)
+                Some(self.solve_from_passive(target, load, &settings).ok_or(e))
             }
             other => other,
         };
         let direct = match direct {
-            Err(e) if relax => {
+            None => {
+                if let Some(tr) = self.trace.as_mut() {
+                    tr.push("  previous sub-step relaxed: pseudo-transient".to_string());
+                }
+                let held = self.held_load(load, old_mem);
+                self.relax(target, load, &held).map(|(u, mut r)| {
+                    r.pseudo_transient = 1;
+                    (u, r)
+                })
+            }
+            Some(Err(e)) if relax => {
                 self.sys.lambda = lambda_backup.clone();
                 if let Some(tr) = self.trace.as_mut() {
                     tr.push(format!("  direct solve failed ({e}): pseudo-transient"));
@@ -632,7 +651,7 @@ impl Simulation {
                     (u, r)
                 })
             }
-            other => other,
+            Some(other) => other,
         };
         let res = match direct {
             Err(e) if continuation => {
@@ -1310,6 +1329,8 @@ impl Simulation {
         let mut t = t0;
         let mut level = 0usize;
         let mut h = dt;
+        // The last sub-step that converged needed the relaxation.
+        let mut relaxed = false;
         while t < t1 - 1e-12 * (t1 - t0).max(1e-300) {
             let te = (t + h).min(t1);
             bc(te, &mut target);
@@ -1321,8 +1342,20 @@ impl Simulation {
             // cheaper whenever it converges. (Level-1 jump 0 → 0.5 at 0.29 m in 10 ms:
             // 141 factorisations this way, 620 with the continuation only at the last
             // cut-back, a Discard with none.)
+            //
+            // After a cut-back, a sub-step that follows a relaxed one goes straight to the
+            // relaxation (`Remedies::Relaxed`): in the ringing after a release its
+            // direct solve fails the same way (the dearest `default` release, 1 → 0 at
+            // 318 mm: from ‖R‖ = 4.2, 1.9 and 1.2 N the three after the first jump to
+            // 10²–10³ N and are given up after 4 iterations each), and the relaxation
+            // would start from the same state anyway; it ends on the same equations with
+            // the same tolerance. (That release 116 → 104 factorisations, 47.64 N either
+            // way; the maps in docs/envelope/README.md.)
             let last_resort = level >= 1;
-            let remedies = if !matches!(mode, Mode::Houbolt { .. }) || last_resort {
+            let houbolt = matches!(mode, Mode::Houbolt { .. });
+            let remedies = if houbolt && last_resort && relaxed {
+                Remedies::Relaxed
+            } else if !houbolt || last_resort {
                 Remedies::All
             } else if self.max_cutbacks > 0 {
                 Remedies::Shorter
@@ -1331,6 +1364,7 @@ impl Simulation {
             };
             match self.step_with(&target, act, mode.with_dt(te - t), remedies) {
                 Ok(r) => {
+                    relaxed = r.pseudo_transient > 0;
                     rep.accumulate(r);
                     rep.substeps += 1;
                     t = te;

@@ -41,15 +41,24 @@ fn the_cut_back_attempts_of_a_houbolt_release_are_relaxed() {
 
     // One cut-back, and the rest of the interval stays at the shorter step (four
     // 2.5 ms sub-steps): growing back to 5 ms retried what had just failed (measured:
-    // 153 factorisations and 4 cut-backs that way, 116 and 1 this way).
+    // 153 factorisations and 4 cut-backs that way, 116 and 1 this way, before the
+    // sub-steps after a relaxed one went straight to the relaxation).
     assert_eq!(
         (r.cutbacks, r.substeps),
         (1, 4),
         "not one cut-back and four half steps: {r:?}"
     );
 
+    // The first half step's direct solve fails and is relaxed; the three after it go
+    // straight to the relaxation (`Remedies::Relaxed`): their direct solves failed the
+    // same way (measured: 116 → 104 factorisations without them, 47.64 N both).
+    assert_eq!(
+        r.pseudo_transient, r.substeps,
+        "not every sub-step after the cut-back relaxed: {r:?}"
+    );
+
     // Without the relaxation the same step cuts back too, and the continuation alone
-    // costs far more (measured: 645 against 116 factorisations).
+    // costs far more (measured: 645 against 104 factorisations).
     plain.step(t, 0.01, &released).unwrap();
     let p = plain.last_report().clone();
     assert!(p.cutbacks >= 1, "no cut-back without the relaxation: {p:?}");
