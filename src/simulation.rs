@@ -235,8 +235,9 @@ enum Remedies {
     All,
     /// [`Remedies::All`] without the direct solve first: straight to the relaxation. A
     /// fixed Houbolt sub-step after a cut-back whose previous sub-step in the same
-    /// interval needed the relaxation (the ringing after a release, in which the direct
-    /// solve of the next sub-step fails the same way; see `advance_fixed`).
+    /// interval was relaxed after its direct solve had failed (the ringing after a
+    /// release, in which the next direct solve often fails the same way; see
+    /// `advance_fixed`).
     Relaxed,
 }
 
@@ -1343,14 +1344,20 @@ impl Simulation {
             // 141 factorisations this way, 620 with the continuation only at the last
             // cut-back, a Discard with none.)
             //
-            // After a cut-back, a sub-step that follows a relaxed one goes straight to the
-            // relaxation (`Remedies::Relaxed`): in the ringing after a release its
-            // direct solve fails the same way (the dearest `default` release, 1 → 0 at
-            // 318 mm: from ‖R‖ = 4.2, 1.9 and 1.2 N the three after the first jump to
-            // 10²–10³ N and are given up after 4 iterations each), and the relaxation
-            // would start from the same state anyway; it ends on the same equations with
-            // the same tolerance. (That release 116 → 104 factorisations, 47.64 N either
-            // way; the maps in docs/envelope/README.md.)
+            // After a cut-back, a sub-step that follows one whose direct solve failed and
+            // was relaxed goes straight to the relaxation (`Remedies::Relaxed`): in the
+            // ringing after a release its direct solve often fails the same way (the
+            // dearest `default` release, 1 → 0 at 318 mm: from ‖R‖ = 4.2, 1.9 and 1.2 N
+            // the three after the first jump to 10²–10³ N and are given up after 4
+            // iterations each), and the relaxation would start from the same state; it
+            // ends on the same equations with the same tolerance. The sub-step after a
+            // `Relaxed` one tries the direct solve again, for when the ringing has
+            // settled: going on relaxing instead cost the damped `default` map 9 271
+            // factorisations against 9 146 before (0.5 → 0 at 296 mm, −0.3 m/s, 20 ms:
+            // 78 → 148, its direct solves converging again), this way 8 803; undamped
+            // 13 821 and 14 063 against 14 989, the same forces in every case. (The
+            // dearest release 116 → 108 factorisations, 47.64 N either way; the maps in
+            // docs/envelope/README.md.)
             let last_resort = level >= 1;
             let houbolt = matches!(mode, Mode::Houbolt { .. });
             let remedies = if houbolt && last_resort && relaxed {
@@ -1364,7 +1371,8 @@ impl Simulation {
             };
             match self.step_with(&target, act, mode.with_dt(te - t), remedies) {
                 Ok(r) => {
-                    relaxed = r.pseudo_transient > 0;
+                    // Relaxed after a failed direct solve (not straight to the relaxation).
+                    relaxed = r.pseudo_transient > 0 && remedies != Remedies::Relaxed;
                     rep.accumulate(r);
                     rep.substeps += 1;
                     t = te;

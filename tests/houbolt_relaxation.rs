@@ -33,8 +33,11 @@ fn the_cut_back_attempts_of_a_houbolt_release_are_relaxed() {
     let released = Inputs::held(318.0, 0.0, &drives);
     let f_active = relaxed.tendon_force();
 
+    relaxed.set_trace(true);
     relaxed.step(t, 0.01, &released).unwrap();
     let r = relaxed.last_report().clone();
+    let trace = relaxed.simulation().trace.clone().expect("trace");
+    relaxed.set_trace(false);
     // The plain first attempt fails and is cut back; cut-back attempts are relaxed.
     assert!(r.cutbacks >= 1, "the release did not cut back: {r:?}");
     assert!(r.pseudo_transient >= 1, "no relaxation ran: {r:?}");
@@ -49,16 +52,26 @@ fn the_cut_back_attempts_of_a_houbolt_release_are_relaxed() {
         "not one cut-back and four half steps: {r:?}"
     );
 
-    // The first half step's direct solve fails and is relaxed; the three after it go
-    // straight to the relaxation (`Remedies::Relaxed`): their direct solves failed the
-    // same way (measured: 116 → 104 factorisations without them, 47.64 N both).
+    // Every half step is relaxed: the first and third after their direct solves fail,
+    // the second and fourth straight away (`Remedies::Relaxed`, after a failed direct
+    // solve; measured: 116 → 108 factorisations, 47.64 N both).
     assert_eq!(
         r.pseudo_transient, r.substeps,
         "not every sub-step after the cut-back relaxed: {r:?}"
     );
+    let count = |what: &str| trace.iter().filter(|l| l.contains(what)).count();
+    assert_eq!(
+        (
+            count("previous sub-step relaxed"),
+            count("direct solve failed")
+        ),
+        (2, 2),
+        "not two half steps straight to the relaxation and two relaxed after a failed \
+         direct solve: {trace:#?}"
+    );
 
     // Without the relaxation the same step cuts back too, and the continuation alone
-    // costs far more (measured: 645 against 104 factorisations).
+    // costs far more (measured: 645 against 108 factorisations).
     plain.step(t, 0.01, &released).unwrap();
     let p = plain.last_report().clone();
     assert!(p.cutbacks >= 1, "no cut-back without the relaxation: {p:?}");
