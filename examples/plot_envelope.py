@@ -3,8 +3,9 @@ activation change and MTU velocity, columns the MTU length and communication ste
 colour the outcome of the case step (direct, solved within the step, internal cut-back, discard
 recovered by halving, dead end; hatched: the MTU leaves the declared length range
 during the step). Beside it a second panel per preset: the cost of the case step, its
-factorisations over those of an ordinary step (the same scene with activation held), the
-number written in each cell; green up to the goal of 5×, red beyond.
+factorisations over those of an ordinary step at the same communication step (as in the
+map's text table: the median over the moving start states of the step with activation
+held), the number written in each cell; green up to the goal of 5×, red beyond.
 
     .venv/bin/python examples/plot_envelope.py results/envelope/envelope.csv docs/envelope/envelope.png
 """
@@ -26,18 +27,30 @@ COST_EDGES = [0.0, 2.0, 3.5, GOAL, 10.0, 20.0, 50.0, 1e9]
 COST_COLOURS = ["#2b8a3e", "#69b34c", "#acd653", "#fdae61", "#f46d43", "#d73027", "#7f0000"]
 
 
-def cost_ratio(r: dict) -> float:
+def ordinary_steps(rows: list) -> dict:
+    """Per (preset, communication step): the ordinary step's factorisations, the median
+    over the moving start states of the held-activation step (`myofem envelope`'s
+    `ord_fact`; the upper median, as there)."""
+    out = {}
+    for key in dict.fromkeys((r["preset"], r["step_s"]) for r in rows):
+        v = sorted(float(r["ordinary_factorizations"]) for r in rows
+                   if (r["preset"], r["step_s"]) == key and float(r["velocity"]) != 0.0)
+        out[key] = v[len(v) // 2] if v else float("nan")
+    return out
+
+
+def cost_ratio(r: dict, ordinary: dict) -> float:
     """Factorisations of the case step over those of the ordinary step (nan if unknown)."""
-    try:
-        f, o = float(r["factorizations"]), float(r["ordinary_factorizations"])
-    except (KeyError, ValueError):
+    o = ordinary.get((r["preset"], r["step_s"]), float("nan"))
+    if r["outcome"] == "setup failed" or o != o:
         return float("nan")
-    return f / o if o > 0 else float("nan")
+    return float(r["factorizations"]) / max(o, 1.0)
 
 
 def main(src: str, dst: str) -> None:
     rows = list(csv.DictReader(open(src)))
     presets = list(dict.fromkeys(r["preset"] for r in rows))
+    ordinary = ordinary_steps(rows)
     fig, axes = plt.subplots(1, 2 * len(presets), figsize=(12 * len(presets), 11), squeeze=False)
     for k, p in enumerate(presets):
         ax, cax = axes[0][2 * k], axes[0][2 * k + 1]
@@ -47,16 +60,11 @@ def main(src: str, dst: str) -> None:
         xlab = sorted(dict.fromkeys((float(r["length_m"]), float(r["step_s"])) for r in rs))
         grid = [[float("nan")] * len(xlab) for _ in ylab]
         cost = [[float("nan")] * len(xlab) for _ in ylab]
-        # Cases whose ordinary step does no work (at rest, isometric): no ratio; the
-        # case step's own factorisations are written instead.
-        absolute = {}
         for r in rs:
             i = ylab.index((r["a_from"], r["a_to"], r["velocity"]))
             j = xlab.index((float(r["length_m"]), float(r["step_s"])))
             grid[i][j] = OUTCOMES.index(r["outcome"])
-            cost[i][j] = cost_ratio(r)
-            if cost[i][j] != cost[i][j]:
-                absolute[(i, j)] = r["factorizations"]
+            cost[i][j] = cost_ratio(r, ordinary)
             if r["inside"] == "false":
                 for a in (ax, cax):
                     a.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
@@ -73,14 +81,16 @@ def main(src: str, dst: str) -> None:
                     cax.text(j, i, f"{c:.1f}" if c < 10 else f"{c:.0f}", ha="center",
                              va="center", fontsize=4 if small else 7,
                              color="white" if c >= 20 else "black")
-        for (i, j), f in absolute.items():
-            cax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, color="#ced4da", lw=0))
-            cax.text(j, i, f"{f} f.\n(ordinary 0)", ha="center", va="center",
-                     fontsize=3 if small else 6, color="#495057")
-        inside = [cost_ratio(r) for r in rs if r["inside"] == "true"]
-        inside = sorted(c for c in inside if c == c)
-        over = sum(c > GOAL for c in inside)
-        med = inside[len(inside) // 2] if inside else float("nan")
+        steps = sorted(dict.fromkeys(r["step_s"] for r in rs), key=float)
+        meds, over, n_in = [], 0, 0
+        for h in steps:
+            c = sorted(x for x in (cost_ratio(r, ordinary) for r in rs
+                                   if r["inside"] == "true" and r["step_s"] == h) if x == x)
+            over += sum(x > GOAL for x in c)
+            n_in += len(c)
+            if c:
+                o = ordinary[(p, h)]
+                meds.append(f"{float(h) * 1e3:g} ms {c[len(c) // 2]:.1f}× (ordinary {o:g})")
         for a in (ax, cax):
             a.set_xticks(range(len(xlab)))
             a.set_xticklabels([f"{l * 1e3:.0f} mm\n{h * 1e3:g} ms" for l, h in xlab], fontsize=6)
@@ -88,9 +98,8 @@ def main(src: str, dst: str) -> None:
             a.set_yticklabels([f"{a_}→{b}, {float(v):+g} m/s" for a_, b, v in ylab], fontsize=6)
             a.set_xlabel("MTU length at the step, communication step")
         ax.set_title(f"{p}: outcome ({len(rs)} cases)")
-        cax.set_title(f"{p}: cost / ordinary step (factorisations)\n"
-                      f"inside the ranges: median {med:.1f}×, {over} of {len(inside)} above {GOAL:g}×",
-                      fontsize=9)
+        cax.set_title(f"{p}: factorisations / an ordinary step's, inside the ranges: median\n"
+                      f"{', '.join(meds)}; {over} of {n_in} above {GOAL:g}×", fontsize=8)
         bar = fig.colorbar(img, ax=cax, fraction=0.04, pad=0.02)
         bar.set_ticks(COST_EDGES[1:-1])
         bar.set_label("factorisations, case step / ordinary step")
