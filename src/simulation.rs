@@ -621,8 +621,8 @@ impl Simulation {
         }
         let lambda_backup = self.sys.lambda.clone();
         // `None`: the direct solve was skipped.
-        let direct = (!skip_direct)
-            .then(|| self.solve_from(&start, target, load, &settings, true, None));
+        let direct =
+            (!skip_direct).then(|| self.solve_from(&start, target, load, &settings, true, None));
         let direct = match direct {
             Some(Err(e)) if passive_start && self.is_release(load) => {
                 self.sys.lambda = lambda_backup.clone();
