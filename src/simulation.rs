@@ -1330,7 +1330,7 @@ impl Simulation {
         let mut t = t0;
         let mut level = 0usize;
         let mut h = dt;
-        // The last sub-step that converged needed the relaxation.
+        // The last sub-step that converged was relaxed after its direct solve had failed.
         let mut relaxed = false;
         while t < t1 - 1e-12 * (t1 - t0).max(1e-300) {
             let te = (t + h).min(t1);
