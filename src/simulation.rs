@@ -631,20 +631,15 @@ impl Simulation {
             other => other,
         };
         let direct = match direct {
-            None => {
-                if let Some(tr) = self.trace.as_mut() {
-                    tr.push("  previous sub-step relaxed: pseudo-transient".to_string());
-                }
-                let held = self.held_load(load, old_mem);
-                self.relax(target, load, &held).map(|(u, mut r)| {
-                    r.pseudo_transient = 1;
-                    (u, r)
-                })
-            }
-            Some(Err(e)) if relax => {
+            Some(Ok(done)) => Ok(done),
+            // Failed, or skipped (only ever with a relaxation to go to).
+            failed if relax => {
                 self.sys.lambda = lambda_backup.clone();
                 if let Some(tr) = self.trace.as_mut() {
-                    tr.push(format!("  direct solve failed ({e}): pseudo-transient"));
+                    tr.push(match &failed {
+                        Some(Err(e)) => format!("  direct solve failed ({e}): pseudo-transient"),
+                        _ => "  previous sub-step relaxed: pseudo-transient".to_string(),
+                    });
                 }
                 let held = self.held_load(load, old_mem);
                 self.relax(target, load, &held).map(|(u, mut r)| {
@@ -652,7 +647,8 @@ impl Simulation {
                     (u, r)
                 })
             }
-            Some(other) => other,
+            Some(failed) => failed,
+            None => unreachable!("the direct solve is skipped only for the relaxation"),
         };
         let res = match direct {
             Err(e) if continuation => {
