@@ -37,7 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!(
             "run {}: {:.3} ms per step + {:.3} ms for the fascicle geometry ({:.2}x real time); \
              per internal step {:.2} evaluations, {:.2} tangents, {:.2} iterations; {} cut-backs; \
-             max force {fmax:.1} N",
+             max force {fmax:.6} N",
             r + 1,
             step_s * 10.0,
             out_s * 10.0,

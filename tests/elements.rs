@@ -39,8 +39,15 @@ fn check_element(form: Formulation) {
     let mut k = Mat24::zeros();
     let out = hex8(&r, &x, &mat, &vol, lambda, form, &mut f, Some(&mut k)).unwrap();
     let mut f_only = Vec24::zeros();
-    hex8(&r, &x, &mat, &vol, lambda, form, &mut f_only, None).unwrap();
+    let only = hex8(&r, &x, &mat, &vol, lambda, form, &mut f_only, None).unwrap();
+    // The residual-only kernel is a separate code path: the same force, volume ratio,
+    // pressure, energy and ∂v/∂x.
     assert!((f - f_only).norm() < 1e-12 * f.norm());
+    assert!((out.theta - only.theta).abs() < 1e-14);
+    assert!((out.pressure - only.pressure).abs() < 1e-12 * (1.0 + out.pressure.abs()));
+    assert!((out.energy - only.energy).abs() < 1e-12 * (1.0 + out.energy.abs()));
+    let dv_gap = (0..24).fold(0.0f64, |m, i| m.max((out.dv[i] - only.dv[i]).abs()));
+    assert!(dv_gap < 1e-12, "dv differs by {dv_gap:e}");
     let h = 1e-6;
     let mut fp = Vec24::zeros();
     let mut fm = Vec24::zeros();
@@ -75,6 +82,77 @@ fn check_element(form: Formulation) {
 #[test]
 fn mixed_hex8_residual_and_tangent_match_finite_differences() {
     check_element(Formulation::Mixed);
+}
+
+/// A nearly isochoric deformation (|J − 1| ≤ 0.05 at every Gauss point: the branch of
+/// J^{-2/3} that the tissue takes) through both kernel paths and finite differences.
+#[test]
+fn mixed_hex8_matches_finite_differences_near_isochoric() {
+    let mut rng = Rng(11);
+    let X = distorted_hex(&mut rng);
+    let r = Hex8Ref::new(&X).unwrap();
+    let mat = MooneyRivlin::from_mu(1.0, 0.4);
+    let vol = Volumetric { kappa: 50.0 };
+    let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+        let [p, q, s] = X[a];
+        [
+            1.08 * p + 0.05 * q,
+            q / 1.04 + 0.01 * rng.symmetric(),
+            s / 1.04 + 0.01 * rng.symmetric(),
+        ]
+    });
+    for q in 0..8 {
+        let J = r.deformation_gradient(q, &x).determinant();
+        assert!((J - 1.0).abs() <= 0.05, "Gauss point {q}: J = {J}");
+    }
+    let (mut f, mut k, mut f_only) = (Vec24::zeros(), Mat24::zeros(), Vec24::zeros());
+    let out = hex8(
+        &r,
+        &x,
+        &mat,
+        &vol,
+        0.1,
+        Formulation::Mixed,
+        &mut f,
+        Some(&mut k),
+    )
+    .unwrap();
+    let only = hex8(
+        &r,
+        &x,
+        &mat,
+        &vol,
+        0.1,
+        Formulation::Mixed,
+        &mut f_only,
+        None,
+    )
+    .unwrap();
+    assert!((f - f_only).norm() < 1e-12 * f.norm());
+    assert!((out.energy - only.energy).abs() < 1e-12 * (1.0 + out.energy.abs()));
+    let h = 1e-6;
+    for b in 0..24 {
+        let (mut xp, mut xm) = (x, x);
+        xp[b / 3][b % 3] += h;
+        xm[b / 3][b % 3] -= h;
+        let (mut fp, mut fm) = (Vec24::zeros(), Vec24::zeros());
+        let ep = hex8(&r, &xp, &mat, &vol, 0.1, Formulation::Mixed, &mut fp, None).unwrap();
+        let em = hex8(&r, &xm, &mat, &vol, 0.1, Formulation::Mixed, &mut fm, None).unwrap();
+        let fd_e = (ep.energy - em.energy) / (2.0 * h);
+        assert!(
+            (fd_e - f[b]).abs() < 1e-6 * (1.0 + f.amax()),
+            "f[{b}]: {fd_e} vs {}",
+            f[b]
+        );
+        for a in 0..24 {
+            let fd = (fp[a] - fm[a]) / (2.0 * h);
+            assert!(
+                (fd - k[(a, b)]).abs() < 1e-5 * (1.0 + k.amax()),
+                "K[{a},{b}]: {fd} vs {}",
+                k[(a, b)]
+            );
+        }
+    }
 }
 
 #[test]

@@ -80,6 +80,9 @@ pub struct Hex8Ref {
     pub w: [f64; 8],
     /// Reference volume V_e.
     pub volume: f64,
+    /// `dNdX` by component: `dn[q][J][a]` = ∂N_a/∂X_J at Gauss point q (the residual
+    /// kernel's sums over the nodes run along the last index).
+    pub dn: [[[f64; 8]; 3]; 8],
 }
 
 /// Errors of the kernel.
@@ -114,7 +117,15 @@ impl Hex8Ref {
             w[q] = det;
         }
         let volume = w.iter().sum();
-        Ok(Hex8Ref { dNdX, w, volume })
+        let dn = std::array::from_fn(|q| {
+            std::array::from_fn(|J| std::array::from_fn(|a| dNdX[q][a][J]))
+        });
+        Ok(Hex8Ref {
+            dNdX,
+            w,
+            volume,
+            dn,
+        })
     }
 
     /// Deformation gradient at Gauss point q for current nodal positions x.
@@ -192,6 +203,9 @@ pub fn hex8(
     f: &mut Vec24,
     mut k: Option<&mut Mat24>,
 ) -> Result<Hex8Out, KernelError> {
+    if k.is_none() && form == Formulation::Mixed {
+        return hex8_residual_mixed(r, x, mat, vol, lambda, f);
+    }
     // `k` needs no clearing: the mirror at the end writes every entry.
     f.fill(0.0);
     let mut energy = 0.0;
@@ -204,12 +218,12 @@ pub fn hex8(
     let mut kl = [[0.0f64; 24]; 24];
     for q in 0..8 {
         let F = r.deformation_gradient(q, x);
-        let J = F.determinant();
+        let kin = Kinematics::new(&F);
+        let J = kin.J;
         if J <= 0.0 || !J.is_finite() {
             return Err(KernelError::Inverted);
         }
         let wq = r.w[q];
-        let kin = Kinematics::new(&F);
         let FinvT = kin.G;
         jw[q] = J * wq;
         v += jw[q];
@@ -311,6 +325,84 @@ pub fn hex8(
         vol_energy,
         dv: std::array::from_fn(|i| g[i / 3][i % 3]),
     })
+}
+
+/// The residual alone of the mixed element ([`hex8`] without a tangent): the same sums,
+/// run over the nodes by component (`Hex8Ref::dn`), with nothing of the tangent's work.
+/// `f = Σ_q w_q P_q ∇N_a + p g_a`, `g_a = ∂v/∂x_a = Σ_q w_q J_q F_q⁻ᵀ ∇N_a`.
+fn hex8_residual_mixed(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    vol: &Volumetric,
+    lambda: f64,
+    f: &mut Vec24,
+) -> Result<Hex8Out, KernelError> {
+    residual_mixed(r, x, mat, vol, lambda, f)
+}
+
+#[inline(always)]
+fn residual_mixed(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    vol: &Volumetric,
+    lambda: f64,
+    f: &mut Vec24,
+) -> Result<Hex8Out, KernelError> {
+    let xc: [[f64; 8]; 3] = std::array::from_fn(|i| std::array::from_fn(|a| x[a][i]));
+    // Σ_q w P ∇N_a and g_a, by component i and node a.
+    let mut fc = [[0.0f64; 8]; 3];
+    let mut gc = [[0.0f64; 8]; 3];
+    let (mut energy, mut v) = (0.0, 0.0);
+    for q in 0..8 {
+        let dn = &r.dn[q];
+        let F = Mat3::from_fn(|i, J| dot8(&xc[i], &dn[J]));
+        let kin = Kinematics::new(&F);
+        let J = kin.J;
+        if J <= 0.0 || !J.is_finite() {
+            return Err(KernelError::Inverted);
+        }
+        let wq = r.w[q];
+        let jw = J * wq;
+        v += jw;
+        let (psi, P) = mat.energy_stress(&kin);
+        energy += psi * wq;
+        for i in 0..3 {
+            for c in 0..3 {
+                let (s, t, d) = (P[(i, c)] * wq, kin.G[(i, c)] * jw, &dn[c]);
+                for a in 0..8 {
+                    fc[i][a] += s * d[a];
+                    gc[i][a] += t * d[a];
+                }
+            }
+        }
+    }
+    let theta = v / r.volume;
+    let p = vol.pressure(theta, lambda);
+    let vol_energy = r.volume * vol.energy(theta, lambda);
+    for a in 0..8 {
+        for i in 0..3 {
+            f[3 * a + i] = fc[i][a] + p * gc[i][a];
+        }
+    }
+    Ok(Hex8Out {
+        energy: energy + vol_energy,
+        theta,
+        pressure: p,
+        vol_energy,
+        dv: std::array::from_fn(|m| gc[m % 3][m / 3]),
+    })
+}
+
+/// Σ_a x_a y_a over the 8 nodes.
+#[inline(always)]
+fn dot8(x: &[f64; 8], y: &[f64; 8]) -> f64 {
+    let mut s = 0.0;
+    for a in 0..8 {
+        s += x[a] * y[a];
+    }
+    s
 }
 
 /// Writes the node blocks on and above the block diagonal (a ≤ b) of `kl` and their

@@ -21,6 +21,17 @@ use super::{flat, Mat3, Tangent};
 /// (J^{-2/3}, J^{-4/3}) from one cube root (much cheaper than two `powf`).
 #[inline]
 fn j_powers(J: f64) -> (f64, f64) {
+    let e = J - 1.0;
+    if e.abs() <= 0.05 {
+        // y = J^{-1/3}: its Taylor polynomial about 1 (error ≤ 1e-6 here), then two Newton
+        // steps on y⁻³ = J, each squaring the relative error: to rounding.
+        let mut y = 1.0 + e * (-1.0 / 3.0 + e * (2.0 / 9.0 - e * (14.0 / 81.0)));
+        for _ in 0..2 {
+            y *= (4.0 - J * (y * y * y)) * (1.0 / 3.0);
+        }
+        let j23 = y * y;
+        return (j23, j23 * j23);
+    }
     let c = J.cbrt();
     let j23 = 1.0 / (c * c);
     (j23, j23 * j23)
@@ -77,22 +88,19 @@ impl MooneyRivlin {
     /// ∂²J /∂F_iJ∂F_kL = J (G_iJ G_kL − G_iL G_kJ)
     /// ```
     pub fn evaluate(&self, k: &Kinematics, tangent: bool) -> (f64, Mat3, Option<Tangent>) {
-        let (F, G, C, J, I1, I2) = (&k.F, &k.G, &k.C, k.J, k.I1, k.I2);
-        let (a, b) = (self.a, self.b);
-        let (j23, j43) = (k.j23, k.j43);
-        let energy = a * (j23 * I1 - 3.0) + b * (j43 * I2 - 3.0);
-        // ψ = a j23 I1 + b j43 I2 ; derivatives with respect to (I1, I2, J).
-        let p1 = a * j23;
-        let p2 = b * j43;
-        let pJ = -2.0 / 3.0 * a * j23 * I1 / J - 4.0 / 3.0 * b * j43 * I2 / J;
-        let FC = F * C;
-        let dI1 = 2.0 * F;
-        let dI2 = 2.0 * (I1 * F - FC);
-        let dJ = J * G;
-        let P = p1 * dI1 + p2 * dI2 + pJ * dJ;
+        let (energy, P) = self.energy_stress(k);
         if !tangent {
             return (energy, P, None);
         }
+        let (F, G, C, J, I1, I2) = (&k.F, &k.G, &k.C, k.J, k.I1, k.I2);
+        let (a, b) = (self.a, self.b);
+        let (j23, j43) = (k.j23, k.j43);
+        let p2 = b * j43;
+        let p1 = a * j23;
+        let pJ = -2.0 / 3.0 * a * j23 * I1 / J - 4.0 / 3.0 * b * j43 * I2 / J;
+        let dI1 = 2.0 * F;
+        let dI2 = 2.0 * (I1 * F - F * C);
+        let dJ = J * G;
         let p1J = -2.0 / 3.0 * a * j23 / J;
         let p2J = -4.0 / 3.0 * b * j43 / J;
         let pJJ = 10.0 / 9.0 * a * j23 * I1 / (J * J) + 28.0 / 9.0 * b * j43 * I2 / (J * J);
@@ -136,6 +144,27 @@ impl MooneyRivlin {
     }
 }
 
+impl MooneyRivlin {
+    /// ψ_iso and P = ∂ψ_iso/∂F of [`MooneyRivlin::evaluate`] without the tangent (the
+    /// residual kernels' call, inlined there).
+    #[inline(always)]
+    pub fn energy_stress(&self, k: &Kinematics) -> (f64, Mat3) {
+        let (F, G, C, J, I1, I2) = (&k.F, &k.G, &k.C, k.J, k.I1, k.I2);
+        let (a, b) = (self.a, self.b);
+        let (j23, j43) = (k.j23, k.j43);
+        let energy = a * (j23 * I1 - 3.0) + b * (j43 * I2 - 3.0);
+        // ψ = a j23 I1 + b j43 I2 ; derivatives with respect to (I1, I2, J).
+        let p1 = a * j23;
+        let p2 = b * j43;
+        let pJ = -2.0 / 3.0 * a * j23 * I1 / J - 4.0 / 3.0 * b * j43 * I2 / J;
+        let FC = F * C;
+        let dI1 = 2.0 * F;
+        let dI2 = 2.0 * (I1 * F - FC);
+        let dJ = J * G;
+        (energy, p1 * dI1 + p2 * dI2 + pJ * dJ)
+    }
+}
+
 /// Kinematic quantities of one deformation gradient shared by energy, stress, tangent
 /// and the element's volumetric terms.
 #[derive(Clone, Copy, Debug)]
@@ -155,9 +184,17 @@ pub struct Kinematics {
 
 impl Kinematics {
     /// Requires det F > 0 for meaningful results (F⁻ᵀ = 0 if F is singular).
+    #[inline(always)]
     pub fn new(F: &Mat3) -> Self {
-        let J = F.determinant();
-        let G = F.try_inverse().unwrap_or_else(Mat3::zeros).transpose();
+        // F⁻ᵀ = cof F / J, the cofactors giving J too (one pass instead of a determinant
+        // and a separate inverse).
+        let cof = cofactor(F);
+        let J = F[(0, 0)] * cof[(0, 0)] + F[(0, 1)] * cof[(0, 1)] + F[(0, 2)] * cof[(0, 2)];
+        let G = if J != 0.0 && J.is_finite() {
+            cof * (1.0 / J)
+        } else {
+            Mat3::zeros()
+        };
         let C = F.transpose() * F;
         let I1 = C.trace();
         let I2 = 0.5 * (I1 * I1 - C.component_mul(&C).sum());
@@ -173,6 +210,23 @@ impl Kinematics {
             j43,
         }
     }
+}
+
+/// The cofactor matrix cof F = det(F) F⁻ᵀ (defined for every F).
+#[inline]
+pub fn cofactor(F: &Mat3) -> Mat3 {
+    let f = |i: usize, j: usize| F[(i, j)];
+    Mat3::new(
+        f(1, 1) * f(2, 2) - f(1, 2) * f(2, 1),
+        f(1, 2) * f(2, 0) - f(1, 0) * f(2, 2),
+        f(1, 0) * f(2, 1) - f(1, 1) * f(2, 0),
+        f(0, 2) * f(2, 1) - f(0, 1) * f(2, 2),
+        f(0, 0) * f(2, 2) - f(0, 2) * f(2, 0),
+        f(0, 1) * f(2, 0) - f(0, 0) * f(2, 1),
+        f(0, 1) * f(1, 2) - f(0, 2) * f(1, 1),
+        f(0, 2) * f(1, 0) - f(0, 0) * f(1, 2),
+        f(0, 0) * f(1, 1) - f(0, 1) * f(1, 0),
+    )
 }
 
 /// Volumetric part `U(Θ) = λ(Θ − 1) + κ/2 (Θ − 1)²` on a volume ratio Θ: λ is the
@@ -193,5 +247,45 @@ impl Volumetric {
     /// U″(Θ) = κ.
     pub fn stiffness(&self) -> f64 {
         self.kappa
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// J^{-2/3} and J^{-4/3} to rounding on both branches (the Taylor–Newton one for
+    /// |J − 1| ≤ 0.05 and the cube root beyond), against `powf`.
+    #[test]
+    fn j_powers_are_exact_to_rounding_on_both_branches() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=4000 {
+            let J = 0.5 + 1.5 * i as f64 / 4000.0;
+            for J in [J, 1.0 + (J - 1.25) * 0.04] {
+                let (j23, j43) = j_powers(J);
+                let e23 = (j23 / J.powf(-2.0 / 3.0) - 1.0).abs();
+                let e43 = (j43 / J.powf(-4.0 / 3.0) - 1.0).abs();
+                worst = worst.max(e23).max(e43);
+            }
+        }
+        assert!(worst < 2e-15, "worst relative error {worst:e}");
+        // The branch edges agree.
+        for J in [0.95, 1.05] {
+            let (a, _) = j_powers(J);
+            let (b, _) = j_powers(J + 1e-14 * (J - 1.0).signum());
+            assert!((a - b).abs() < 1e-14, "{J}: {a} vs {b}");
+        }
+    }
+
+    /// The cofactor matrix is det(F) F⁻ᵀ, and `Kinematics` takes J from it.
+    #[test]
+    fn cofactor_is_det_times_inverse_transpose() {
+        let F = Mat3::new(1.1, 0.2, -0.1, 0.05, 0.9, 0.3, -0.2, 0.1, 1.05);
+        let c = cofactor(&F);
+        let expect = F.determinant() * F.try_inverse().unwrap().transpose();
+        assert!((c - expect).amax() < 1e-15);
+        let k = Kinematics::new(&F);
+        assert!((k.J - F.determinant()).abs() < 1e-15);
+        assert!((k.G - F.try_inverse().unwrap().transpose()).amax() < 1e-15);
     }
 }

@@ -1287,8 +1287,9 @@ impl Rom {
                 sys.lambda[e] += sys.vol[e].kappa * (theta[e] - 1.0);
             }
         }
-        // Make sure the stored reaction is that of the converged q.
-        self.evaluate(&q, sd, false).map_err(|e| format!("{e:?}"))?;
+        // No evaluation here: `newton` and `broyden` end on an evaluation at the q they
+        // return (the line search re-evaluates when the accepted point is not its last
+        // trial), so θ, the reaction and its variational form are already those of q.
         Ok(q)
     }
 

@@ -1,0 +1,136 @@
+//! Cost of the element kernels: the mixed hex8 (residual alone, residual and tangent, the
+//! reduced model's κ = 0 call) and the Mooney–Rivlin point evaluation, in ns per call on
+//! a distorted, stretched element (median of 7 batches). For kernel work: the reduced
+//! model spends most of its time in the residual-only call.
+//!
+//! ```sh
+//! cargo run --release --example kernel_bench
+//! ```
+
+#![allow(non_snake_case)]
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use myofem::element::hex8::{hex8, Formulation, Hex8Ref, Mat24, Vec24, NODE_XI};
+use myofem::material::mooney_rivlin::{Kinematics, MooneyRivlin, Volumetric};
+
+fn median_ns(mut f: impl FnMut(), calls: usize) -> f64 {
+    let mut t: Vec<f64> = (0..7)
+        .map(|_| {
+            let t0 = Instant::now();
+            for _ in 0..calls {
+                f();
+            }
+            t0.elapsed().as_secs_f64() * 1e9 / calls as f64
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[3]
+}
+
+fn main() {
+    // A 4 × 3 × 2 mm brick, sheared, stretched 5 % along x and squeezed across.
+    let xref: [[f64; 3]; 8] =
+        std::array::from_fn(|a| [2.0 * NODE_XI[a][0], 1.5 * NODE_XI[a][1], NODE_XI[a][2]]);
+    let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+        let [X, Y, Z] = xref[a];
+        [
+            1.05 * X + 0.1 * Y,
+            0.976 * Y + 0.02 * Z,
+            0.976 * Z + 0.03 * X,
+        ]
+    });
+    let r = Hex8Ref::new(&xref).expect("valid element");
+    let mat = MooneyRivlin::from_mu(0.0135, 0.5);
+    let vol = Volumetric { kappa: 100.0 };
+    let free = Volumetric { kappa: 0.0 };
+    let (mut f, mut k) = (Vec24::zeros(), Mat24::zeros());
+    let n = 200_000;
+    let rows = [
+        (
+            "hex8 residual",
+            median_ns(
+                || {
+                    black_box(
+                        hex8(
+                            &r,
+                            black_box(&x),
+                            &mat,
+                            &vol,
+                            0.01,
+                            Formulation::Mixed,
+                            &mut f,
+                            None,
+                        )
+                        .ok(),
+                    );
+                },
+                n,
+            ),
+        ),
+        (
+            "hex8 residual, kappa = 0 (reduced model)",
+            median_ns(
+                || {
+                    black_box(
+                        hex8(
+                            &r,
+                            black_box(&x),
+                            &mat,
+                            &free,
+                            0.01,
+                            Formulation::Mixed,
+                            &mut f,
+                            None,
+                        )
+                        .ok(),
+                    );
+                },
+                n,
+            ),
+        ),
+        (
+            "hex8 residual + tangent",
+            median_ns(
+                || {
+                    black_box(
+                        hex8(
+                            &r,
+                            black_box(&x),
+                            &mat,
+                            &vol,
+                            0.01,
+                            Formulation::Mixed,
+                            &mut f,
+                            Some(&mut k),
+                        )
+                        .ok(),
+                    );
+                },
+                n / 4,
+            ),
+        ),
+        (
+            "Mooney-Rivlin stress at a point",
+            median_ns(
+                || {
+                    let F = r.deformation_gradient(0, black_box(&x));
+                    black_box(mat.evaluate(&Kinematics::new(&F), false).1);
+                },
+                n * 4,
+            ),
+        ),
+    ];
+    println!("{:<42} {:>10}", "kernel", "ns/call");
+    for (name, ns) in rows {
+        println!("{name:<42} {ns:>10.1}");
+    }
+    let w = |v: &[f64]| {
+        v.iter()
+            .enumerate()
+            .map(|(i, x)| (i as f64 + 1.0) * x)
+            .sum::<f64>()
+    };
+    println!("checksum {:.12e} {:.12e}", w(f.as_slice()), w(k.as_slice()));
+}
