@@ -121,6 +121,16 @@ fn main() {
                 n * 4,
             ),
         ),
+        (
+            "Mooney-Rivlin stress + tangent at a point",
+            median_ns(
+                || {
+                    let F = r.deformation_gradient(0, black_box(&x));
+                    black_box(mat.evaluate(&Kinematics::new(&F), true).2);
+                },
+                n,
+            ),
+        ),
     ];
     println!("{:<42} {:>10}", "kernel", "ns/call");
     for (name, ns) in rows {

@@ -44,16 +44,22 @@ def main(src: str, dst: str, millard: str = "") -> None:
         vlines, hlines = [], []
         if scene.startswith("gait"):
             duration = float(rs[0]["realtime_factor"]) * float(rs[0]["wall_median_s"])
-            vlines = [(duration, "real time"), (duration / 10, "10x real time")]
+            vlines = [(duration, "real time"), (duration / 5, "5x real time (goal)"),
+                      (duration / 10, "10x real time")]
             hlines = [(0.01, "1 %"), (0.05, "5 %")]
             if millard_s is not None:
                 vlines.append((millard_s, "OpenSim Millard2012"))
         if scene.startswith("paper"):
             vlines = [(5 * 3600 / 10_000, "paper's 5 h / 10 000")]
-        for x, label in vlines:
+        # Labels of lines close together (the Millard muscle near 10x real time) go at
+        # alternating heights so that they do not overprint each other.
+        prev, low = None, True
+        for x, label in sorted(vlines):
+            low = not low if prev is not None and x / prev < 1.35 else True
+            prev = x
             ax.axvline(x, color="grey", ls="--", lw=0.8)
-            ax.text(x, 0.03, " " + label, rotation=90, fontsize=7, color="grey",
-                    transform=ax.get_xaxis_transform(), va="bottom")
+            ax.text(x, 0.03 if low else 0.55, " " + label, rotation=90, fontsize=7,
+                    color="grey", transform=ax.get_xaxis_transform(), va="bottom")
         for y, label in hlines:
             ax.axhline(y, color="grey", ls=":", lw=0.8)
             ax.text(0.01, y, label, fontsize=7, color="grey",

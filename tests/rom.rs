@@ -595,6 +595,39 @@ fn reused_tangent_solves_the_same_steps_with_fewer_tangents() {
     assert!(2 * tk < tf, "{tk} tangents kept against {tf} fresh");
 }
 
+/// The predictor's residual taken from the converged one by a pass over the lines (no
+/// element kernel) is the evaluated residual to rounding: on an ECSW-sampled mixed model
+/// along a dynamic random trajectory with activation changes, the same forces as with
+/// the predictor evaluated, the same iterations, and one evaluation fewer per line pass.
+#[test]
+fn incremental_predictor_is_the_evaluated_one_to_rounding() {
+    let cfg = tiny();
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
+    let tr = random_trajectory("t", 29, 0.3, 0.01, (0.298, 0.325), 2);
+    let mut evaluated = Rom::new(&cfg, basis.clone(), Some(&sampling)).unwrap();
+    evaluated.incremental_predictor = false;
+    let a = run_rom(&mut evaluated, &tr).unwrap();
+    let mut stored = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
+    assert!(stored.incremental_predictor, "the default");
+    let b = run_rom(&mut stored, &tr).unwrap();
+    assert!(a.failure.is_none() && b.failure.is_none());
+    let err = max_rel_err(&b.force, &a.force);
+    let (wa, wb) = (&evaluated.work, &stored.work);
+    println!(
+        "force {err:.2e}; evaluations {} against {}, line passes {}, iterations {} against {}",
+        wb.evaluations, wa.evaluations, wb.line_passes, wa.iterations, wb.iterations
+    );
+    assert_eq!(wa.line_passes, 0);
+    assert!(
+        wb.line_passes > tr.inputs.len() / 2,
+        "{} line passes",
+        wb.line_passes
+    );
+    assert!(err < 1e-9, "the same predictor: {err:.2e}");
+    assert_eq!(wa.iterations, wb.iterations, "the same path");
+    assert_eq!(wa.evaluations, wb.evaluations + wb.line_passes);
+}
+
 /// The trained-model file (`rom::file`): the CI-sized pipeline on a 50-element mesh trains,
 /// writes and reads back a model that runs bit-identically to the one in memory; a file
 /// is refused, with the command that retrains it, for a configuration with other

@@ -48,7 +48,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
 /// Layout version of the reduced model's state (`crate::codec`, content `RomState`).
-const ROM_STATE_VERSION: u32 = 3;
+const ROM_STATE_VERSION: u32 = 4;
 
 /// Lifting and modes of a reduced model.
 #[derive(Clone, Debug)]
@@ -136,6 +136,9 @@ pub struct RomWork {
     pub steps: usize,
     pub iterations: usize,
     pub evaluations: usize,
+    /// Predictor residuals taken from the converged one by a pass over the lines
+    /// ([`Rom::incremental_predictor`]), not counted in `evaluations`.
+    pub line_passes: usize,
     /// Evaluations with the tangent (and its factorisation).
     pub tangents: usize,
     pub cutbacks: usize,
@@ -346,8 +349,18 @@ pub struct Rom {
     /// fresh tangent at the predictor and at every Newton iteration. The equations and
     /// tolerances are the same; only the path to them differs.
     pub reuse_tangent: bool,
+    /// The predictor's residual at the converged state under the new step's data taken
+    /// from the residual stored there ([`Rom::residual_from_converged`]: only the lines
+    /// and the inertia depend on the step's data) instead of a full evaluation. The same
+    /// residual to rounding; with hyper-reduction and a kept factorisation only.
+    pub incremental_predictor: bool,
     /// The kept factorisation (with `reuse_tangent`): a cache, not part of the state.
     factor: Option<Factor>,
+    /// The residual of the last successful evaluation.
+    last_r: Vec<f64>,
+    /// After a step: the converged (q, π), d and the residual there under the step's
+    /// data (`last_step`). A cache, not part of the state.
+    converged_r: Option<(Vec<f64>, f64, Vec<f64>)>,
     /// Reduced iterations and tangents (factorisations) of the last step or
     /// initialisation, the FMU's solver counters.
     step_counts: [u64; 2],
@@ -385,6 +398,68 @@ struct SavedState {
     factor: Option<Factor>,
     step_counts: [u64; 2],
     next_step: f64,
+    last_step: Option<StepData>,
+    converged_r: Option<(Vec<f64>, f64, Vec<f64>)>,
+}
+
+/// Writes a step's data into a state (`Rom::save_state`).
+fn write_step(w: &mut Writer, sd: &StepData) {
+    w.f64(sd.d);
+    w.vec(&sd.load.activation);
+    w.u64(sd.load.r0.len() as u64);
+    for r0 in &sd.load.r0 {
+        w.flag(r0.is_some());
+        w.f64(r0.unwrap_or(0.0));
+    }
+    w.flag(sd.load.rate.is_some());
+    if let Some((c, h)) = &sd.load.rate {
+        w.f64(*c);
+        w.vec(h);
+    }
+    w.flag(sd.inertia.is_some());
+    if let Some((c, hq, hd)) = &sd.inertia {
+        w.f64(*c);
+        w.vec(hq);
+        w.f64(*hd);
+    }
+    w.flag(sd.dt.is_some());
+    w.f64(sd.dt.unwrap_or(0.0));
+}
+
+/// Reads what [`write_step`] wrote.
+fn read_step(r: &mut codec::Reader) -> Result<StepData, CodecError> {
+    let d = r.f64()?;
+    let activation = r.vec()?;
+    let n = r.u64()? as usize;
+    let mut r0 = Vec::with_capacity(n.min(1 << 20));
+    for _ in 0..n {
+        let some = r.flag()?;
+        let v = r.f64()?;
+        r0.push(some.then_some(v));
+    }
+    let rate = if r.flag()? {
+        Some((r.f64()?, r.vec()?))
+    } else {
+        None
+    };
+    let inertia = if r.flag()? {
+        Some((r.f64()?, r.vec()?, r.f64()?))
+    } else {
+        None
+    };
+    let some = r.flag()?;
+    let dt = r.f64()?;
+    Ok(StepData {
+        d,
+        load: Load {
+            activation,
+            r0,
+            rate,
+            inertia: None,
+        },
+        inertia,
+        dt: some.then_some(dt),
+    })
 }
 
 /// Per-step data of the reduced residual.
@@ -635,7 +710,10 @@ impl Rom {
             last_step: None,
             bc_mm: 0.0,
             reuse_tangent: true,
+            incremental_predictor: true,
             factor: None,
+            last_r: Vec::new(),
+            converged_r: None,
             step_counts: [0; 2],
             next_step: 0.0,
             work: RomWork::default(),
@@ -869,6 +947,7 @@ impl Rom {
         }
         self.reaction = reaction;
         self.reaction_var = reaction_var;
+        self.last_r.clone_from(&r);
         Ok(RedEval { r, k: kq, g })
     }
 
@@ -1018,6 +1097,85 @@ impl Rom {
             }
         }
         Ok((reaction, var))
+    }
+
+    /// The reduced residual at the converged state (z, d) under the step data `new`, from
+    /// the residual `r_old` stored there under `old`. Only the lines' forces and the
+    /// inertia depend on the step data; the elements' isochoric and pressure terms and
+    /// the constraint rows are those of the same state. So
+    /// `r_new = r_old + Σ_e w_e V_eᵀ (f_lines(new) − f_lines(old)) + M_r-terms(new − old)`:
+    /// one pass over the sampled elements' lines, no element kernel.
+    fn residual_from_converged(
+        &mut self,
+        samples: &[Sample],
+        z: &[f64],
+        d: f64,
+        r_old: &[f64],
+        old: &StepData,
+        new: &StepData,
+    ) -> Vec<f64> {
+        let k = self.basis.k();
+        let q = &z[..k];
+        let sys = &self.muscle.simulation().sys;
+        node_displacements(self.vnode.as_ref(), q, d, self.unode.as_mut());
+        self.fnode.fill(0.0);
+        let mut f = Vec24::zeros();
+        for (si, s) in samples.iter().enumerate() {
+            let hosted = &sys.hosted[s.e];
+            if hosted.is_empty() {
+                continue;
+            }
+            let h = &sys.mesh.hexes[s.e];
+            let sn = self.sample_nodes[si];
+            let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+                let X = sys.mesh.nodes[h.nodes[a]];
+                std::array::from_fn(|c| X[c] + self.unode[(3 * sn[a] + c, 0)])
+            });
+            f.fill(0.0);
+            let mut changed = false;
+            for &i in hosted {
+                let l = sys.lines[i].length(&x);
+                let (n_new, _) = sys.line_force(i, l, &new.load);
+                let (n_old, _) = sys.line_force(i, l, &old.load);
+                if n_new != n_old {
+                    // The line's force is n ∂l/∂x: linear in n.
+                    sys.lines[i].add_force(&x, n_new - n_old, 0.0, &mut f, None);
+                    changed = true;
+                }
+            }
+            if changed {
+                for a in 0..8 {
+                    for c in 0..3 {
+                        self.fnode[(3 * sn[a] + c, 0)] += s.w * f[3 * a + c];
+                    }
+                }
+            }
+        }
+        let mut t = Mat::<f64>::zeros(k + 1, 1);
+        matmul(
+            t.as_mut(),
+            Accum::Replace,
+            self.vnode.as_ref().transpose(),
+            self.fnode.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let mut r = r_old.to_vec();
+        for j in 0..k {
+            r[j] += t[(j, 0)];
+        }
+        for (sd, sign) in [(new, 1.0), (old, -1.0)] {
+            if let Some((c, hq, hd)) = &sd.inertia {
+                for i in 0..k {
+                    let mut m = self.mg[i] * (c * d + hd);
+                    for j in 0..k {
+                        m += self.mq[i * k + j] * (c * q[j] + hq[j]);
+                    }
+                    r[i] += sign * m;
+                }
+            }
+        }
+        r
     }
 
     /// Reduced residual and tangent at (q, d) under a static load built from the given
@@ -1192,17 +1350,42 @@ impl Rom {
                 None
             };
             let want = kept.is_none();
-            if let Ok(e) = self.evaluate(&z0, &pred, want) {
+            // The residual at the converged state under the new data: from the one stored
+            // there when that is this state's (no element kernel), else evaluated.
+            let stored = self.incremental_predictor
+                && !want
+                && self.samples.is_some()
+                && self.last_step.is_some()
+                && matches!(&self.converged_r, Some((zc, dc, _)) if *zc == z0 && *dc == d0);
+            let pre = if stored {
+                let samples = self.samples.take().unwrap_or_default();
+                let (zc, dc, r_old) = self.converged_r.take().unwrap_or_default();
+                let old = self.last_step.take();
+                let r = old
+                    .as_ref()
+                    .map(|old| self.residual_from_converged(&samples, &z0, d0, &r_old, old, &pred));
+                self.samples = Some(samples);
+                self.converged_r = Some((zc, dc, r_old));
+                self.last_step = old;
+                self.work.line_passes += 1;
+                r.map(|r| (r, None, None))
+            } else {
+                self.evaluate(&z0, &pred, want)
+                    .ok()
+                    .map(|e| (e.r, e.k, e.g))
+            };
+            if let Some((r_pred, kmat, gvec)) = pre {
                 let f = match kept {
                     Some(f) => Some(f),
                     None => {
-                        let (mut lu, g) = (e.k.unwrap_or_default(), e.g.unwrap_or_default());
+                        let (mut lu, g) = (kmat.unwrap_or_default(), gvec.unwrap_or_default());
                         let mut piv = vec![0; n];
                         lu_factor(&mut lu, n, &mut piv).then_some(Factor { lu, piv, g, dt })
                     }
                 };
                 if let Some(f) = f {
-                    let mut dq: Vec<f64> = (0..n).map(|i| -(e.r[i] + f.g[i] * (d - d0))).collect();
+                    let mut dq: Vec<f64> =
+                        (0..n).map(|i| -(r_pred[i] + f.g[i] * (d - d0))).collect();
                     lu_solve(&f.lu, n, &f.piv, &mut dq);
                     if dq.iter().all(|v| v.is_finite()) {
                         for (a, b) in self.q.iter_mut().chain(self.pi.iter_mut()).zip(&dq) {
@@ -1237,6 +1420,10 @@ impl Rom {
                 self.activation = act.to_vec();
                 self.work.steps += 1;
                 self.last_step = Some(sd);
+                // The solver ended on an evaluation at the converged state.
+                let mut zc = self.q.clone();
+                zc.extend_from_slice(&self.pi);
+                self.converged_r = Some((zc, d, self.last_r.clone()));
                 Ok(())
             }
             Err(e) => {
@@ -1319,6 +1506,7 @@ impl Rom {
         self.q = vec![0.0; k];
         self.pi = vec![0.0; self.basis.kp()];
         self.d = 0.0;
+        self.converged_r = None;
         self.memory.iter_mut().for_each(|m| *m = Memory::default());
         self.muscle
             .simulation_mut()
@@ -1369,6 +1557,7 @@ impl Rom {
         let (q0, pi0) = (std::mem::take(&mut self.q), std::mem::take(&mut self.pi));
         self.q = q.to_vec();
         self.pi = pi.to_vec();
+        self.converged_r = None;
         let mut z = self.q.clone();
         z.push(self.d);
         let sd = self.static_step();
@@ -1687,6 +1876,19 @@ impl Rom {
         w.u64(self.step_counts[0]);
         w.u64(self.step_counts[1]);
         w.f64(self.next_step);
+        // The last step's data and the residual stored at its converged state: the next
+        // step's predictor starts from them (`incremental_predictor`), so a restored
+        // model continues bit-identically.
+        w.flag(self.last_step.is_some());
+        if let Some(sd) = &self.last_step {
+            write_step(&mut w, sd);
+        }
+        w.flag(self.converged_r.is_some());
+        if let Some((z, d, r)) = &self.converged_r {
+            w.vec(z);
+            w.f64(*d);
+            w.vec(r);
+        }
         w.seal(Content::RomState, ROM_STATE_VERSION)
     }
 
@@ -1728,6 +1930,16 @@ impl Rom {
             };
             let step_counts = [r.u64()?, r.u64()?];
             let next_step = r.f64()?;
+            let last_step = if r.flag()? {
+                Some(read_step(&mut r)?)
+            } else {
+                None
+            };
+            let converged_r = if r.flag()? {
+                Some((r.vec()?, r.f64()?, r.vec()?))
+            } else {
+                None
+            };
             Ok(SavedState {
                 k,
                 kp,
@@ -1745,6 +1957,8 @@ impl Rom {
                 factor,
                 step_counts,
                 next_step,
+                last_step,
+                converged_r,
             })
         };
         let st = read().map_err(|e| bad(&e))?;
@@ -1765,7 +1979,18 @@ impl Rom {
                     && f.piv.len() == n
                     && f.piv.iter().all(|&p| p < n)
                     && f.g.len() == n
-            });
+            })
+            && st.last_step.as_ref().is_none_or(|sd| {
+                let nl = self.memory.len();
+                sd.load.activation.len() == nl
+                    && sd.load.r0.len() == nl
+                    && sd.load.rate.as_ref().is_none_or(|(_, h)| h.len() == nl)
+                    && sd.inertia.as_ref().is_none_or(|(_, hq, _)| hq.len() == k)
+            })
+            && st
+                .converged_r
+                .as_ref()
+                .is_none_or(|(z, _, r)| z.len() == n && r.len() == n);
         if !fits {
             return Err(bad(&"the state is of other bases or another mesh"));
         }
@@ -1783,7 +2008,8 @@ impl Rom {
         self.factor = st.factor;
         self.step_counts = st.step_counts;
         self.next_step = st.next_step;
-        self.last_step = None;
+        self.last_step = st.last_step;
+        self.converged_r = st.converged_r;
         Ok(())
     }
 
