@@ -2,8 +2,11 @@
 //! per communication step and the work counters, for profiling the reduced model alone.
 //!
 //! ```sh
-//! cargo run --release --example rom_gait -- results/rom/default.rom [repeats (5)]
+//! cargo run --release --example rom_gait -- results/rom/default.rom [repeats (5)] [--evaluated-predictor]
 //! ```
+//!
+//! `--evaluated-predictor` evaluates every predictor residual instead of taking it from the
+//! converged one (`Rom::incremental_predictor` off), for the comparison.
 
 use std::time::Instant;
 
@@ -12,7 +15,9 @@ use myofem::rom::TrainedRom;
 use myofem::scenes::gait_inputs;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let evaluated = args.iter().any(|a| a == "--evaluated-predictor");
+    args.retain(|a| a != "--evaluated-predictor");
     let path = args.first().ok_or("usage: rom_gait FILE.rom [repeats]")?;
     let repeats: usize = args.get(1).map_or(Ok(5), |s| s.parse())?;
     let trained = TrainedRom::read(std::path::Path::new(path))?;
@@ -20,6 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let h = 0.01;
     for r in 0..repeats {
         let mut rom = trained.rom(&cfg)?;
+        rom.incremental_predictor = !evaluated;
         rom.initialize(&gait_inputs(0.0))?;
         let (mut step_s, mut out_s, mut fmax) = (0.0, 0.0, 0.0f64);
         for k in 0..100 {
