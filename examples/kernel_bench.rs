@@ -47,69 +47,30 @@ fn main() {
     let free = Volumetric { kappa: 0.0 };
     let (mut f, mut k) = (Vec24::zeros(), Mat24::zeros());
     let n = 200_000;
+    // One mixed hex8 call on the element, with or without the tangent.
+    let mut element = |vol: &Volumetric, tangent: bool| {
+        let k = if tangent { Some(&mut k) } else { None };
+        let out = hex8(
+            &r,
+            black_box(&x),
+            &mat,
+            vol,
+            0.01,
+            Formulation::Mixed,
+            &mut f,
+            k,
+        );
+        black_box(out.ok());
+    };
     let rows = [
-        (
-            "hex8 residual",
-            median_ns(
-                || {
-                    black_box(
-                        hex8(
-                            &r,
-                            black_box(&x),
-                            &mat,
-                            &vol,
-                            0.01,
-                            Formulation::Mixed,
-                            &mut f,
-                            None,
-                        )
-                        .ok(),
-                    );
-                },
-                n,
-            ),
-        ),
+        ("hex8 residual", median_ns(|| element(&vol, false), n)),
         (
             "hex8 residual, kappa = 0 (reduced model)",
-            median_ns(
-                || {
-                    black_box(
-                        hex8(
-                            &r,
-                            black_box(&x),
-                            &mat,
-                            &free,
-                            0.01,
-                            Formulation::Mixed,
-                            &mut f,
-                            None,
-                        )
-                        .ok(),
-                    );
-                },
-                n,
-            ),
+            median_ns(|| element(&free, false), n),
         ),
         (
             "hex8 residual + tangent",
-            median_ns(
-                || {
-                    black_box(
-                        hex8(
-                            &r,
-                            black_box(&x),
-                            &mat,
-                            &vol,
-                            0.01,
-                            Formulation::Mixed,
-                            &mut f,
-                            Some(&mut k),
-                        )
-                        .ok(),
-                    );
-                },
-                n / 4,
-            ),
+            median_ns(|| element(&vol, true), n / 4),
         ),
         (
             "Mooney-Rivlin stress at a point",

@@ -21,6 +21,48 @@ fn distorted_hex(rng: &mut Rng) -> [[f64; 3]; 8] {
     })
 }
 
+/// The residual f against central differences of the energy and the tangent k against
+/// central differences of the residual (residual-only calls), at x.
+#[allow(clippy::too_many_arguments)]
+fn check_against_differences(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    vol: &Volumetric,
+    lambda: f64,
+    form: Formulation,
+    f: &Vec24,
+    k: &Mat24,
+) {
+    let h = 1e-6;
+    let mut fp = Vec24::zeros();
+    let mut fm = Vec24::zeros();
+    for b in 0..24 {
+        let mut xp = *x;
+        xp[b / 3][b % 3] += h;
+        let mut xm = *x;
+        xm[b / 3][b % 3] -= h;
+        let ep = hex8(r, &xp, mat, vol, lambda, form, &mut fp, None).unwrap();
+        let em = hex8(r, &xm, mat, vol, lambda, form, &mut fm, None).unwrap();
+        // residual = ∂Π/∂x
+        let fd_e = (ep.energy - em.energy) / (2.0 * h);
+        assert!(
+            (fd_e - f[b]).abs() < 1e-6 * (1.0 + f.amax()),
+            "f[{b}]: {fd_e} vs {}",
+            f[b]
+        );
+        // tangent = ∂f/∂x
+        for a in 0..24 {
+            let fd = (fp[a] - fm[a]) / (2.0 * h);
+            assert!(
+                (fd - k[(a, b)]).abs() < 1e-5 * (1.0 + k.amax()),
+                "K[{a},{b}]: {fd} vs {}",
+                k[(a, b)]
+            );
+        }
+    }
+}
+
 fn check_element(form: Formulation) {
     let mut rng = Rng(3);
     let X = distorted_hex(&mut rng);
@@ -48,33 +90,7 @@ fn check_element(form: Formulation) {
     assert!((out.energy - only.energy).abs() < 1e-12 * (1.0 + out.energy.abs()));
     let dv_gap = (0..24).fold(0.0f64, |m, i| m.max((out.dv[i] - only.dv[i]).abs()));
     assert!(dv_gap < 1e-12, "dv differs by {dv_gap:e}");
-    let h = 1e-6;
-    let mut fp = Vec24::zeros();
-    let mut fm = Vec24::zeros();
-    for b in 0..24 {
-        let mut xp = x;
-        xp[b / 3][b % 3] += h;
-        let mut xm = x;
-        xm[b / 3][b % 3] -= h;
-        let ep = hex8(&r, &xp, &mat, &vol, lambda, form, &mut fp, None).unwrap();
-        let em = hex8(&r, &xm, &mat, &vol, lambda, form, &mut fm, None).unwrap();
-        // residual = ∂Π/∂x
-        let fd_e = (ep.energy - em.energy) / (2.0 * h);
-        assert!(
-            (fd_e - f[b]).abs() < 1e-6 * (1.0 + f.amax()),
-            "f[{b}]: {fd_e} vs {}",
-            f[b]
-        );
-        // tangent = ∂f/∂x
-        for a in 0..24 {
-            let fd = (fp[a] - fm[a]) / (2.0 * h);
-            assert!(
-                (fd - k[(a, b)]).abs() < 1e-5 * (1.0 + k.amax()),
-                "K[{a},{b}]: {fd} vs {}",
-                k[(a, b)]
-            );
-        }
-    }
+    check_against_differences(&r, &x, &mat, &vol, lambda, form, &f, &k);
     assert!((k - k.transpose()).amax() < 1e-9 * k.amax());
     assert!(out.theta > 0.0);
 }
@@ -130,29 +146,7 @@ fn mixed_hex8_matches_finite_differences_near_isochoric() {
     .unwrap();
     assert!((f - f_only).norm() < 1e-12 * f.norm());
     assert!((out.energy - only.energy).abs() < 1e-12 * (1.0 + out.energy.abs()));
-    let h = 1e-6;
-    for b in 0..24 {
-        let (mut xp, mut xm) = (x, x);
-        xp[b / 3][b % 3] += h;
-        xm[b / 3][b % 3] -= h;
-        let (mut fp, mut fm) = (Vec24::zeros(), Vec24::zeros());
-        let ep = hex8(&r, &xp, &mat, &vol, 0.1, Formulation::Mixed, &mut fp, None).unwrap();
-        let em = hex8(&r, &xm, &mat, &vol, 0.1, Formulation::Mixed, &mut fm, None).unwrap();
-        let fd_e = (ep.energy - em.energy) / (2.0 * h);
-        assert!(
-            (fd_e - f[b]).abs() < 1e-6 * (1.0 + f.amax()),
-            "f[{b}]: {fd_e} vs {}",
-            f[b]
-        );
-        for a in 0..24 {
-            let fd = (fp[a] - fm[a]) / (2.0 * h);
-            assert!(
-                (fd - k[(a, b)]).abs() < 1e-5 * (1.0 + k.amax()),
-                "K[{a},{b}]: {fd} vs {}",
-                k[(a, b)]
-            );
-        }
-    }
+    check_against_differences(&r, &x, &mat, &vol, 0.1, Formulation::Mixed, &f, &k);
 }
 
 #[test]

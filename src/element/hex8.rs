@@ -338,18 +338,6 @@ fn hex8_residual_mixed(
     lambda: f64,
     f: &mut Vec24,
 ) -> Result<Hex8Out, KernelError> {
-    residual_mixed(r, x, mat, vol, lambda, f)
-}
-
-#[inline(always)]
-fn residual_mixed(
-    r: &Hex8Ref,
-    x: &[[f64; 3]; 8],
-    mat: &MooneyRivlin,
-    vol: &Volumetric,
-    lambda: f64,
-    f: &mut Vec24,
-) -> Result<Hex8Out, KernelError> {
     let xc: [[f64; 8]; 3] = std::array::from_fn(|i| std::array::from_fn(|a| x[a][i]));
     // Σ_q w P ∇N_a and g_a, by component i and node a.
     let mut fc = [[0.0f64; 8]; 3];

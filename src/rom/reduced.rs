@@ -222,6 +222,16 @@ fn node_displacements(vnode: MatRef<f64>, q: &[f64], d: f64, out: faer::MatMut<f
     matmul(out, Accum::Replace, vnode, zq.as_ref(), 1.0, Par::Seq);
 }
 
+/// Nodal positions of sampled element `e`, its nodes `sn` as rows of the sampled-node
+/// displacements `u` ([`node_displacements`]).
+fn sample_positions(sys: &FeSystem, e: usize, sn: &[usize; 8], u: &Mat<f64>) -> [[f64; 3]; 8] {
+    let h = &sys.mesh.hexes[e];
+    std::array::from_fn(|a| {
+        let X = sys.mesh.nodes[h.nodes[a]];
+        std::array::from_fn(|c| X[c] + u[(3 * sn[a] + c, 0)])
+    })
+}
+
 /// Dense LU with partial pivoting of a k × k row-major matrix (in place).
 fn lu_factor(a: &mut [f64], n: usize, piv: &mut [usize]) -> bool {
     for c in 0..n {
@@ -786,11 +796,7 @@ impl Rom {
         for &i in &self.lines {
             let host = sys.mesh.lines[i].host;
             let sn = self.sample_nodes[self.sample_of[host] as usize];
-            let h = &sys.mesh.hexes[host];
-            let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
-                let X = sys.mesh.nodes[h.nodes[a]];
-                std::array::from_fn(|c| X[c] + u[(3 * sn[a] + c, 0)])
-            });
+            let x = sample_positions(sys, host, &sn, &u);
             out[i] = sys.lines[i].length(&x);
         }
         out
@@ -983,13 +989,9 @@ impl Rom {
         self.fnode.fill(0.0);
         for (si, s) in samples.iter().enumerate() {
             let e = s.e;
-            let h = &sys.mesh.hexes[e];
             let rows = 24 * si;
             let sn = self.sample_nodes[si];
-            let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
-                let X = sys.mesh.nodes[h.nodes[a]];
-                std::array::from_fn(|c| X[c] + self.unode[(3 * sn[a] + c, 0)])
-            });
+            let x = sample_positions(sys, e, &sn, &self.unode);
             let (lambda, vol) = if kp > 0 {
                 (s.pe.iter().zip(pi).map(|(a, b)| a * b).sum(), &free_vol)
             } else {
@@ -1054,15 +1056,7 @@ impl Rom {
         }
         // [V_n | ℓ_n]ᵀ (Σ w f) over the node rows: the reduced force Σ w V_eᵀ f_e and
         // the element part of the variational reaction Σ w ℓ_eᵀ f_e.
-        let mut t = Mat::<f64>::zeros(k + 1, 1);
-        matmul(
-            t.as_mut(),
-            Accum::Replace,
-            self.vnode.as_ref().transpose(),
-            self.fnode.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        let t = self.project_fnode();
         for j in 0..k {
             r[j] += t[(j, 0)];
         }
@@ -1099,6 +1093,21 @@ impl Rom {
         Ok((reaction, var))
     }
 
+    /// [V_n | ℓ_n]ᵀ over the sampled nodes' forces `fnode`: the reduced force (rows 0..k)
+    /// and the tendon end's (row k).
+    fn project_fnode(&self) -> Mat<f64> {
+        let mut t = Mat::<f64>::zeros(self.basis.k() + 1, 1);
+        matmul(
+            t.as_mut(),
+            Accum::Replace,
+            self.vnode.as_ref().transpose(),
+            self.fnode.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        t
+    }
+
     /// The reduced residual at the converged state (z, d) under the step data `new`, from
     /// the residual `r_old` stored there under `old`. Only the lines' forces and the
     /// inertia depend on the step data; the elements' isochoric and pressure terms and
@@ -1125,12 +1134,8 @@ impl Rom {
             if hosted.is_empty() {
                 continue;
             }
-            let h = &sys.mesh.hexes[s.e];
             let sn = self.sample_nodes[si];
-            let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
-                let X = sys.mesh.nodes[h.nodes[a]];
-                std::array::from_fn(|c| X[c] + self.unode[(3 * sn[a] + c, 0)])
-            });
+            let x = sample_positions(sys, s.e, &sn, &self.unode);
             f.fill(0.0);
             let mut changed = false;
             for &i in hosted {
@@ -1151,15 +1156,7 @@ impl Rom {
                 }
             }
         }
-        let mut t = Mat::<f64>::zeros(k + 1, 1);
-        matmul(
-            t.as_mut(),
-            Accum::Replace,
-            self.vnode.as_ref().transpose(),
-            self.fnode.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        let t = self.project_fnode();
         let mut r = r_old.to_vec();
         for j in 0..k {
             r[j] += t[(j, 0)];
