@@ -18,7 +18,9 @@
 
 use super::{flat, Mat3, Tangent};
 
-/// (J^{-2/3}, J^{-4/3}) from one cube root (much cheaper than two `powf`).
+/// (J^{-2/3}, J^{-4/3}): near J = 1 (the tissue's range) from a Taylor start and two
+/// Newton steps, which is cheaper than the library's cube root; else from one cube root
+/// (much cheaper than two `powf`).
 #[inline]
 fn j_powers(J: f64) -> (f64, f64) {
     let e = J - 1.0;

@@ -369,7 +369,8 @@ pub struct Rom {
     /// The residual of the last successful evaluation.
     last_r: Vec<f64>,
     /// After a step: the converged (q, π), d and the residual there under the step's
-    /// data (`last_step`). A cache, not part of the state.
+    /// data (`last_step`), for the next step's predictor. Saved with the state, so that a
+    /// restored model takes the same predictor.
     converged_r: Option<(Vec<f64>, f64, Vec<f64>)>,
     /// Reduced iterations and tangents (factorisations) of the last step or
     /// initialisation, the FMU's solver counters.
