@@ -4,7 +4,7 @@
 mod common;
 use common::{mask, Rng};
 use myofem::assembly::{FeSystem, Load};
-use myofem::element::hex8::{hex8, Formulation, Hex8Ref, Mat24, Vec24, NODE_XI};
+use myofem::element::hex8::{hex8, Formulation, Hex8Out, Hex8Ref, Mat24, Vec24, NODE_XI};
 use myofem::element::line::LineGeom;
 use myofem::material::mooney_rivlin::{MooneyRivlin, Volumetric};
 use myofem::mesh::{LineElement, LineKind, Mesh, Tissue};
@@ -63,6 +63,30 @@ fn check_against_differences(
     }
 }
 
+/// Both kernel paths at x (with the tangent, and the residual-only one, a separate code
+/// path): the same force, volume ratio, pressure, energy and ∂v/∂x; then the residual and
+/// tangent against finite differences. Returns the tangent call's output and tangent.
+fn check_kernel(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    vol: &Volumetric,
+    lambda: f64,
+    form: Formulation,
+) -> (Hex8Out, Mat24) {
+    let (mut f, mut k, mut f_only) = (Vec24::zeros(), Mat24::zeros(), Vec24::zeros());
+    let out = hex8(r, x, mat, vol, lambda, form, &mut f, Some(&mut k)).unwrap();
+    let only = hex8(r, x, mat, vol, lambda, form, &mut f_only, None).unwrap();
+    assert!((f - f_only).norm() < 1e-12 * f.norm());
+    assert!((out.theta - only.theta).abs() < 1e-14);
+    assert!((out.pressure - only.pressure).abs() < 1e-12 * (1.0 + out.pressure.abs()));
+    assert!((out.energy - only.energy).abs() < 1e-12 * (1.0 + out.energy.abs()));
+    let dv_gap = (0..24).fold(0.0f64, |m, i| m.max((out.dv[i] - only.dv[i]).abs()));
+    assert!(dv_gap < 1e-12, "dv differs by {dv_gap:e}");
+    check_against_differences(r, x, mat, vol, lambda, form, &f, &k);
+    (out, k)
+}
+
 fn check_element(form: Formulation) {
     let mut rng = Rng(3);
     let X = distorted_hex(&mut rng);
@@ -77,20 +101,7 @@ fn check_element(form: Formulation) {
             X[a][2] + 0.1 * rng.symmetric(),
         ]
     });
-    let mut f = Vec24::zeros();
-    let mut k = Mat24::zeros();
-    let out = hex8(&r, &x, &mat, &vol, lambda, form, &mut f, Some(&mut k)).unwrap();
-    let mut f_only = Vec24::zeros();
-    let only = hex8(&r, &x, &mat, &vol, lambda, form, &mut f_only, None).unwrap();
-    // The residual-only kernel is a separate code path: the same force, volume ratio,
-    // pressure, energy and ∂v/∂x.
-    assert!((f - f_only).norm() < 1e-12 * f.norm());
-    assert!((out.theta - only.theta).abs() < 1e-14);
-    assert!((out.pressure - only.pressure).abs() < 1e-12 * (1.0 + out.pressure.abs()));
-    assert!((out.energy - only.energy).abs() < 1e-12 * (1.0 + out.energy.abs()));
-    let dv_gap = (0..24).fold(0.0f64, |m, i| m.max((out.dv[i] - only.dv[i]).abs()));
-    assert!(dv_gap < 1e-12, "dv differs by {dv_gap:e}");
-    check_against_differences(&r, &x, &mat, &vol, lambda, form, &f, &k);
+    let (out, k) = check_kernel(&r, &x, &mat, &vol, lambda, form);
     assert!((k - k.transpose()).amax() < 1e-9 * k.amax());
     assert!(out.theta > 0.0);
 }
@@ -121,32 +132,7 @@ fn mixed_hex8_matches_finite_differences_near_isochoric() {
         let J = r.deformation_gradient(q, &x).determinant();
         assert!((J - 1.0).abs() <= 0.05, "Gauss point {q}: J = {J}");
     }
-    let (mut f, mut k, mut f_only) = (Vec24::zeros(), Mat24::zeros(), Vec24::zeros());
-    let out = hex8(
-        &r,
-        &x,
-        &mat,
-        &vol,
-        0.1,
-        Formulation::Mixed,
-        &mut f,
-        Some(&mut k),
-    )
-    .unwrap();
-    let only = hex8(
-        &r,
-        &x,
-        &mat,
-        &vol,
-        0.1,
-        Formulation::Mixed,
-        &mut f_only,
-        None,
-    )
-    .unwrap();
-    assert!((f - f_only).norm() < 1e-12 * f.norm());
-    assert!((out.energy - only.energy).abs() < 1e-12 * (1.0 + out.energy.abs()));
-    check_against_differences(&r, &x, &mat, &vol, 0.1, Formulation::Mixed, &f, &k);
+    check_kernel(&r, &x, &mat, &vol, 0.1, Formulation::Mixed);
 }
 
 #[test]

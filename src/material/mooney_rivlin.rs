@@ -90,19 +90,15 @@ impl MooneyRivlin {
     /// ∂²J /∂F_iJ∂F_kL = J (G_iJ G_kL − G_iL G_kJ)
     /// ```
     pub fn evaluate(&self, k: &Kinematics, tangent: bool) -> (f64, Mat3, Option<Tangent>) {
-        let (energy, P) = self.energy_stress(k);
+        let st = self.stress_parts(k);
         if !tangent {
-            return (energy, P, None);
+            return (st.energy, st.P, None);
         }
         let (F, G, C, J, I1, I2) = (&k.F, &k.G, &k.C, k.J, k.I1, k.I2);
         let (a, b) = (self.a, self.b);
         let (j23, j43) = (k.j23, k.j43);
-        let p2 = b * j43;
-        let p1 = a * j23;
-        let pJ = -2.0 / 3.0 * a * j23 * I1 / J - 4.0 / 3.0 * b * j43 * I2 / J;
-        let dI1 = 2.0 * F;
-        let dI2 = 2.0 * (I1 * F - F * C);
-        let dJ = J * G;
+        let (p1, p2, pJ) = (st.p1, st.p2, st.pJ);
+        let (dI1, dI2, dJ) = (st.dI1, st.dI2, st.dJ);
         let p1J = -2.0 / 3.0 * a * j23 / J;
         let p2J = -4.0 / 3.0 * b * j43 / J;
         let pJJ = 10.0 / 9.0 * a * j23 * I1 / (J * J) + 28.0 / 9.0 * b * j43 * I2 / (J * J);
@@ -142,7 +138,7 @@ impl MooneyRivlin {
                 }
             }
         }
-        (energy, P, Some(A))
+        (st.energy, st.P, Some(A))
     }
 }
 
@@ -151,6 +147,14 @@ impl MooneyRivlin {
     /// residual kernels' call, inlined there).
     #[inline(always)]
     pub fn energy_stress(&self, k: &Kinematics) -> (f64, Mat3) {
+        let st = self.stress_parts(k);
+        (st.energy, st.P)
+    }
+
+    /// ψ, the derivatives of ψ in (I₁, I₂, J), those of the invariants in F, and P: what
+    /// the stress and the tangent share.
+    #[inline(always)]
+    fn stress_parts(&self, k: &Kinematics) -> StressParts {
         let (F, G, C, J, I1, I2) = (&k.F, &k.G, &k.C, k.J, k.I1, k.I2);
         let (a, b) = (self.a, self.b);
         let (j23, j43) = (k.j23, k.j43);
@@ -159,12 +163,33 @@ impl MooneyRivlin {
         let p1 = a * j23;
         let p2 = b * j43;
         let pJ = -2.0 / 3.0 * a * j23 * I1 / J - 4.0 / 3.0 * b * j43 * I2 / J;
-        let FC = F * C;
         let dI1 = 2.0 * F;
-        let dI2 = 2.0 * (I1 * F - FC);
+        let dI2 = 2.0 * (I1 * F - F * C);
         let dJ = J * G;
-        (energy, p1 * dI1 + p2 * dI2 + pJ * dJ)
+        let P = p1 * dI1 + p2 * dI2 + pJ * dJ;
+        StressParts {
+            energy,
+            P,
+            p1,
+            p2,
+            pJ,
+            dI1,
+            dI2,
+            dJ,
+        }
     }
+}
+
+/// See [`MooneyRivlin::stress_parts`].
+struct StressParts {
+    energy: f64,
+    P: Mat3,
+    p1: f64,
+    p2: f64,
+    pJ: f64,
+    dI1: Mat3,
+    dI2: Mat3,
+    dJ: Mat3,
 }
 
 /// Kinematic quantities of one deformation gradient shared by energy, stress, tangent

@@ -931,11 +931,7 @@ impl Rom {
                         var += self.mg[j] * (c * q[j] + hq[j]);
                     }
                     for i in 0..k {
-                        let mut s = self.mg[i] * (c * sd.d + hd);
-                        for j in 0..k {
-                            s += self.mq[i * k + j] * (c * q[j] + hq[j]);
-                        }
-                        r[i] += s;
+                        r[i] += self.inertia_row(i, q, sd.d, (*c, hq, *hd));
                         if let Some(kq) = kq.as_mut() {
                             for j in 0..k {
                                 kq[i * n + j] += c * self.mq[i * k + j];
@@ -1164,16 +1160,23 @@ impl Rom {
         }
         for (sd, sign) in [(new, 1.0), (old, -1.0)] {
             if let Some((c, hq, hd)) = &sd.inertia {
-                for i in 0..k {
-                    let mut m = self.mg[i] * (c * d + hd);
-                    for j in 0..k {
-                        m += self.mq[i * k + j] * (c * q[j] + hq[j]);
-                    }
-                    r[i] += sign * m;
+                for (i, ri) in r.iter_mut().enumerate().take(k) {
+                    *ri += sign * self.inertia_row(i, q, d, (*c, hq, *hd));
                 }
             }
         }
         r
+    }
+
+    /// Row i of the reduced inertia force [Vᵀ M V | Vᵀ M ℓ] (c (q, d) + (h_q, h_d)) of a
+    /// Houbolt step's data (c, h_q, h_d).
+    fn inertia_row(&self, i: usize, q: &[f64], d: f64, (c, hq, hd): (f64, &[f64], f64)) -> f64 {
+        let k = self.basis.k();
+        let mut s = self.mg[i] * (c * d + hd);
+        for j in 0..k {
+            s += self.mq[i * k + j] * (c * q[j] + hq[j]);
+        }
+        s
     }
 
     /// Reduced residual and tangent at (q, d) under a static load built from the given
