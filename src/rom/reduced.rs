@@ -1666,7 +1666,7 @@ impl Rom {
         act_at: &dyn Fn(f64) -> Vec<f64>,
         plan: Option<&[f64]>,
     ) -> Result<(), ModelError> {
-        let backup = self.save_state();
+        let backup = self.snapshot();
         let work0 = (self.work.iterations, self.work.tangents);
         let (l0, v) = (u.mtu_length * 1e3 - self.l_ref_mm, u.mtu_velocity * 1e3);
         let gap = self.bc_mm - l0;
@@ -1674,8 +1674,7 @@ impl Rom {
         if self.step_tol > 0.0 && self.integrator == IntegratorKind::Houbolt && plan.is_none() {
             let r = self.advance_controlled(t, h, &bc, act_at);
             if let Err(e) = r {
-                self.load_state(&backup)
-                    .expect("the state saved at the start of the step");
+                self.restore(backup);
                 return Err(ModelError::NotConverged(format!(
                     "reduced step t = {t} s, h = {h} s: {e}"
                 )));
@@ -1727,8 +1726,7 @@ impl Rom {
                 }
                 Err(e) => {
                     if level >= self.max_cutbacks {
-                        self.load_state(&backup)
-                            .expect("the state saved at the start of the step");
+                        self.restore(backup);
                         return Err(ModelError::NotConverged(format!(
                             "reduced step t = {t} s, h = {h} s: {e}"
                         )));
@@ -1773,7 +1771,7 @@ impl Rom {
             let hs = rest / n;
             let te = if n == 1.0 { t1 } else { tau + hs };
             let predicted = self.hist.extrapolate(hs);
-            let before = self.save_state();
+            let before = self.snapshot();
             let retried = failures < self.max_cutbacks && hs > h_min * (1.0 + 1e-9);
             match self.attempt(bc(te), &act_at(te), Some(te - tau), retried) {
                 Ok(()) => {
@@ -1781,7 +1779,7 @@ impl Rom {
                     let tol = self.step_tol;
                     let factor = crate::integrator::step_factor(tol, e);
                     if e > tol && hs > h_min * (1.0 + 1e-9) {
-                        self.load_state(&before).expect("the state saved above");
+                        self.restore(before);
                         self.work.rejected += 1;
                         h_ctrl = (hs * factor).max(h_min);
                         continue;
@@ -1845,52 +1843,98 @@ impl Rom {
     /// exactly the path the saved one would. Not saved: the data of the last internal
     /// step that [`Rom::full_residual_norm`] evaluates (None until the next step).
     pub fn save_state(&self) -> Vec<u8> {
+        let st = self.snapshot();
         let mut w = Writer::new();
-        w.u64(self.basis.k() as u64);
-        w.u64(self.basis.kp() as u64);
-        w.vec(&self.q);
-        w.vec(&self.pi);
-        w.f64(self.d);
-        w.f64(self.bc_mm);
-        w.f64(self.hist.dt);
-        for l in &self.hist.levels {
+        w.u64(st.k as u64);
+        w.u64(st.kp as u64);
+        w.vec(&st.q);
+        w.vec(&st.pi);
+        w.f64(st.d);
+        w.f64(st.bc_mm);
+        w.f64(st.hist.dt);
+        for l in &st.hist.levels {
             w.vec(l);
         }
-        w.u64(self.memory.len() as u64);
-        for m in &self.memory {
+        w.u64(st.memory.len() as u64);
+        for m in &st.memory {
             w.flag(m.0.is_some());
             w.f64(m.0.unwrap_or(0.0));
         }
-        w.vec(&self.activation);
-        w.vec(&self.theta);
-        w.f64(self.reaction);
-        w.f64(self.reaction_var);
-        w.vec(&self.system().lambda);
-        w.flag(self.factor.is_some());
-        if let Some(f) = &self.factor {
+        w.vec(&st.activation);
+        w.vec(&st.theta);
+        w.f64(st.reaction);
+        w.f64(st.reaction_var);
+        w.vec(&st.lambda);
+        w.flag(st.factor.is_some());
+        if let Some(f) = &st.factor {
             w.vec(&f.lu);
             w.vec(&f.piv.iter().map(|&p| p as f64).collect::<Vec<_>>());
             w.vec(&f.g);
             w.flag(f.dt.is_some());
             w.f64(f.dt.unwrap_or(0.0));
         }
-        w.u64(self.step_counts[0]);
-        w.u64(self.step_counts[1]);
-        w.f64(self.next_step);
+        w.u64(st.step_counts[0]);
+        w.u64(st.step_counts[1]);
+        w.f64(st.next_step);
         // The last step's data and the residual stored at its converged state: the next
         // step's predictor starts from them (`incremental_predictor`), so a restored
         // model continues bit-identically.
-        w.flag(self.last_step.is_some());
-        if let Some(sd) = &self.last_step {
+        w.flag(st.last_step.is_some());
+        if let Some(sd) = &st.last_step {
             write_step(&mut w, sd);
         }
-        w.flag(self.converged_r.is_some());
-        if let Some((z, d, r)) = &self.converged_r {
+        w.flag(st.converged_r.is_some());
+        if let Some((z, d, r)) = &st.converged_r {
             w.vec(z);
             w.f64(*d);
             w.vec(r);
         }
         w.seal(Content::RomState, ROM_STATE_VERSION)
+    }
+
+    /// The dynamic state in memory: what [`Rom::save_state`] writes, for the restore
+    /// point of a step (no encoding, no checksum).
+    fn snapshot(&self) -> SavedState {
+        SavedState {
+            k: self.basis.k(),
+            kp: self.basis.kp(),
+            q: self.q.clone(),
+            pi: self.pi.clone(),
+            d: self.d,
+            bc_mm: self.bc_mm,
+            hist: self.hist.clone(),
+            memory: self.memory.clone(),
+            activation: self.activation.clone(),
+            theta: self.theta.clone(),
+            reaction: self.reaction,
+            reaction_var: self.reaction_var,
+            lambda: self.system().lambda.clone(),
+            factor: self.factor.clone(),
+            step_counts: self.step_counts,
+            next_step: self.next_step,
+            last_step: self.last_step.clone(),
+            converged_r: self.converged_r.clone(),
+        }
+    }
+
+    /// Puts back a [`Rom::snapshot`] of this model (its sizes are this model's).
+    fn restore(&mut self, st: SavedState) {
+        self.q = st.q;
+        self.pi = st.pi;
+        self.d = st.d;
+        self.bc_mm = st.bc_mm;
+        self.hist = st.hist;
+        self.memory = st.memory;
+        self.activation = st.activation;
+        self.theta = st.theta;
+        self.reaction = st.reaction;
+        self.reaction_var = st.reaction_var;
+        self.muscle.simulation_mut().sys.lambda = st.lambda;
+        self.factor = st.factor;
+        self.step_counts = st.step_counts;
+        self.next_step = st.next_step;
+        self.last_step = st.last_step;
+        self.converged_r = st.converged_r;
     }
 
     /// Restores a state written by [`Rom::save_state`] of a reduced model on the same
@@ -1995,22 +2039,7 @@ impl Rom {
         if !fits {
             return Err(bad(&"the state is of other bases or another mesh"));
         }
-        self.q = st.q;
-        self.pi = st.pi;
-        self.d = st.d;
-        self.bc_mm = st.bc_mm;
-        self.hist = st.hist;
-        self.memory = st.memory;
-        self.activation = st.activation;
-        self.theta = st.theta;
-        self.reaction = st.reaction;
-        self.reaction_var = st.reaction_var;
-        self.muscle.simulation_mut().sys.lambda = st.lambda;
-        self.factor = st.factor;
-        self.step_counts = st.step_counts;
-        self.next_step = st.next_step;
-        self.last_step = st.last_step;
-        self.converged_r = st.converged_r;
+        self.restore(st);
         Ok(())
     }
 
