@@ -628,6 +628,44 @@ fn incremental_predictor_is_the_evaluated_one_to_rounding() {
     assert_eq!(wa.evaluations, wb.evaluations + wb.line_passes);
 }
 
+/// The geometry outputs lift only the nodes they read (`Rom::output_positions`): there
+/// the positions are those of the whole lifted mesh to the bit, everywhere else NaN, and
+/// the fascicle lengths are the same whichever is used.
+#[test]
+fn output_positions_are_the_lifted_ones_where_the_outputs_read() {
+    let cfg = tiny();
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
+    let tr = random_trajectory("t", 31, 0.1, 0.01, (0.298, 0.325), 2);
+    let mut rom = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
+    let run = run_rom(&mut rom, &tr).unwrap();
+    assert!(run.failure.is_none());
+    let (all, some) = (rom.positions(), rom.output_positions());
+    let lifted: Vec<usize> = (0..all.len()).filter(|&n| !some[n][0].is_nan()).collect();
+    assert!(
+        !lifted.is_empty() && lifted.len() < all.len() / 2,
+        "{} of {}",
+        lifted.len(),
+        all.len()
+    );
+    for (n, (a, b)) in all.iter().zip(&some).enumerate() {
+        if lifted.contains(&n) {
+            assert_eq!(a, b, "node {n}");
+        } else {
+            assert!(b.iter().all(|v| v.is_nan()), "node {n}");
+        }
+    }
+    let mesh = &rom.system().mesh;
+    for c in 0..mesh.chains.len() {
+        let (ga, gb) = (
+            myofem::ta::geometry::fascicle_geometry(mesh, &all, c),
+            myofem::ta::geometry::fascicle_geometry(mesh, &some, c),
+        );
+        assert_eq!(ga.length_mm, gb.length_mm);
+        assert_eq!(ga.pennation_rad, gb.pennation_rad);
+        assert!(ga.length_mm > 10.0, "{}", ga.length_mm);
+    }
+}
+
 /// The trained-model file (`rom::file`): the CI-sized pipeline on a 50-element mesh trains,
 /// writes and reads back a model that runs bit-identically to the one in memory; a file
 /// is refused, with the command that retrains it, for a configuration with other

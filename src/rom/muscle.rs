@@ -197,7 +197,7 @@ impl ReducedMuscle {
             Outputs::basic(rom.tendon_force(), rom.max_volume_error(), it, fac)
         });
         if sel.geometry && cache.fascicle_superficial_length.is_nan() {
-            let x = rom.positions();
+            let x = rom.output_positions();
             let m = rom.muscle();
             let (apo, end) = m.series_nodes();
             geometry_outputs(&m.simulation().sys.mesh, apo, end, &x, cache);

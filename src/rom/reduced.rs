@@ -316,6 +316,10 @@ pub struct Rom {
     elems: Vec<usize>,
     /// Lines whose memory and rate are kept.
     lines: Vec<usize>,
+    /// The nodes the geometry outputs read (fascicle chains and their aponeurosis
+    /// nodes, the central-aponeurosis face lines, the tendon end): the only ones
+    /// [`Rom::output_positions`] lifts.
+    output_nodes: Vec<usize>,
     /// Active lines outside the sampled elements: not evaluated, but their memories are
     /// kept (set from the lifted state at activation onset) for a take-over by the full
     /// model ([`Rom::lifted_state`]).
@@ -684,7 +688,23 @@ impl Rom {
                 .filter(|&i| !tracked[i] && matches!(all[i].kind, LineKind::Active { .. }))
                 .collect()
         };
+        let output_nodes = {
+            let mesh = &muscle.simulation().sys.mesh;
+            let (apo, end) = muscle.series_nodes();
+            let mut n: Vec<usize> = mesh
+                .chains
+                .iter()
+                .flat_map(|c| c.nodes.iter().chain(&c.apo_nodes))
+                .chain(apo.iter().flatten())
+                .chain(end)
+                .copied()
+                .collect();
+            n.sort_unstable();
+            n.dedup();
+            n
+        };
         Ok(Rom {
+            output_nodes,
             basis,
             samples,
             vstack,
@@ -2118,9 +2138,33 @@ impl Rom {
         &self.muscle
     }
 
+    /// Nodal positions (mm) of the converged state at the nodes the geometry outputs
+    /// read (`output_nodes`); every other entry is NaN. The same values as
+    /// [`Rom::positions`] there, without lifting the whole mesh.
+    pub fn output_positions(&self) -> Vec<[f64; 3]> {
+        let sys = self.system();
+        let mut x = vec![[f64::NAN; 3]; sys.mesh.nodes.len()];
+        for &n in &self.output_nodes {
+            x[n] = std::array::from_fn(|c| {
+                let g = 3 * n + c;
+                let mut u = self.basis.lift[g] * self.d;
+                let fi = sys.dofs.free_index[g];
+                if fi != u32::MAX {
+                    for (j, m) in self.basis.modes.iter().enumerate() {
+                        if self.q[j] != 0.0 {
+                            u += self.q[j] * m[fi as usize];
+                        }
+                    }
+                }
+                sys.mesh.nodes[n][c] + u
+            });
+        }
+        x
+    }
+
     /// Fascicle lengths (m), superficial and deep, of the converged state.
     pub fn fascicle_lengths(&self) -> (f64, f64) {
-        let x = self.positions();
+        let x = self.output_positions();
         let mesh = &self.system().mesh;
         let geo = |name: &str| {
             mesh.chains
