@@ -6,7 +6,10 @@
 //! ```
 //!
 //! `--evaluated-predictor` evaluates every predictor residual instead of taking it from the
-//! converged one (`Rom::incremental_predictor` off), for the comparison.
+//! converged one (`Rom::incremental_predictor` off), for the comparison. `--abs-tol N`
+//! replaces the trained configuration's residual tolerance (`solver.abs_tol`, N), for the
+//! sensitivity of the cost and the force to it: the force is then also compared, step by
+//! step, with a run at the trained tolerance.
 
 use std::time::Instant;
 
@@ -18,16 +21,41 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
     let evaluated = args.iter().any(|a| a == "--evaluated-predictor");
     args.retain(|a| a != "--evaluated-predictor");
+    let mut abs_tol = None;
+    if let Some(i) = args.iter().position(|a| a == "--abs-tol") {
+        let v: f64 = args.get(i + 1).ok_or("--abs-tol needs a value in N")?.parse()?;
+        abs_tol = Some(v);
+        args.drain(i..i + 2);
+    }
     let path = args.first().ok_or("usage: rom_gait FILE.rom [repeats]")?;
     let repeats: usize = args.get(1).map_or(Ok(5), |s| s.parse())?;
     let trained = TrainedRom::read(std::path::Path::new(path))?;
-    let cfg: ModelConfig = serde_json::from_str(&trained.config)?;
+    let mut cfg: ModelConfig = serde_json::from_str(&trained.config)?;
+    if let Some(t) = abs_tol {
+        cfg.solver.abs_tol = t;
+    }
     let h = 0.01;
+    // The force trace at the trained tolerance, when another one is asked for.
+    let baseline = match abs_tol {
+        Some(_) => {
+            let cfg0: ModelConfig = serde_json::from_str(&trained.config)?;
+            let mut rom = trained.rom(&cfg0)?;
+            rom.initialize(&gait_inputs(0.0))?;
+            let mut f = Vec::with_capacity(100);
+            for k in 0..100 {
+                let t = k as f64 * h;
+                rom.step(t, h, &gait_inputs(t))?;
+                f.push(rom.tendon_force());
+            }
+            Some((cfg0.solver.abs_tol, f))
+        }
+        None => None,
+    };
     for r in 0..repeats {
         let mut rom = trained.rom(&cfg)?;
         rom.incremental_predictor = !evaluated;
         rom.initialize(&gait_inputs(0.0))?;
-        let (mut step_s, mut out_s, mut fmax) = (0.0, 0.0, 0.0f64);
+        let (mut step_s, mut out_s, mut fmax, mut dmax) = (0.0, 0.0, 0.0f64, 0.0f64);
         for k in 0..100 {
             let t = k as f64 * h;
             let t0 = Instant::now();
@@ -38,6 +66,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             step_s += (t1 - t0).as_secs_f64();
             out_s += t1.elapsed().as_secs_f64();
             fmax = fmax.max(f);
+            if let Some((_, f0)) = &baseline {
+                dmax = dmax.max((f - f0[k]).abs());
+            }
         }
         let w = &rom.work;
         println!(
@@ -53,6 +84,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             w.iterations as f64 / w.steps.max(1) as f64,
             w.cutbacks
         );
+        if let Some((t0, _)) = &baseline {
+            println!("  max |F - F(abs_tol {t0:e} N)| = {dmax:.3e} N over the 100 steps");
+        }
     }
     Ok(())
 }

@@ -275,6 +275,13 @@ pub struct NonlinearSolver {
     /// Converged when ‖R‖ ≤ max(abs_tol, rel_tol · ‖R₀‖) and the update is below du_tol (mm).
     pub rel_tol: f64,
     pub abs_tol: f64,
+    /// Absolute residual tolerance (N) of the reduced model's solves (`model.order` =
+    /// reduced), in place of `abs_tol`. 2e-2 N, a documented choice: on the gait-like
+    /// cycle it moves the reduced `default` model's force by at most 0.04 N (0.02 % of its
+    /// peak, a third of that model's own 0.06 % against its full model) and takes 3.05
+    /// residual evaluations per internal step against 4.75 at 1e-3 N (the sensitivity from
+    /// 1e-3 to 0.3 N: docs/rom/README.md, `examples/rom_gait.rs --abs-tol`).
+    pub reduced_abs_tol: f64,
     pub du_tol: f64,
     pub max_iterations: usize,
     /// Broyden: iterations before a fresh factorisation is forced.
@@ -292,6 +299,7 @@ impl Default for NonlinearSolver {
             kind: p.solver,
             rel_tol: 1e-9,
             abs_tol: p.abs_tol,
+            reduced_abs_tol: 2e-2,
             du_tol: 1e-6,
             max_iterations: 25,
             max_broyden_updates: 12,

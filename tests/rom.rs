@@ -29,6 +29,10 @@ fn tiny() -> ModelConfig {
         ..ModelConfig::default()
     };
     c.time.tolerance = 0.0;
+    // These tests compare solutions (complete bases against the full model, kept against
+    // fresh tangents): the reduced solves are converged as tightly as the full model's,
+    // not to the looser `reduced_abs_tol` of the presets (tested on its own below).
+    c.solver.reduced_abs_tol = c.solver.abs_tol;
     c
 }
 
@@ -664,6 +668,32 @@ fn output_positions_are_the_lifted_ones_where_the_outputs_read() {
         assert_eq!(ga.pennation_rad, gb.pennation_rad);
         assert!(ga.length_mm > 10.0, "{}", ga.length_mm);
     }
+}
+
+/// `solver.reduced_abs_tol` is the reduced model's own residual tolerance: at the presets'
+/// 2e-2 N it takes fewer residual evaluations than at the full model's 1e-3 N, and moves
+/// the force by no more than a small multiple of itself (on the gait cycle of the shipped
+/// `default` model: 0.04 N, docs/rom/README.md).
+#[test]
+fn the_reduced_tolerance_trades_evaluations_for_a_force_change_of_its_size() {
+    let tight = tiny();
+    let mut loose = tiny();
+    loose.solver.reduced_abs_tol = ModelConfig::default().solver.reduced_abs_tol;
+    assert!(loose.solver.reduced_abs_tol > 10.0 * tight.solver.reduced_abs_tol);
+    let (basis, sampling) = tiny_mixed_ecsw(&tight);
+    let tr = random_trajectory("t", 29, 0.3, 0.01, (0.298, 0.325), 2);
+    let run = |cfg: &ModelConfig| {
+        let mut rom = Rom::new(cfg, basis.clone(), Some(&sampling)).unwrap();
+        let r = run_rom(&mut rom, &tr).unwrap();
+        assert!(r.failure.is_none());
+        (r.force, rom.work.evaluations)
+    };
+    let ((ft, et), (fl, el)) = (run(&tight), run(&loose));
+    let df = ft.iter().zip(&fl).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!("evaluations {el} against {et}; max |dF| {df:.3e} N");
+    assert!(el < et, "{el} against {et} evaluations");
+    assert!(df > 0.0, "the tolerance is in use");
+    assert!(df < 10.0 * loose.solver.reduced_abs_tol, "max |dF| {df:.3e} N");
 }
 
 /// The trained-model file (`rom::file`): the CI-sized pipeline on a 50-element mesh trains,

@@ -86,7 +86,7 @@ pub type InputDerivatives = BTreeMap<u32, f64>;
 
 /// The effective configuration: the preset of `fidelity` (the default one if it was not
 /// set); the solver tolerances scaled by the experiment's `tolerance` against the
-/// `DefaultExperiment` one (`solver.abs_tol`, `solver.rel_tol` and `time.tolerance` times
+/// `DefaultExperiment` one (`solver.abs_tol`, `solver.reduced_abs_tol`, `solver.rel_tol` and `time.tolerance` times
 /// `tolerance / DEFAULT_TOLERANCE`); then every other parameter the importer set. The
 /// order of the calls does not matter.
 pub fn effective_config(explicit: &ExplicitParams, tolerance: Option<f64>) -> ModelConfig {
@@ -98,6 +98,7 @@ pub fn effective_config(explicit: &ExplicitParams, tolerance: Option<f64>) -> Mo
     if let Some(tol) = tolerance {
         let s = tol / DEFAULT_TOLERANCE;
         cfg.solver.abs_tol *= s;
+        cfg.solver.reduced_abs_tol *= s;
         cfg.solver.rel_tol = (cfg.solver.rel_tol * s).min(1.0);
         cfg.time.tolerance = (cfg.time.tolerance * s).min(10.0);
     }

@@ -95,6 +95,7 @@ impl ModelConfig {
             ("materials.density", m.density),
             ("solver.rel_tol", self.solver.rel_tol),
             ("solver.abs_tol", self.solver.abs_tol),
+            ("solver.reduced_abs_tol", self.solver.reduced_abs_tol),
             ("solver.volume_tol", self.solver.volume_tol),
             ("solver.du_tol", self.solver.du_tol),
             ("time.max_step", self.time.max_step),

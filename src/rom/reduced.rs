@@ -662,7 +662,7 @@ impl Rom {
         let nl = sys.mesh.lines.len();
         let c = muscle.config();
         let settings = Settings {
-            abs_tol: c.solver.abs_tol,
+            abs_tol: c.solver.reduced_abs_tol,
             rel_tol: c.solver.rel_tol,
             du_tol: c.solver.du_tol,
             max_iterations: c.solver.max_iterations,
