@@ -23,13 +23,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     args.retain(|a| a != "--evaluated-predictor");
     let mut abs_tol = None;
     if let Some(i) = args.iter().position(|a| a == "--abs-tol") {
-        let v: f64 = args.get(i + 1).ok_or("--abs-tol needs a value in N")?.parse()?;
+        let v: f64 = args
+            .get(i + 1)
+            .ok_or("--abs-tol needs a value in N")?
+            .parse()?;
         abs_tol = Some(v);
         args.drain(i..i + 2);
     }
     let path = args.first().ok_or("usage: rom_gait FILE.rom [repeats]")?;
     let repeats: usize = args.get(1).map_or(Ok(5), |s| s.parse())?;
+    let t_read = Instant::now();
     let trained = TrainedRom::read(std::path::Path::new(path))?;
+    println!(
+        "read and checked the file in {:.2} ms",
+        t_read.elapsed().as_secs_f64() * 1e3
+    );
     let mut cfg: ModelConfig = serde_json::from_str(&trained.config)?;
     if let Some(t) = abs_tol {
         cfg.solver.abs_tol = t;
@@ -52,9 +60,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => None,
     };
     for r in 0..repeats {
+        let t_build = Instant::now();
         let mut rom = trained.rom(&cfg)?;
         rom.incremental_predictor = !evaluated;
+        let t_init = Instant::now();
         rom.initialize(&gait_inputs(0.0))?;
+        let (build_ms, init_ms) = (
+            (t_init - t_build).as_secs_f64() * 1e3,
+            t_init.elapsed().as_secs_f64() * 1e3,
+        );
         let (mut step_s, mut out_s, mut fmax, mut dmax) = (0.0, 0.0, 0.0f64, 0.0f64);
         for k in 0..100 {
             let t = k as f64 * h;
@@ -72,7 +86,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let w = &rom.work;
         println!(
-            "run {}: {:.3} ms per step + {:.3} ms for the fascicle geometry ({:.2}x real time); \
+            "run {}: built in {build_ms:.1} ms, initial equilibrium {init_ms:.1} ms; \
+             {:.3} ms per step + {:.3} ms for the fascicle geometry ({:.2}x real time); \
              per internal step {:.2} evaluations, {:.2} tangents, {:.2} iterations; {} cut-backs; \
              max force {fmax:.6} N",
             r + 1,

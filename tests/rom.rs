@@ -689,11 +689,18 @@ fn the_reduced_tolerance_trades_evaluations_for_a_force_change_of_its_size() {
         (r.force, rom.work.evaluations)
     };
     let ((ft, et), (fl, el)) = (run(&tight), run(&loose));
-    let df = ft.iter().zip(&fl).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let df = ft
+        .iter()
+        .zip(&fl)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     println!("evaluations {el} against {et}; max |dF| {df:.3e} N");
     assert!(el < et, "{el} against {et} evaluations");
     assert!(df > 0.0, "the tolerance is in use");
-    assert!(df < 10.0 * loose.solver.reduced_abs_tol, "max |dF| {df:.3e} N");
+    assert!(
+        df < 10.0 * loose.solver.reduced_abs_tol,
+        "max |dF| {df:.3e} N"
+    );
 }
 
 /// The trained-model file (`rom::file`): the CI-sized pipeline on a 50-element mesh trains,
@@ -748,6 +755,23 @@ fn trained_rom_file_round_trips_and_refuses_a_stale_or_corrupted_one() {
         assert!(TrainedRom::from_bytes(&c).is_err(), "flip at {i} accepted");
     }
     assert!(TrainedRom::from_bytes(&bytes[..bytes.len() - 1]).is_err());
+
+    // The hash a file states is read from its first bytes (to pick the file among
+    // several), and only from a file that starts as a trained model of this version.
+    let dir = std::env::temp_dir().join(format!("myofem-peek-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.rom");
+    trained.write(&path).unwrap();
+    assert_eq!(TrainedRom::peek_hash(&path), Some(trained.hash));
+    for at in [0, 9, 13] {
+        let mut c = bytes.clone();
+        c[at] ^= 0x01;
+        std::fs::write(&path, &c).unwrap();
+        assert_eq!(TrainedRom::peek_hash(&path), None, "flip at {at}");
+    }
+    std::fs::write(&path, &bytes[..20]).unwrap();
+    assert_eq!(TrainedRom::peek_hash(&path), None, "too short");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The reduced model's state (`Rom::save_state`): a model restored from a state saved

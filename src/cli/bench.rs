@@ -71,6 +71,12 @@ fn row(
             max_rel_err(&trace.fascicle, &reference.fascicle),
         )
     };
+    // The reduced rows' solves stop at their own tolerance.
+    let abs_tol_n = if solver == "rom" {
+        c.solver.reduced_abs_tol
+    } else {
+        c.solver.abs_tol
+    };
     BenchRow {
         scene: scene.name().into(),
         setting: setting.into(),
@@ -78,7 +84,7 @@ fn row(
         solver,
         integrator: c.time.integrator.to_string(),
         max_step_s: c.time.max_step,
-        abs_tol_n: c.solver.abs_tol,
+        abs_tol_n,
         wall_median_s: med,
         runs,
         realtime_factor: scene.duration() / med,
@@ -382,7 +388,7 @@ pub fn kernel_costs(level: u32, n: usize) -> Result<KernelRow, Box<dyn std::erro
         hexes: sys.mesh.hexes.len(),
         free_dofs: nf,
         matrix_nnz: sys.pattern.nnz(),
-        factor_nnz: chol.factor_nnz(),
+        factor_nnz: chol.factor_nnz().unwrap_or(0),
         assemble_tangent_ms: t_k,
         assemble_residual_ms: t_r,
         factorize_ms: t_f,

@@ -34,7 +34,7 @@ pub enum Content {
     RomState = 4,
 }
 
-const HEAD: usize = 8 + 4 + 4 + 8;
+pub const HEAD: usize = 8 + 4 + 4 + 8;
 const TAIL: usize = 8;
 const MAX_DEPTH: usize = 64;
 
@@ -249,6 +249,20 @@ impl Writer {
 }
 
 /// Checks the envelope of `b` and returns a reader of its payload.
+/// The first u64 of the body of `b` (at least the header and 8 bytes of a file of this
+/// content and version), read without the length and checksum checks of [`open`]: a
+/// peek at a field that selects the file, which is then opened as a whole.
+pub fn peek_u64_after_head(b: &[u8], content: Content, version: u32) -> Option<u64> {
+    if b.len() < HEAD + 8 || &b[..8] != MAGIC {
+        return None;
+    }
+    let word = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
+    if word(8) != content as u32 || word(12) != version {
+        return None;
+    }
+    Some(u64::from_le_bytes(b[HEAD..HEAD + 8].try_into().unwrap()))
+}
+
 pub fn open(b: &[u8], content: Content, version: u32) -> Result<Reader<'_>, CodecError> {
     if b.len() < HEAD + TAIL {
         return Err(CodecError::TooShort { len: b.len() });

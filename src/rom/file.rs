@@ -285,6 +285,17 @@ impl TrainedRom {
         std::fs::write(path, self.to_bytes()).map_err(RomFileError::Io)
     }
 
+    /// The model hash a file states, read from its first bytes without checking the
+    /// rest (for picking the file to read among several: [`TrainedRom::read`] then checks
+    /// the whole of it). None if the file cannot be read or does not start as a
+    /// trained-model file.
+    pub fn peek_hash(path: &std::path::Path) -> Option<u64> {
+        use std::io::Read;
+        let mut head = [0u8; codec::HEAD + 8];
+        std::fs::File::open(path).ok()?.read_exact(&mut head).ok()?;
+        codec::peek_u64_after_head(&head, Content::Rom, ROM_FILE_VERSION)
+    }
+
     pub fn read(path: &std::path::Path) -> Result<TrainedRom, RomFileError> {
         let b = std::fs::read(path).map_err(RomFileError::Io)?;
         TrainedRom::from_bytes(&b)

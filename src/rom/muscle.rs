@@ -253,6 +253,21 @@ pub fn find_trained(cfg: &ModelConfig, dir: &Path) -> Result<(TrainedRom, String
             dir.display()
         ))
     })?;
+    // The files that state the wanted hash are read (and checked) first; the others
+    // only for the error message.
+    for p in names
+        .iter()
+        .filter(|p| TrainedRom::peek_hash(p) == Some(want))
+    {
+        if let Ok(t) = TrainedRom::read(p) {
+            if t.hash == want {
+                let name = p
+                    .file_name()
+                    .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+                return Ok((t, name));
+            }
+        }
+    }
     let mut seen = Vec::new();
     for p in &names {
         let name = p

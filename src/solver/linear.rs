@@ -52,6 +52,19 @@ struct Permuted {
 }
 
 pub struct SparseCholesky {
+    /// The lower-triangular pattern (kept; the analysis is made from it when first
+    /// needed).
+    lower: (usize, Vec<usize>, Vec<usize>),
+    /// The symbolic analysis and the factor's storage: made by the first
+    /// factorisation, not at construction, so that a model that never factorises (the
+    /// full muscle under a reduced model) does not pay for it.
+    analysed: Option<Analysed>,
+    pub factorizations: u64,
+    /// Factorisations where LDLᵀ met a zero pivot and LLᵀ was tried.
+    pub ldlt_failures: u64,
+}
+
+struct Analysed {
     pattern: SymbolicSparseColMat<usize>,
     permuted: Option<Permuted>,
     symbolic: SymbolicCholesky<usize>,
@@ -59,16 +72,79 @@ pub struct SparseCholesky {
     kind: Kind,
     factor_buf: MemBuffer,
     solve_buf: MemBuffer,
-    pub factorizations: u64,
-    /// Factorisations where LDLᵀ met a zero pivot and LLᵀ was tried.
-    pub ldlt_failures: u64,
 }
 
 impl SparseCholesky {
-    /// Symbolic analysis of the lower-triangular pattern.
+    /// A solver for the lower-triangular pattern `p`; the symbolic analysis follows at
+    /// the first [`SparseCholesky::factorize`] (or [`SparseCholesky::analyse`]).
     pub fn new(p: &Pattern) -> Result<Self, LinearError> {
+        Ok(SparseCholesky {
+            lower: (p.n, p.col_ptr.clone(), p.row_idx.clone()),
+            analysed: None,
+            factorizations: 0,
+            ldlt_failures: 0,
+        })
+    }
+
+    /// The symbolic analysis of the pattern, if not made yet.
+    pub fn analyse(&mut self) -> Result<(), LinearError> {
+        if self.analysed.is_none() {
+            let (n, col_ptr, row_idx) = &self.lower;
+            self.analysed = Some(Analysed::new(*n, col_ptr, row_idx)?);
+        }
+        Ok(())
+    }
+
+    /// Numeric factorisation of the values in pattern order: LDLᵀ (no pivoting) first,
+    /// because the tangent of an active, pressurised muscle is often indefinite (the
+    /// pressure term p ∂²v); LLᵀ if LDLᵀ meets a zero pivot. For a positive definite
+    /// matrix both give the same factor up to rounding; trying LLᵀ first cost a failed
+    /// attempt on about a third of the factorisations of a gait cycle.
+    pub fn factorize(&mut self, values: &[f64]) -> Result<(), LinearError> {
+        self.factorizations += 1;
+        self.analyse()?;
+        let a = self.analysed.as_mut().expect("analysed above");
+        if let Some(pm) = &mut a.permuted {
+            for (v, &k) in pm.values.iter_mut().zip(&pm.source) {
+                *v = values[k];
+            }
+        }
+        if a.numeric(values, Kind::Ldlt) && a.l_values.iter().all(|v| v.is_finite()) {
+            a.kind = Kind::Ldlt;
+            return Ok(());
+        }
+        self.ldlt_failures += 1;
+        if a.numeric(values, Kind::Llt) {
+            a.kind = Kind::Llt;
+            Ok(())
+        } else {
+            a.kind = Kind::None;
+            Err(LinearError::Singular)
+        }
+    }
+
+    pub fn is_factorized(&self) -> bool {
+        self.analysed.as_ref().is_some_and(|a| a.kind != Kind::None)
+    }
+
+    /// Solves in place with the last factorisation (no-op without one).
+    pub fn solve(&mut self, rhs: &mut [f64]) {
+        if let Some(a) = self.analysed.as_mut() {
+            a.solve(rhs);
+        }
+    }
+
+    /// Stored entries of the factor L (None before the analysis).
+    pub fn factor_nnz(&self) -> Option<usize> {
+        self.analysed.as_ref().map(|a| a.symbolic.len_val())
+    }
+}
+
+impl Analysed {
+    /// Symbolic analysis of the lower-triangular pattern (n, col_ptr, row_idx).
+    fn new(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> Result<Self, LinearError> {
         let pattern =
-            SymbolicSparseColMat::new_checked(p.n, p.n, p.col_ptr.clone(), None, p.row_idx.clone());
+            SymbolicSparseColMat::new_checked(n, n, col_ptr.to_vec(), None, row_idx.to_vec());
         let symbolic = factorize_symbolic_cholesky(
             pattern.as_ref(),
             Side::Lower,
@@ -87,11 +163,11 @@ impl SparseCholesky {
             (Some(perm), SymbolicCholeskyRaw::Supernodal(_)) => {
                 // Permute the entry numbers once: entry k of the permuted matrix is
                 // entry source[k] of the assembled one.
-                let nnz = p.row_idx.len();
+                let nnz = row_idx.len();
                 let numbers: Vec<f64> = (0..nnz).map(|i| i as f64).collect();
                 let (mut val, mut col_ptr, mut row_idx) =
-                    (vec![0.0; nnz], vec![0usize; p.n + 1], vec![0usize; nnz]);
-                let mut buf = MemBuffer::new(permute_self_adjoint_scratch::<usize>(p.n));
+                    (vec![0.0; nnz], vec![0usize; n + 1], vec![0usize; nnz]);
+                let mut buf = MemBuffer::new(permute_self_adjoint_scratch::<usize>(n));
                 permute_self_adjoint_to_unsorted(
                     &mut val,
                     &mut col_ptr,
@@ -102,10 +178,10 @@ impl SparseCholesky {
                     Side::Lower,
                     MemStack::new(&mut buf),
                 );
-                let len = col_ptr[p.n];
+                let len = col_ptr[n];
                 let mut source = Vec::with_capacity(len);
                 let mut rows = Vec::with_capacity(len);
-                for c in 0..p.n {
+                for c in 0..n {
                     let mut col: Vec<(usize, usize)> = (col_ptr[c]..col_ptr[c + 1])
                         .map(|k| (row_idx[k], val[k] as usize))
                         .collect();
@@ -114,7 +190,7 @@ impl SparseCholesky {
                     source.extend(col.iter().map(|e| e.1));
                 }
                 Some(Permuted {
-                    pattern: SymbolicSparseColMat::new_checked(p.n, p.n, col_ptr, None, rows),
+                    pattern: SymbolicSparseColMat::new_checked(n, n, col_ptr, None, rows),
                     source,
                     values: vec![0.0; len],
                 })
@@ -122,7 +198,7 @@ impl SparseCholesky {
             _ => None,
         };
         let solve_buf = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, par));
-        Ok(SparseCholesky {
+        Ok(Analysed {
             l_values: vec![0.0; symbolic.len_val()],
             pattern,
             permuted,
@@ -130,35 +206,7 @@ impl SparseCholesky {
             kind: Kind::None,
             factor_buf,
             solve_buf,
-            factorizations: 0,
-            ldlt_failures: 0,
         })
-    }
-
-    /// Numeric factorisation of the values in pattern order: LDLᵀ (no pivoting) first,
-    /// because the tangent of an active, pressurised muscle is often indefinite (the
-    /// pressure term p ∂²v); LLᵀ if LDLᵀ meets a zero pivot. For a positive definite
-    /// matrix both give the same factor up to rounding; trying LLᵀ first cost a failed
-    /// attempt on about a third of the factorisations of a gait cycle.
-    pub fn factorize(&mut self, values: &[f64]) -> Result<(), LinearError> {
-        self.factorizations += 1;
-        if let Some(pm) = &mut self.permuted {
-            for (v, &k) in pm.values.iter_mut().zip(&pm.source) {
-                *v = values[k];
-            }
-        }
-        if self.numeric(values, Kind::Ldlt) && self.l_values.iter().all(|v| v.is_finite()) {
-            self.kind = Kind::Ldlt;
-            return Ok(());
-        }
-        self.ldlt_failures += 1;
-        if self.numeric(values, Kind::Llt) {
-            self.kind = Kind::Llt;
-            Ok(())
-        } else {
-            self.kind = Kind::None;
-            Err(LinearError::Singular)
-        }
     }
 
     /// One numeric factorisation attempt; `true` on success.
@@ -217,12 +265,8 @@ impl SparseCholesky {
         }
     }
 
-    pub fn is_factorized(&self) -> bool {
-        self.kind != Kind::None
-    }
-
     /// Solves in place with the last factorisation (no-op without one).
-    pub fn solve(&mut self, rhs: &mut [f64]) {
+    fn solve(&mut self, rhs: &mut [f64]) {
         let n = rhs.len();
         let m = MatMut::from_column_major_slice_mut(rhs, n, 1);
         let stack = MemStack::new(&mut self.solve_buf);
@@ -241,11 +285,6 @@ impl SparseCholesky {
             ),
             Kind::None => {}
         }
-    }
-
-    /// Stored entries of the factor L.
-    pub fn factor_nnz(&self) -> usize {
-        self.symbolic.len_val()
     }
 }
 
@@ -317,8 +356,9 @@ mod tests {
     fn solves_definite_and_indefinite_systems_on_the_permuted_pattern() {
         let p = block_pattern(4);
         let mut chol = SparseCholesky::new(&p).unwrap();
+        chol.analyse().unwrap();
         assert!(
-            chol.permuted.is_some(),
+            chol.analysed.as_ref().unwrap().permuted.is_some(),
             "expected the supernodal, permuted path"
         );
         let spd = values(&p, |_| 1.0);
