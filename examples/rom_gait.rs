@@ -7,9 +7,9 @@
 //!
 //! `--evaluated-predictor` evaluates every predictor residual instead of taking it from the
 //! converged one (`Rom::incremental_predictor` off), for the comparison. `--abs-tol N`
-//! replaces the trained configuration's residual tolerance (`solver.abs_tol`, N), for the
-//! sensitivity of the cost and the force to it: the force is then also compared, step by
-//! step, with a run at the trained tolerance.
+//! sets the reduced solves' residual tolerance (`solver.reduced_abs_tol`, N; default
+//! 2e-2), for the sensitivity of the cost and the force to it: the force is then also
+//! compared, step by step, with a run at the full model's tolerance (`solver.abs_tol`).
 
 use std::time::Instant;
 
@@ -40,13 +40,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let mut cfg: ModelConfig = serde_json::from_str(&trained.config)?;
     if let Some(t) = abs_tol {
-        cfg.solver.abs_tol = t;
+        cfg.solver.reduced_abs_tol = t;
     }
     let h = 0.01;
     // The force trace at the trained tolerance, when another one is asked for.
     let baseline = match abs_tol {
         Some(_) => {
-            let cfg0: ModelConfig = serde_json::from_str(&trained.config)?;
+            let mut cfg0: ModelConfig = serde_json::from_str(&trained.config)?;
+            cfg0.solver.reduced_abs_tol = cfg0.solver.abs_tol;
             let mut rom = trained.rom(&cfg0)?;
             rom.initialize(&gait_inputs(0.0))?;
             let mut f = Vec::with_capacity(100);

@@ -280,7 +280,7 @@ pub struct NonlinearSolver {
     /// cycle it moves the reduced `default` model's force by at most 0.04 N (0.02 % of its
     /// peak, a third of that model's own 0.06 % against its full model) and takes 3.05
     /// residual evaluations per internal step against 4.75 at 1e-3 N (the sensitivity from
-    /// 1e-3 to 0.3 N: docs/rom/README.md, `examples/rom_gait.rs --abs-tol`).
+    /// 1e-3 to 0.3 N: README, "Reduced-order model"; `examples/rom_gait.rs --abs-tol`).
     pub reduced_abs_tol: f64,
     pub du_tol: f64,
     pub max_iterations: usize,

@@ -1144,13 +1144,20 @@ fn setup_experiment_tolerance_scales_the_solver_tolerances() {
         myofem::model::ModelConfig::default().time.tolerance
     );
     assert_eq!(f.real(vr::SOLVER_REL_TOL), d.rel_tol);
-    // Ten times tighter: both ten times smaller.
+    assert_eq!(f.real(vr::SOLVER_REDUCED_ABS_TOL), d.reduced_abs_tol);
+    // Ten times tighter: all ten times smaller.
     let (f, s) = setup_with_tolerance(DEFAULT_TOLERANCE / 10.0);
     assert_eq!(s, OK);
     unsafe { assert_eq!(fmi2EnterInitializationMode(f.c), OK) };
     let rel = |a: f64, b: f64| (a - b).abs() / b;
     assert!(rel(f.real(vr::SOLVER_ABS_TOL), d.abs_tol / 10.0) < 1e-12);
     assert!(rel(f.real(vr::SOLVER_REL_TOL), d.rel_tol / 10.0) < 1e-12);
+    assert!(rel(f.real(vr::SOLVER_REDUCED_ABS_TOL), d.reduced_abs_tol / 10.0) < 1e-12);
+    assert!(
+        f.log.has("solver.reduced_abs_tol = 2e-3 N"),
+        "{}",
+        f.log.dump()
+    );
     // The internal steps' local error tolerance is scaled too: the preset's 0 (fixed
     // steps) stays 0, whatever the experiment's tolerance.
     assert_eq!(myofem::model::ModelConfig::default().time.tolerance, 0.0);

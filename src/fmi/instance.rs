@@ -170,10 +170,12 @@ impl Instance {
         self.set_tolerance(tolerance);
         self.event(&format!(
             "fmi2SetupExperiment: start {start} s, stop {:?}, tolerance {:?}: \
-             solver.abs_tol = {:e} N, solver.rel_tol = {:e}, time.tolerance = {:e} mm",
+             solver.abs_tol = {:e} N, solver.reduced_abs_tol = {:e} N, solver.rel_tol = {:e}, \
+             time.tolerance = {:e} mm",
             self.stop_time,
             self.tolerance,
             self.config.solver.abs_tol,
+            self.config.solver.reduced_abs_tol,
             self.config.solver.rel_tol,
             self.config.time.tolerance
         ));
