@@ -703,6 +703,45 @@ fn the_reduced_tolerance_trades_evaluations_for_a_force_change_of_its_size() {
     );
 }
 
+/// Initialising again at the MTU length of the last initialisation restores the
+/// equilibrium reached there (no residual evaluated) and gives the state a solve gives,
+/// to the bit, also after steps; another length is solved.
+#[test]
+fn reinitialising_at_the_same_length_restores_the_same_equilibrium() {
+    let cfg = tiny();
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
+    let tr = random_trajectory("t", 41, 0.1, 0.01, (0.298, 0.325), 2);
+    let u0 = &tr.inputs[0];
+    let mut fresh = Rom::new(&cfg, basis.clone(), Some(&sampling)).unwrap();
+    fresh.initialize(u0).unwrap();
+    let solved = fresh.save_state();
+    let ev = fresh.work.evaluations;
+    assert!(ev > 0);
+
+    let mut rom = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
+    rom.initialize(u0).unwrap();
+    for (i, u) in tr.inputs.iter().enumerate() {
+        rom.step(i as f64 * tr.h, tr.h, u).unwrap();
+    }
+    assert_ne!(rom.save_state(), solved, "the steps moved the state");
+    let before = rom.work.evaluations;
+    rom.initialize(u0).unwrap();
+    assert_eq!(rom.work.evaluations, before, "restored, not solved");
+    assert_eq!(
+        rom.save_state(),
+        solved,
+        "the solved equilibrium, to the bit"
+    );
+    let f = rom.tendon_force();
+    assert!(f.is_finite() && f > 0.0, "{f}");
+
+    let mut other = u0.clone();
+    other.mtu_length += 2e-3;
+    rom.initialize(&other).unwrap();
+    assert!(rom.work.evaluations > before, "another length is solved");
+    assert!(rom.tendon_force() > f, "{} against {f}", rom.tendon_force());
+}
+
 /// The trained-model file (`rom::file`): the CI-sized pipeline on a 50-element mesh trains,
 /// writes and reads back a model that runs bit-identically to the one in memory; a file
 /// is refused, with the command that retrains it, for a configuration with other

@@ -382,6 +382,12 @@ pub struct Rom {
     /// The step the error control proposes for the next internal step (s; 0: none yet).
     /// Part of the state, as the full model's.
     next_step: f64,
+    /// The state [`Rom::initialize`] reached last, with what it was reached from (the
+    /// MTU length's bits and the public solver switches): initialising again from the same
+    /// restores it instead of solving the same equilibrium again (an importer's
+    /// `fmi2Reset` and re-initialisation, the paper protocol's isometric runs). A cache,
+    /// not part of the state.
+    initial: Option<(InitialKey, SavedState)>,
     pub work: RomWork,
 }
 
@@ -395,7 +401,13 @@ struct Factor {
     dt: Option<f64>,
 }
 
-/// A state read by [`Rom::load_state`], before it is checked against the model.
+/// What the initial equilibrium of [`Rom::initialize`] depends on besides the model:
+/// the MTU length (bits) and the public switches of the solve.
+type InitialKey = (u64, bool, bool, usize);
+
+/// The dynamic state: what [`Rom::save_state`] writes and [`Rom::load_state`] reads
+/// (there, before it is checked against the model), and a step's restore point.
+#[derive(Clone)]
 struct SavedState {
     k: usize,
     kp: usize,
@@ -747,6 +759,7 @@ impl Rom {
             converged_r: None,
             step_counts: [0; 2],
             next_step: 0.0,
+            initial: None,
             work: RomWork::default(),
             muscle,
         })
@@ -1520,6 +1533,21 @@ impl Rom {
     /// increments of at most 2 mm (as [`Muscle::initialize`]); time reset.
     pub fn initialize(&mut self, u: &Inputs) -> Result<(), ModelError> {
         self.muscle.check_inputs(u)?;
+        // The equilibrium depends on the MTU length alone (passive, memories cleared, at
+        // rest): the one reached last at this length is the one a solve would reach again.
+        let key = (
+            u.mtu_length.to_bits(),
+            self.reuse_tangent,
+            self.incremental_predictor,
+            self.max_volume_updates,
+        );
+        if let Some((k, st)) = &self.initial {
+            if *k == key {
+                let st = st.clone();
+                self.restore(st);
+                return Ok(());
+            }
+        }
         self.factor = None;
         self.next_step = 0.0;
         let work0 = (self.work.iterations, self.work.tangents);
@@ -1556,6 +1584,7 @@ impl Rom {
         self.activation = zero;
         self.bc_mm = target;
         self.step_counts = self.counts_since(work0);
+        self.initial = Some((key, self.snapshot()));
         Ok(())
     }
 
