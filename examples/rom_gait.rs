@@ -70,6 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             (t_init - t_build).as_secs_f64() * 1e3,
             t_init.elapsed().as_secs_f64() * 1e3,
         );
+        let (init_ev, init_tg) = (rom.work.evaluations, rom.work.tangents);
         let (mut step_s, mut out_s, mut fmax, mut dmax) = (0.0, 0.0, 0.0f64, 0.0f64);
         for k in 0..100 {
             let t = k as f64 * h;
@@ -87,7 +88,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let w = &rom.work;
         println!(
-            "run {}: built in {build_ms:.1} ms, initial equilibrium {init_ms:.1} ms; \
+            "run {}: built in {build_ms:.1} ms, initial equilibrium {init_ms:.1} ms \
+             ({init_ev} evaluations, {init_tg} tangents); \
              {:.3} ms per step + {:.3} ms for the fascicle geometry ({:.2}x real time); \
              per internal step {:.2} evaluations, {:.2} tangents, {:.2} iterations; {} cut-backs; \
              max force {fmax:.6} N",
