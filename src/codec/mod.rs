@@ -248,7 +248,6 @@ impl Writer {
     }
 }
 
-/// Checks the envelope of `b` and returns a reader of its payload.
 /// The first u64 of the body of `b` (at least the header and 8 bytes of a file of this
 /// content and version), read without the length and checksum checks of [`open`]: a
 /// peek at a field that selects the file, which is then opened as a whole.
@@ -263,6 +262,7 @@ pub fn peek_u64_after_head(b: &[u8], content: Content, version: u32) -> Option<u
     Some(u64::from_le_bytes(b[HEAD..HEAD + 8].try_into().unwrap()))
 }
 
+/// Checks the envelope of `b` and returns a reader of its payload.
 pub fn open(b: &[u8], content: Content, version: u32) -> Result<Reader<'_>, CodecError> {
     if b.len() < HEAD + TAIL {
         return Err(CodecError::TooShort { len: b.len() });
