@@ -7,15 +7,20 @@
 //! activation by more than 0.05 within one 10 ms step), where the largest ones sit.
 //!
 //!     cargo run --release --example rom_heldout [-- SEEDS]   # e.g. 2000,2001
+//!     cargo run --release --example rom_heldout -- SEEDS FILE.rom   # another trained model
+//!
+//! With a file, its own trained configuration (mesh, integrator, internal step) is the
+//! one run, for the full model too, and only on fixed steps.
 
 use myofem::model::ModelConfig;
 use myofem::params::Fidelity;
-use myofem::rom::find_trained;
+use myofem::rom::{find_trained, TrainedRom};
 use myofem::rom::train::{
     max_rel_err, max_rel_err_away_from_jumps, random_trajectory, run_full, run_rom,
 };
 
 fn main() {
+    let file = std::env::args().nth(2);
     let seeds: Vec<u64> = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "2000,2001,2002,2003".into())
@@ -24,10 +29,22 @@ fn main() {
         .collect();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rom");
     println!("tol_mm  seed  F_err_%  L_err_%  F_err_away_%  full_s  reduced_s");
-    for tol in [0.0, 0.03] {
-        let mut cfg = ModelConfig::preset(Fidelity::Default);
-        cfg.time.tolerance = tol;
-        let (trained, _) = find_trained(&cfg, &dir).expect("shipped reduced model");
+    let tolerances: &[f64] = if file.is_some() { &[0.0] } else { &[0.0, 0.03] };
+    for &tol in tolerances {
+        let (trained, cfg) = match &file {
+            Some(f) => {
+                let t = TrainedRom::read(std::path::Path::new(f)).expect("trained file");
+                let cfg: ModelConfig =
+                    serde_json::from_str(&t.config).expect("the file's configuration");
+                (t, cfg)
+            }
+            None => {
+                let mut cfg = ModelConfig::preset(Fidelity::Default);
+                cfg.time.tolerance = tol;
+                let (t, _) = find_trained(&cfg, &dir).expect("shipped reduced model");
+                (t, cfg)
+            }
+        };
         let (mut worst_f, mut worst_l, mut worst_away) = (0.0f64, 0.0f64, 0.0f64);
         for &seed in &seeds {
             let tr = random_trajectory("held out", seed, 1.0, 0.01, (0.296, 0.330), 2);
