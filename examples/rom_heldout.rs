@@ -14,10 +14,10 @@
 
 use myofem::model::ModelConfig;
 use myofem::params::Fidelity;
-use myofem::rom::{find_trained, TrainedRom};
 use myofem::rom::train::{
     max_rel_err, max_rel_err_away_from_jumps, random_trajectory, run_full, run_rom,
 };
+use myofem::rom::{find_trained, TrainedRom};
 
 fn main() {
     let file = std::env::args().nth(2);
