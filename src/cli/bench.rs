@@ -42,6 +42,9 @@ fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
         / scale
 }
 
+/// The solver column of the reduced models' rows.
+const ROM_SOLVER: &str = "rom";
+
 /// One row of the table: the median of `times` against `reference`; a setting that
 /// failed the scene (`failure`) stays in the table with infinite errors and no time.
 #[allow(clippy::too_many_arguments)]
@@ -72,7 +75,7 @@ fn row(
         )
     };
     // The reduced rows' solves stop at their own tolerance.
-    let abs_tol_n = if solver == "rom" {
+    let abs_tol_n = if solver == ROM_SOLVER {
         c.solver.reduced_abs_tol
     } else {
         c.solver.abs_tol
@@ -167,7 +170,7 @@ pub fn bench_scene(
             scene,
             name,
             &c,
-            "rom".into(),
+            ROM_SOLVER.into(),
             times,
             n,
             &trace,

@@ -253,6 +253,10 @@ pub fn find_trained(cfg: &ModelConfig, dir: &Path) -> Result<(TrainedRom, String
             dir.display()
         ))
     })?;
+    let name_of = |p: &Path| {
+        p.file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+    };
     // The files that state the wanted hash are read (and checked) first; the others
     // only for the error message.
     for p in names
@@ -261,18 +265,13 @@ pub fn find_trained(cfg: &ModelConfig, dir: &Path) -> Result<(TrainedRom, String
     {
         if let Ok(t) = TrainedRom::read(p) {
             if t.hash == want {
-                let name = p
-                    .file_name()
-                    .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-                return Ok((t, name));
+                return Ok((t, name_of(p)));
             }
         }
     }
     let mut seen = Vec::new();
     for p in &names {
-        let name = p
-            .file_name()
-            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        let name = name_of(p);
         match TrainedRom::read(p) {
             Ok(t) if t.hash == want => return Ok((t, name)),
             Ok(t) => seen.push(format!("{name} (model hash {:016x})", t.hash)),

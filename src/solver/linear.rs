@@ -52,7 +52,7 @@ struct Permuted {
 }
 
 pub struct SparseCholesky {
-    /// The lower-triangular pattern until the analysis takes it over.
+    /// The lower-triangular pattern, until the analysis is made from it (then emptied).
     lower: (usize, Vec<usize>, Vec<usize>),
     /// The symbolic analysis and the factor's storage: made by the first
     /// factorisation, not at construction, so that a model that never factorises (the
@@ -88,14 +88,9 @@ impl SparseCholesky {
     /// The symbolic analysis of the pattern, if not made yet.
     pub fn analyse(&mut self) -> Result<(), LinearError> {
         if self.analysed.is_none() {
-            let (n, col_ptr, row_idx) = std::mem::take(&mut self.lower);
-            match Analysed::new(n, &col_ptr, &row_idx) {
-                Ok(a) => self.analysed = Some(a),
-                Err(e) => {
-                    self.lower = (n, col_ptr, row_idx);
-                    return Err(e);
-                }
-            }
+            let (n, col_ptr, row_idx) = &self.lower;
+            self.analysed = Some(Analysed::new(*n, col_ptr, row_idx)?);
+            self.lower = Default::default();
         }
         Ok(())
     }
