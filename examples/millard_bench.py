@@ -36,7 +36,8 @@ below their optimum (l_s + l_opt cos 5 deg = 320.6 mm).
 
 MyoFEM: `MyoFEM.fmu` through fmpy's FMU2Slave, one instance per run, `fidelity` set to the
 preset (a preset with `-reduced`, e.g. `default-reduced`, also sets `model.order = reduced`:
-the reduced-order model shipped in the FMU's resources/rom/), tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
+the reduced-order model shipped in the FMU's resources/rom/; a suffix `@MS`, e.g.
+`default-reduced@3.333`, also sets `time.max_step` to MS ms), tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
 `tendon.force` is read.
 
 Timing: `run` is the whole run (Millard: model built, initSystem, muscle equilibrium, 100
@@ -82,11 +83,18 @@ PRESET_LEVEL = {"fast": 0, "default": 1, "reference": 2}
 REDUCED = "-reduced"  # suffix of a preset: model.order = reduced (Enumeration ModelOrder, 2)
 
 
-def split_preset(name: str) -> tuple[str, int]:
-    """('default', 1) for 'default', ('default', 2) for 'default-reduced'."""
+def split_preset(name: str) -> tuple[str, int, float | None]:
+    """('default', 1, None) for 'default', ('default', 2, None) for 'default-reduced',
+    ('default', 2, 0.0033) for 'default-reduced@3.3' (time.max_step in ms after '@')."""
+    step = None
+    if "@" in name:
+        name, ms = name.split("@", 1)
+        step = float(ms) * 1e-3
+        if not (math.isfinite(step) and step > 0.0):
+            raise ValueError(f"time.max_step {ms} ms must be finite and > 0")
     if name.endswith(REDUCED):
-        return name[: -len(REDUCED)], 2
-    return name, 1
+        return name[: -len(REDUCED)], 2, step
+    return name, 1, step
 
 # gait2392 tib_ant_r (OpenSim Examples/Gait2392_Simbody/gait2392_simbody.osim)
 TA_F0_N = 905.0
@@ -265,10 +273,12 @@ class MyoFemFmu:
             t_start = time.perf_counter()
             slave.instantiate()
             slave.setupExperiment(tolerance=FMU_TOLERANCE, startTime=0.0, stopTime=N_STEPS * STEP)
-            fidelity, order = split_preset(preset)
+            fidelity, order, max_step = split_preset(preset)
             slave.setInteger([self.vr["fidelity"]], [PRESETS[fidelity]])
             if order != 1:
                 slave.setInteger([self.vr["model.order"]], [order])
+            if max_step is not None:
+                slave.setReal([self.vr["time.max_step"]], [max_step])
             slave.enterInitializationMode()
             slave.setReal(self.inputs, list(rows[0][1:4]))
             slave.exitInitializationMode()
@@ -349,13 +359,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=3, help="timed runs per model (median; >= 3)")
     p.add_argument("--presets", default="fast,default",
                    help="comma-separated fidelity presets of the FMU (fast, default, reference; "
-                        "with -reduced: its reduced-order model)")
+                        "with -reduced: its reduced-order model; with @MS: time.max_step MS ms, "
+                        "e.g. default-reduced@3.333)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = p.parse_args(argv)
     if args.runs < 3:
         p.error("--runs must be at least 3 (the figures are medians of >= 3 runs)")
     presets = [s.strip() for s in args.presets.split(",") if s.strip()]
-    bad = [s for s in presets if split_preset(s)[0] not in PRESETS]
+    try:
+        bad = [s for s in presets if split_preset(s)[0] not in PRESETS]
+    except ValueError as e:
+        p.error(str(e))
     if bad or not presets:
         p.error(f"unknown presets {bad}; choose from {sorted(PRESETS)}")
 

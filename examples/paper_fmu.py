@@ -4,7 +4,7 @@
     python examples/paper_fmu.py [--fmu target/fmu/MyoFEM.fmu] [--out results/paper]
                                  [--level N] [--solver newton|broyden]
                                  [--integrator houbolt|quasistatic]
-                                 [--model-order full|reduced]
+                                 [--model-order full|reduced] [--max-step S]
 
 The protocol is the one `myofem paper --json FILE` runs natively, so the two JSON files
 can be compared key by key:
@@ -127,7 +127,7 @@ class PaperRunner:
     """One FMU2Slave instance, reset before every run of the protocol."""
 
     def __init__(self, fmu_path: Path, level: int | None, solver: str, integrator: str,
-                 order: str = "full"):
+                 order: str = "full", max_step: float | None = None):
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
@@ -146,6 +146,10 @@ class PaperRunner:
             start = next(v.start for v in self.md.modelVariables if v.name == "mesh.level")
             level = int(start)
         self.config = {"mesh_level": int(level), "solver": solver, "integrator": integrator}
+        if max_step is not None:
+            if not (math.isfinite(max_step) and max_step > 0.0):
+                raise ValueError(f"max step {max_step} s must be finite and > 0")
+            self.config["max_step"] = float(max_step)
         self.order = order
         self.warnings: list[str] = []
         self.unzipdir = extract(str(self.fmu_path))
@@ -199,6 +203,8 @@ class PaperRunner:
                      [self.config["mesh_level"], SOLVERS[self.config["solver"]],
                       INTEGRATORS[self.config["integrator"]]])
         s.setInteger([self.vr["model.order"]], [ORDERS[self.order]])
+        if "max_step" in self.config:
+            s.setReal([self.vr["time.max_step"]], [self.config["max_step"]])
         s.enterInitializationMode()
         self._set(mtu_length=length_m, mtu_velocity=0.0, activation=0.0,
                   superficial=superficial, deep=deep)
@@ -219,7 +225,7 @@ class PaperRunner:
 
 def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton",
                  integrator: str = "houbolt", progress: bool = True,
-                 order: str = "full") -> dict:
+                 order: str = "full", max_step: float | None = None) -> dict:
     t0 = time.perf_counter()
     runs = ([("passive", th) for th in PASSIVE_ANGLES]
             + [("isometric", a) for a in ACTIVATIONS]
@@ -228,7 +234,7 @@ def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton
     result = {"source": "fmu", "config": None, "model_order": order, "passive": [],
               "isometric": [], "compartments": {}}
     drives = {"deep_only": (0.0, 1.0), "superficial_only": (1.0, 0.0)}
-    with PaperRunner(fmu_path, level, solver, integrator, order) as runner:
+    with PaperRunner(fmu_path, level, solver, integrator, order, max_step) as runner:
         result["config"] = runner.config
         for kind, x in runs:
             if kind == "passive":
@@ -347,7 +353,10 @@ def format_table(res: dict) -> str:
     line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
     cfg = res["config"]
     out = [f"MyoFEM paper protocol via FMU (mesh level {cfg['mesh_level']}, {cfg['solver']}, "
-           f"{cfg['integrator']}; {res['wall_time_s']:.1f} s)",
+           f"{cfg['integrator']}"
+           + (f", internal steps of {cfg['max_step'] * 1e3:g} ms" if "max_step" in cfg else "")
+           + (", reduced-order model" if res.get("model_order") == "reduced" else "")
+           + f"; {res['wall_time_s']:.1f} s)",
            line(head), line(tuple("-" * w for w in widths))]
     out += [line(r) for r in rows]
     n_pass = sum(r[4] == "PASS" for r in rows)
@@ -463,12 +472,15 @@ def main(argv=None) -> int:
     ap.add_argument("--integrator", choices=sorted(INTEGRATORS), default="houbolt")
     ap.add_argument("--model-order", choices=sorted(ORDERS), default="full",
                     help="full finite-element model or the reduced-order model (model.order)")
+    ap.add_argument("--max-step", type=float, default=None,
+                    help="time.max_step, s (default: the preset's)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
     try:
         res = run_protocol(args.fmu, args.level, args.solver, args.integrator,
-                           progress=not args.quiet, order=args.model_order)
+                           progress=not args.quiet, order=args.model_order,
+                           max_step=args.max_step)
     except Exception as e:  # a real error: FMU missing, a call failed, ...
         sys.stderr.write(f"\npaper_fmu: {type(e).__name__}: {e}\n")
         return 1

@@ -746,7 +746,8 @@ fn reinitialising_at_the_same_length_restores_the_same_equilibrium() {
 /// writes and reads back a model that runs bit-identically to the one in memory; a file
 /// is refused, with the command that retrains it, for a configuration with other
 /// materials, and accepted for one with other solver settings (not part of the hash); a
-/// flipped byte anywhere is refused.
+/// flipped byte anywhere is refused; of several files for one model, the one trained on
+/// the nearest internal steps is taken.
 #[test]
 fn trained_rom_file_round_trips_and_refuses_a_stale_or_corrupted_one() {
     use myofem::rom::file::{model_hash, train, TrainOptions, TrainedRom};
@@ -810,6 +811,59 @@ fn trained_rom_file_round_trips_and_refuses_a_stale_or_corrupted_one() {
     }
     std::fs::write(&path, &bytes[..20]).unwrap();
     assert_eq!(TrainedRom::peek_hash(&path), None, "too short");
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    // Several files for one model: `find_trained` takes the one trained on the nearest
+    // internal steps (the integrator first, then the step in ratio); the file of another
+    // model is passed over.
+    use myofem::params::IntegratorKind;
+    let other_integrator = match cfg.time.integrator {
+        IntegratorKind::Houbolt => IntegratorKind::QuasiStatic,
+        IntegratorKind::QuasiStatic => IntegratorKind::Houbolt,
+    };
+    let dir = std::env::temp_dir().join(format!("myofem-pick-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let step = cfg.time.max_step;
+    let write = |name: &str, s: f64, integrator: IntegratorKind, hash_flip: u64| {
+        let mut c: ModelConfig = serde_json::from_str(&trained.config).unwrap();
+        c.time.max_step = s;
+        c.time.integrator = integrator;
+        let mut t = TrainedRom::from_bytes(&bytes).unwrap();
+        t.config = serde_json::to_string(&c).unwrap();
+        t.report = name.into();
+        t.hash ^= hash_flip;
+        t.write(&dir.join(format!("{name}.rom"))).unwrap();
+    };
+    write("0", step, cfg.time.integrator, 1);
+    write("a", step, cfg.time.integrator, 0);
+    write("b", step / 2.0, cfg.time.integrator, 0);
+    write("c", step / 2.0, other_integrator, 0);
+    let pick = |s: f64, integrator: IntegratorKind| {
+        let mut c = cfg.clone();
+        c.time.max_step = s;
+        c.time.integrator = integrator;
+        let (t, name) = myofem::rom::find_trained(&c, &dir).unwrap();
+        assert_eq!(
+            format!("{}.rom", t.report),
+            name,
+            "the file read is the one named"
+        );
+        name
+    };
+    let h = cfg.time.integrator;
+    assert_eq!(
+        pick(step, h),
+        "a.rom",
+        "not the other model's file, first by name"
+    );
+    assert_eq!(pick(step / 2.0, h), "b.rom");
+    assert_eq!(pick(step / 3.0, h), "b.rom", "the nearest step in ratio");
+    assert_eq!(pick(step * 3.0, h), "a.rom");
+    assert_eq!(
+        pick(step, other_integrator),
+        "c.rom",
+        "the integrator first"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -56,8 +56,8 @@ impl ReducedMuscle {
         })
     }
 
-    /// The reduced model of `cfg` from the first `.rom` file of `dir` (in name order)
-    /// trained for it.
+    /// The reduced model of `cfg` from the `.rom` file of `dir` trained for it
+    /// ([`find_trained`]).
     pub fn from_dir(cfg: &ModelConfig, dir: &Path) -> Result<Self, ModelError> {
         let (trained, name) = find_trained(cfg, dir)?;
         ReducedMuscle::new(cfg, &trained, &name)
@@ -242,9 +242,25 @@ impl ReducedMuscle {
     }
 }
 
-/// The first `.rom` file of `dir` (in name order) trained for `cfg`, and its name. The
-/// error lists the files and the hashes they were trained for, and the command that
-/// trains a matching one.
+/// How far the internal steps `t` was trained on are from those of `cfg`: first whether
+/// the integrator differs, then |ln(trained `time.max_step` / `cfg`'s)|.
+fn step_distance(t: &TrainedRom, cfg: &ModelConfig) -> (bool, f64) {
+    match serde_json::from_str::<ModelConfig>(&t.config) {
+        Ok(c) => (
+            c.time.integrator != cfg.time.integrator,
+            (c.time.max_step / cfg.time.max_step).ln().abs(),
+        ),
+        Err(_) => (true, f64::INFINITY),
+    }
+}
+
+/// The `.rom` file of `dir` trained for `cfg`, and its name. Of the files trained for
+/// its model (mesh, geometry and materials: the hash) it takes the one trained on the
+/// internal steps nearest to `cfg`'s: the same integrator first, then the nearest
+/// `time.max_step` in ratio; the first in name order of equals. One mesh may ship
+/// several (bases of different sizes, trained on different steps). The error lists the
+/// files and the hashes they were trained for, and the command that trains a matching
+/// one.
 pub fn find_trained(cfg: &ModelConfig, dir: &Path) -> Result<(TrainedRom, String), ModelError> {
     let want = model_hash(cfg);
     let names = super::file::rom_files(dir).map_err(|e| {
@@ -259,15 +275,20 @@ pub fn find_trained(cfg: &ModelConfig, dir: &Path) -> Result<(TrainedRom, String
     };
     // The files that state the wanted hash are read (and checked) first; the others
     // only for the error message.
+    let mut best: Option<((bool, f64), TrainedRom, String)> = None;
     for p in names
         .iter()
         .filter(|p| TrainedRom::peek_hash(p) == Some(want))
     {
         if let Ok(t) = TrainedRom::read(p) {
-            if t.hash == want {
-                return Ok((t, name_of(p)));
+            let d = step_distance(&t, cfg);
+            if t.hash == want && best.as_ref().is_none_or(|(b, _, _)| d < *b) {
+                best = Some((d, t, name_of(p)));
             }
         }
+    }
+    if let Some((_, t, name)) = best {
+        return Ok((t, name));
     }
     let mut seen = Vec::new();
     for p in &names {

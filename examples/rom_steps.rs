@@ -1,0 +1,118 @@
+//! A trained reduced model on the gait-like cycle at fixed and error-controlled internal
+//! steps, against the converged reference (`reference` preset, the bench's): run time and
+//! force / fascicle-length error for each `MAX_STEP_MS[:TOL_MM]`.
+//!
+//! ```sh
+//! cargo run --release --example rom_steps -- rom/default.rom 5 2.5 10:0.03 10:0.1 [--runs 3]
+//! ```
+//!
+//! `TOL_MM` sets `time.tolerance` (the local error tolerance of the internal steps, mm;
+//! 0 or absent: fixed steps of `MAX_STEP_MS`). The reference trace (about a minute) is
+//! kept in `results/rom_steps/reference.json` and read back on later runs; delete it after
+//! a change of the full model. Wall times are the median of `--runs` runs (default 3) of
+//! the reduced model alone (initial equilibrium included, as the bench's rows).
+
+use std::time::Instant;
+
+use myofem::model::ModelConfig;
+use myofem::params::Fidelity;
+use myofem::rom::TrainedRom;
+use myofem::scenes::{gait_inputs, Scene, Trace};
+
+fn max_rel(a: &[f64], r: &[f64]) -> f64 {
+    let scale = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    a.iter()
+        .zip(r)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
+
+fn reference() -> Result<Trace, Box<dyn std::error::Error>> {
+    let dir = std::path::Path::new("results/rom_steps");
+    let path = dir.join("reference.json");
+    if let Ok(s) = std::fs::read_to_string(&path) {
+        eprintln!("reference trace read from {}", path.display());
+        return Ok(serde_json::from_str(&s)?);
+    }
+    eprintln!("reference run (level 2, 2.5 ms, 1e-6 N) on the gait cycle ...");
+    let t0 = Instant::now();
+    let tr = Scene::Gait.run(&ModelConfig::preset(Fidelity::Reference))?;
+    eprintln!("  {:.1} s", t0.elapsed().as_secs_f64());
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(&path, serde_json::to_string(&tr)?)?;
+    Ok(tr)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let mut runs = 3usize;
+    if let Some(i) = args.iter().position(|a| a == "--runs") {
+        runs = args.get(i + 1).ok_or("--runs needs a count")?.parse()?;
+        args.drain(i..i + 2);
+    }
+    let path = args
+        .first()
+        .ok_or("usage: rom_steps FILE.rom [MAX_STEP_MS[:TOL_MM] ...] [--runs N]")?
+        .clone();
+    let trained = TrainedRom::read(std::path::Path::new(&path))?;
+    let base: ModelConfig = serde_json::from_str(&trained.config)?;
+    let cases: Vec<(f64, f64)> = if args.len() > 1 {
+        args[1..]
+            .iter()
+            .map(|s| {
+                let (h, tol) = s.split_once(':').unwrap_or((s, "0"));
+                Ok((h.parse::<f64>()? * 1e-3, tol.parse::<f64>()?))
+            })
+            .collect::<Result<_, std::num::ParseFloatError>>()?
+    } else {
+        vec![(base.time.max_step, base.time.tolerance)]
+    };
+    let r = reference()?;
+    println!(
+        "{path}: trained on {} ms steps ({}); gait cycle 1 s, communication 10 ms; \
+         errors against `reference` relative to its peak",
+        base.time.max_step * 1e3,
+        base.time.integrator
+    );
+    println!(
+        "{:>12} {:>7} {:>10} {:>8} {:>10} {:>9} {:>9} {:>9}",
+        "max_step_ms", "tol_mm", "wall_s", "rt_x", "int_steps", "evals", "force_%", "fasc_%"
+    );
+    let h = 0.01;
+    for (ms, tol) in cases {
+        let mut cfg = base.clone();
+        cfg.time.max_step = ms;
+        cfg.time.tolerance = tol;
+        let mut times = Vec::new();
+        let mut last = None;
+        for _ in 0..runs {
+            let t0 = Instant::now();
+            let mut rom = trained.rom(&cfg)?;
+            rom.initialize(&gait_inputs(0.0))?;
+            let mut tr = Trace::default();
+            for k in 0..100 {
+                let t = k as f64 * h;
+                rom.step(t, h, &gait_inputs(t))?;
+                tr.force.push(rom.tendon_force());
+                tr.fascicle.push(rom.fascicle_lengths().0);
+            }
+            times.push(t0.elapsed().as_secs_f64());
+            last = Some((tr, rom.work.steps, rom.work.evaluations));
+        }
+        times.sort_by(f64::total_cmp);
+        let wall = times[times.len() / 2];
+        let (tr, steps, evals) = last.expect("at least one run");
+        println!(
+            "{:>12.2} {:>7} {:>10.4} {:>8.2} {:>10} {:>9} {:>9.3} {:>9.3}",
+            ms * 1e3,
+            tol,
+            wall,
+            1.0 / wall,
+            steps,
+            evals,
+            100.0 * max_rel(&tr.force, &r.force),
+            100.0 * max_rel(&tr.fascicle, &r.fascicle),
+        );
+    }
+    Ok(())
+}
