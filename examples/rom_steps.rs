@@ -10,7 +10,9 @@
 //! 0 or absent: fixed steps of `MAX_STEP_MS`). The reference trace (about a minute) is
 //! kept in `results/rom_steps/reference.json` and read back on later runs; delete it after
 //! a change of the full model. Wall times are the median of `--runs` runs (default 3) of
-//! the reduced model alone (initial equilibrium included, as the bench's rows).
+//! the reduced model alone (initial equilibrium included, as the bench's rows); `setup_s`
+//! is the part of it spent before the first step (the model built from the file and its
+//! initial equilibrium).
 
 use std::time::Instant;
 
@@ -75,8 +77,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         base.time.integrator
     );
     println!(
-        "{:>12} {:>7} {:>10} {:>8} {:>10} {:>9} {:>9} {:>9}",
-        "max_step_ms", "tol_mm", "wall_s", "rt_x", "int_steps", "evals", "force_%", "fasc_%"
+        "{:>12} {:>7} {:>10} {:>9} {:>8} {:>10} {:>9} {:>9} {:>9}",
+        "max_step_ms",
+        "tol_mm",
+        "wall_s",
+        "setup_s",
+        "rt_x",
+        "int_steps",
+        "evals",
+        "force_%",
+        "fasc_%"
     );
     let h = 0.01;
     for (ms, tol) in cases {
@@ -84,11 +94,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cfg.time.max_step = ms;
         cfg.time.tolerance = tol;
         let mut times = Vec::new();
+        let mut setups = Vec::new();
         let mut last = None;
         for _ in 0..runs {
             let t0 = Instant::now();
             let mut rom = trained.rom(&cfg)?;
             rom.initialize(&gait_inputs(0.0))?;
+            setups.push(t0.elapsed().as_secs_f64());
             let mut tr = Trace::default();
             for k in 0..100 {
                 let t = k as f64 * h;
@@ -100,13 +112,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             last = Some((tr, rom.work.steps, rom.work.evaluations));
         }
         times.sort_by(f64::total_cmp);
+        setups.sort_by(f64::total_cmp);
         let wall = times[times.len() / 2];
+        let setup = setups[setups.len() / 2];
         let (tr, steps, evals) = last.expect("at least one run");
         println!(
-            "{:>12.2} {:>7} {:>10.4} {:>8.2} {:>10} {:>9} {:>9.3} {:>9.3}",
+            "{:>12.2} {:>7} {:>10.4} {:>9.4} {:>8.2} {:>10} {:>9} {:>9.3} {:>9.3}",
             ms * 1e3,
             tol,
             wall,
+            setup,
             1.0 / wall,
             steps,
             evals,

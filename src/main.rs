@@ -29,7 +29,7 @@ commands:
       --level N        mesh level 0..3 (default 1, 824 hex8)
       --solver S       newton | broyden (default newton)
       --integrator I   houbolt | quasistatic (default houbolt)
-      --max-step S     largest internal time step in s (default 0.005)
+      --max-step S     largest internal time step in s (default: the preset's; 1/300 for default)
       --step-tol MM    local error tolerance of the internal Houbolt steps in mm
                        (time.tolerance; 0: fixed steps)
       --abs-tol N      absolute residual tolerance in N (default 0.001)

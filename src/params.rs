@@ -182,7 +182,7 @@ named_enum!(
 /// | preset      | `mesh_level`  | `solver.kind` | `time.integrator` | `time.max_step` | `time.tolerance` | `solver.abs_tol` |
 /// |-------------|---------------|---------------|-------------------|-----------------|------------------|------------------|
 /// | `fast`      | 0 (230 hex8)  | Newton        | quasi-static      | 10 ms           | 0 (fixed steps)  | 1e-3 N           |
-/// | `default`   | 1 (824 hex8)  | Newton        | Houbolt           | 5 ms            | 0 (fixed steps)  | 1e-3 N           |
+/// | `default`   | 1 (824 hex8)  | Newton        | Houbolt           | 1/300 s (3.33 ms) | 0 (fixed steps)  | 1e-3 N           |
 /// | `reference` | 2 (1612 hex8) | Newton        | Houbolt           | 2.5 ms          | 0 (fixed steps)  | 1e-6 N           |
 ///
 /// The error-controlled internal steps (`time.tolerance` > 0) are not a preset's yet: with
@@ -198,6 +198,15 @@ named_enum!(
 /// damping"); it is not the default yet: it carries compression through slack fibres
 /// (a passive muscle shortened at 1 m/s pushes on its tendon), and the shipped reduced
 /// models and the measured figures are those of the undamped model.
+///
+/// `default`'s internal step, 1/300 s (three steps per 10 ms communication step), is set
+/// by the time error on the bench's gait-like cycle against `reference`, the one part of
+/// that error the mesh does not set: the reduced `default` model is 1.52 % off in force on
+/// 5 ms steps, 0.82 % on 1/300 s and 0.60 % on 2.5 ms, the full model 1.5 / – / 0.56 %
+/// (`cargo run --release --example rom_steps -- rom/default.rom 5 3.3333333333333335 2.5`;
+/// README, "Reduced-order model"). 5 ms, the step up to commit fc3d8b0, misses the 1 %
+/// goal on the time step alone; 1/300 s is the longest step dividing a 10 ms
+/// communication step that meets it.
 ///
 /// `default` is `ModelConfig::default()`. The values live in [`Fidelity::preset`] only.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -240,7 +249,7 @@ impl Fidelity {
                 mesh_level: 1,
                 solver: SolverKind::Newton,
                 integrator: IntegratorKind::Houbolt,
-                max_step: 0.005,
+                max_step: 1.0 / 300.0,
                 abs_tol: 1e-3,
                 step_tol: 0.0,
             },
@@ -262,7 +271,13 @@ impl Fidelity {
         let p = self.preset();
         format!(
             "mesh.level {}, solver.method {}, integrator {}, time.max_step {} s, time.tolerance {} mm, solver.abs_tol {:e} N",
-            p.mesh_level, p.solver, p.integrator, p.max_step, p.step_tol, p.abs_tol
+            p.mesh_level,
+            p.solver,
+            p.integrator,
+            // Eight decimals: 1/300 s reads 0.00333333 (the value is the exact quotient).
+            (p.max_step * 1e8).round() / 1e8,
+            p.step_tol,
+            p.abs_tol
         )
     }
 }

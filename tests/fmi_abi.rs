@@ -1251,15 +1251,22 @@ fn the_derivative_of_mtu_length_is_the_velocity_input() {
 
 #[test]
 fn an_activation_derivative_is_a_linear_ramp_inside_the_step() {
-    // One 20 ms step ramping 0 → 1 against four 5 ms steps at the ramp's value at
-    // their ends (the internal step is 5 ms): the same sub-steps, so the same state.
+    // One 20 ms step ramping 0 → 1 against six steps of the internal step (1/300 s, the
+    // default preset's) at the ramp's value at their ends: the same sub-steps, so the
+    // same state.
+    let h = myofem::params::Fidelity::Default.preset().max_step;
+    let n = (0.02 / h).round() as usize;
+    assert_eq!(n, 6);
     let ramp = Fmu::ready();
     assert_eq!(derivatives(&ramp, &[(vr::ACTIVATION, 50.0)]), OK);
     assert_eq!(ramp.step(0.0, 0.02), OK, "{}", ramp.log.dump());
     let steps = Fmu::ready();
-    for k in 0..4 {
-        assert_eq!(steps.set_real(vr::ACTIVATION, 0.25 * (k + 1) as f64), OK);
-        assert_eq!(steps.step(0.005 * k as f64, 0.005), OK);
+    for k in 0..n {
+        assert_eq!(
+            steps.set_real(vr::ACTIVATION, (k + 1) as f64 / n as f64),
+            OK
+        );
+        assert_eq!(steps.step(k as f64 * h, h), OK);
     }
     let (fr, fs) = (ramp.real(vr::TENDON_FORCE), steps.real(vr::TENDON_FORCE));
     assert!((fr - fs).abs() <= 1e-6 * fs.abs(), "{fr} vs {fs}");
@@ -1364,7 +1371,11 @@ fn write_fmu_ships_the_reduced_models_and_refuses_a_stale_or_corrupted_one() {
     let dir = std::env::temp_dir().join(format!("myofem-fmu-rom-{}", std::process::id()));
     let path = write_fmu_with(&dir, &Options::default()).expect("write_fmu");
     let mut zip = zip::ZipArchive::new(std::fs::File::open(&path).unwrap()).unwrap();
-    for name in ["resources/rom/fast.rom", "resources/rom/default.rom"] {
+    for name in [
+        "resources/rom/fast.rom",
+        "resources/rom/default.rom",
+        "resources/rom/default-3.3ms.rom",
+    ] {
         assert!(zip.by_name(name).is_ok(), "{name} not packed");
     }
     let roms = dir.join("roms");

@@ -2,14 +2,18 @@
 //! `default` stability map (1 → 0 at 318 mm, isometric, one 10 ms communication step
 //! on level 1) the first 5 ms attempt is the plain solve, fails and is cut back, as
 //! without the relaxation; the cut-back attempts are then relaxed before any
-//! continuation in λ, at a fraction of the continuation's cost.
+//! continuation in λ, at a fraction of the continuation's cost. The muscle takes 5 ms
+//! internal steps, the `default` preset's step when the map was made (it is 1/300 s now;
+//! the figures below are those of 5 ms).
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
 /// The muscle at 318 mm with activation ramped to 1 over 50 ms (5 steps of 10 ms).
 fn activated(beta: f64) -> (Muscle, f64) {
-    let mut m = Muscle::new(&ModelConfig::preset(Fidelity::Default)).unwrap();
+    let mut cfg = ModelConfig::preset(Fidelity::Default);
+    cfg.time.max_step = 0.005;
+    let mut m = Muscle::new(&cfg).unwrap();
     m.set_pseudo_transient(beta);
     let drives = vec![1.0; m.compartment_names().len()];
     m.initialize(&Inputs::held(318.0, 0.0, &drives)).unwrap();

@@ -29,6 +29,9 @@ fn tiny() -> ModelConfig {
         ..ModelConfig::default()
     };
     c.time.tolerance = 0.0;
+    // Two internal steps of 5 ms per 10 ms step: the plans and sub-step figures below are
+    // written for it (the default preset's step is 1/300 s).
+    c.time.max_step = 0.005;
     // These tests compare solutions (complete bases against the full model, kept against
     // fresh tangents): the reduced solves are converged as tightly as the full model's,
     // not to the looser `reduced_abs_tol` of the presets (tested on its own below).

@@ -376,6 +376,10 @@ pub struct Rom {
     /// data (`last_step`), for the next step's predictor. Saved with the state, so that a
     /// restored model takes the same predictor.
     converged_r: Option<(Vec<f64>, f64, Vec<f64>)>,
+    /// The kept lines' lengths at the last few (q, d) a step asked for (the converged
+    /// state and its Houbolt history levels, which recur for three steps): a cache of
+    /// [`Rom::line_lengths`] keyed by the exact (q, d), not part of the state.
+    length_cache: Vec<(Vec<f64>, Vec<f64>)>,
     /// Reduced iterations and tangents (factorisations) of the last step or
     /// initialisation, the FMU's solver counters.
     step_counts: [u64; 2],
@@ -510,6 +514,10 @@ const STIFFNESS_STEP_MM: f64 = 1e-4;
 /// 84 at 1.5, 131 / 66 at 2.5, the iterations rising 1173 → 2391 and the force the same
 /// to 1e-5; wall time best at 1.25 within the machine's noise).
 const REUSE_DT_RATIO: f64 = 1.25;
+
+/// Entries of [`Rom::line_lengths_cached`]: the converged state and the three Houbolt
+/// history levels.
+const LENGTH_CACHE: usize = 4;
 
 /// A step's time and length: finite, and h > 0.
 fn check_step(t: f64, h: f64) -> Result<(), ModelError> {
@@ -757,6 +765,7 @@ impl Rom {
             factor: None,
             last_r: Vec::new(),
             converged_r: None,
+            length_cache: Vec::new(),
             step_counts: [0; 2],
             next_step: 0.0,
             initial: None,
@@ -834,6 +843,26 @@ impl Rom {
             out[i] = sys.lines[i].length(&x);
         }
         out
+    }
+
+    /// [`Rom::line_lengths`] through `length_cache`: the same numbers, computed once for
+    /// each (q, d) while it is among the last [`LENGTH_CACHE`] asked for.
+    fn line_lengths_cached(&mut self, q: &[f64], d: f64) -> Vec<f64> {
+        let hit = self
+            .length_cache
+            .iter()
+            .position(|(z, _)| z[..z.len() - 1] == *q && z[z.len() - 1] == d);
+        if let Some(i) = hit {
+            return self.length_cache[i].1.clone();
+        }
+        let l = self.line_lengths(q, d);
+        if self.length_cache.len() == LENGTH_CACHE {
+            self.length_cache.remove(0);
+        }
+        let mut z = q.to_vec();
+        z.push(d);
+        self.length_cache.push((z, l.clone()));
+        l
     }
 
     fn line_length(&self, i: usize, q: &[f64], d: f64) -> f64 {
@@ -1301,7 +1330,7 @@ impl Rom {
         let pi0 = self.pi.clone();
         let z0: Vec<f64> = q0.iter().chain(&pi0).copied().collect();
         let nl = self.memory.len();
-        let len0 = self.line_lengths(&q0, d0);
+        let len0 = self.line_lengths_cached(&q0, d0);
         for &i in &self.lines.clone() {
             if let LineKind::Active { l_opt, .. } = self.system().mesh.lines[i].kind {
                 self.memory[i].update(act[i], len0[i] / l_opt);
@@ -1343,7 +1372,10 @@ impl Rom {
                     })
                     .collect();
                 let mut hist = vec![0.0; nl];
-                let ll: Vec<Vec<f64>> = lv.iter().map(|(q, d)| self.line_lengths(q, *d)).collect();
+                let ll: Vec<Vec<f64>> = lv
+                    .iter()
+                    .map(|(q, d)| self.line_lengths_cached(q, *d))
+                    .collect();
                 for &i in &self.lines {
                     hist[i] = Houbolt::vel_hist_of([ll[0][i], ll[1][i], ll[2][i]], dt);
                 }

@@ -208,6 +208,7 @@ def test_fidelity_start_value_selects_a_preset(md):
     assert np.all(fast["time.max_step"] == 0.01)
     assert list(default["mesh.level"]) == [1] * len(default)
     assert list(default["integrator"]) == [1] * len(default)  # houbolt
+    assert np.all(default["time.max_step"] == pytest.approx(1.0 / 300.0))
     for res in (fast, default):
         assert np.all(np.isfinite(res["tendon.force"]))
         assert res["tendon.force"][-1] > 0.0

@@ -113,7 +113,9 @@ def test_reduced_model_gives_the_full_models_outputs_on_a_gait_cycle(md, vr, fol
     full, _ = run(md, vr, folder, fidelity, 1, stop)
     red, text = run(md, vr, folder, fidelity, REDUCED, stop)
     assert red["time"][-1] == pytest.approx(stop)
-    assert f"reduced model from resources/rom/{fidelity}.rom" in text, text
+    # Of the files trained for the preset's model, the one trained on its internal steps.
+    shipped = {"fast": "fast.rom", "default": "default-3.3ms.rom"}[fidelity]
+    assert f"reduced model from resources/rom/{shipped}" in text, text
     assert "full model takes over" not in text, text
     for name in OUT[:4]:
         assert np.all(np.isfinite(red[name])), name
@@ -212,7 +214,8 @@ def test_a_basis_for_another_model_is_refused_with_the_training_command(md, vr, 
     text = refused(md, vr, unzip(tmp_path), reals={"material.mu_muscle": 0.02})
     assert "none of the trained reduced models" in text, text
     assert "model hash" in text and "train-rom" in text, text
-    assert "fast.rom" in text and "default.rom" in text, text
+    for name in ("fast.rom", "default.rom", "default-3.3ms.rom"):
+        assert name in text, (name, text)
 
 
 def test_a_missing_or_corrupted_basis_is_refused(md, vr, tmp_path):
