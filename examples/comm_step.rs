@@ -125,13 +125,14 @@ fn main() {
         damping.map_or(String::new(), |b| format!("; fibre damping {b}"))
     );
     println!(
-        "{:>12} {:>9} {:>10} {:>10} {:>8} {:>16} {:>16} {:>10}",
+        "{:>12} {:>9} {:>10} {:>10} {:>8} {:>16} {:>12} {:>16} {:>10}",
         "max_step_ms",
         "tol_mm",
         "peak_N",
         "wall10_s",
         "facts10",
         "1ms_same_signal",
+        "from_30ms",
         "1ms_resampled",
         "wall1_s"
     );
@@ -143,20 +144,24 @@ fn main() {
         let (f1s, w1, _) = run(&cfg, &root, 0.001, 1000, &held);
         let (f1r, _, _) = run(&cfg, &root, 0.001, 1000, &gait_inputs);
         let peak = f10.iter().cloned().fold(0.0, f64::max);
-        let d = |g: &[f64]| {
-            (0..100)
+        // From output `from` on; `from_30ms` leaves out the first three outputs, the
+        // start-up transient of a muscle initialised at rest while the MTU already moves.
+        let d_from = |g: &[f64], from: usize| {
+            (from..100)
                 .map(|k| (f10[k] - g[10 * k + 9]).abs())
                 .fold(0.0, f64::max)
                 / peak
         };
+        let d = |g: &[f64]| d_from(g, 0);
         println!(
-            "{:>12.3} {:>9.0e} {:>10.2} {:>10.2} {:>8} {:>15.3}% {:>15.3}% {:>10.2}",
+            "{:>12.3} {:>9.0e} {:>10.2} {:>10.2} {:>8} {:>15.3}% {:>11.3}% {:>15.3}% {:>10.2}",
             ms * 1e3,
             tol,
             peak,
             w10,
             n10,
             100.0 * d(&f1s),
+            100.0 * d_from(&f1s, 3),
             100.0 * d(&f1r),
             w1
         );

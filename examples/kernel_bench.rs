@@ -12,7 +12,9 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use myofem::element::hex8::{hex8, Formulation, Hex8Ref, Mat24, Vec24, NODE_XI};
+use myofem::element::hex8::{
+    hex8, hex8_force_at_pressure, Formulation, Hex8Ref, Mat24, Vec24, NODE_XI,
+};
 use myofem::material::mooney_rivlin::{Kinematics, MooneyRivlin, Volumetric};
 
 fn median_ns(mut f: impl FnMut(), calls: usize) -> f64 {
@@ -67,6 +69,17 @@ fn main() {
         (
             "hex8 residual, kappa = 0 (reduced model)",
             median_ns(|| element(&free, false), n),
+        ),
+        (
+            "hex8 force at a given pressure (reduced)",
+            median_ns(
+                || {
+                    let mut g = Vec24::zeros();
+                    black_box(hex8_force_at_pressure(&r, black_box(&x), &mat, 0.01, &mut g).ok());
+                    black_box(g);
+                },
+                n,
+            ),
         ),
         (
             "hex8 residual + tangent",

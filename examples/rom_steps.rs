@@ -3,8 +3,11 @@
 //! force / fascicle-length error for each `MAX_STEP_MS[:TOL_MM]`.
 //!
 //! ```sh
-//! cargo run --release --example rom_steps -- rom/default.rom 5 2.5 10:0.03 10:0.1 [--runs 3]
+//! cargo run --release --example rom_steps -- rom/default.rom 5 2.5 10:0.03 10:0.1 [--runs 3] [--ref-step-ms 1]
 //! ```
+//!
+//! `--ref-step-ms` runs the reference on other internal steps than its preset's 2.5 ms
+//! (its own time error: the reference against itself on shorter steps).
 //!
 //! `TOL_MM` sets `time.tolerance` (the local error tolerance of the internal steps, mm;
 //! 0 or absent: fixed steps of `MAX_STEP_MS`). The reference trace (about a minute) is
@@ -21,24 +24,53 @@ use myofem::params::Fidelity;
 use myofem::rom::TrainedRom;
 use myofem::scenes::{gait_inputs, Scene, Trace};
 
+/// The output index of the largest |a − r|.
+fn worst_at(a: &[f64], r: &[f64]) -> usize {
+    (0..a.len().min(r.len()))
+        .max_by(|&i, &j| (a[i] - r[i]).abs().total_cmp(&(a[j] - r[j]).abs()))
+        .unwrap_or(0)
+}
+
 fn max_rel(a: &[f64], r: &[f64]) -> f64 {
+    max_rel_from(a, r, 0)
+}
+
+/// Outputs left out of the `force_%_30ms` column: the first three (10, 20 and 30 ms), the
+/// start-up transient of a muscle initialised at rest while the cycle's MTU already moves
+/// at its fastest.
+const SETTLE: usize = 3;
+
+/// [`max_rel`] over the outputs from index `from` on (relative to the whole trace's peak).
+fn max_rel_from(a: &[f64], r: &[f64], from: usize) -> f64 {
     let scale = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     a.iter()
         .zip(r)
+        .skip(from)
         .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
         / scale
 }
 
-fn reference() -> Result<Trace, Box<dyn std::error::Error>> {
+/// The reference trace on internal steps of `step` s (`None`: the preset's 2.5 ms).
+fn reference(step: Option<f64>) -> Result<Trace, Box<dyn std::error::Error>> {
     let dir = std::path::Path::new("results/rom_steps");
-    let path = dir.join("reference.json");
+    let mut cfg = ModelConfig::preset(Fidelity::Reference);
+    let path = match step {
+        None => dir.join("reference.json"),
+        Some(h) => {
+            cfg.time.max_step = h;
+            dir.join(format!("reference-{}ms.json", h * 1e3))
+        }
+    };
     if let Ok(s) = std::fs::read_to_string(&path) {
         eprintln!("reference trace read from {}", path.display());
         return Ok(serde_json::from_str(&s)?);
     }
-    eprintln!("reference run (level 2, 2.5 ms, 1e-6 N) on the gait cycle ...");
+    eprintln!(
+        "reference run (level 2, {} ms, 1e-6 N) on the gait cycle ...",
+        cfg.time.max_step * 1e3
+    );
     let t0 = Instant::now();
-    let tr = Scene::Gait.run(&ModelConfig::preset(Fidelity::Reference))?;
+    let tr = Scene::Gait.run(&cfg)?;
     eprintln!("  {:.1} s", t0.elapsed().as_secs_f64());
     std::fs::create_dir_all(dir)?;
     std::fs::write(&path, serde_json::to_string(&tr)?)?;
@@ -50,6 +82,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut runs = 3usize;
     if let Some(i) = args.iter().position(|a| a == "--runs") {
         runs = args.get(i + 1).ok_or("--runs needs a count")?.parse()?;
+        args.drain(i..i + 2);
+    }
+    let mut ref_step = None;
+    if let Some(i) = args.iter().position(|a| a == "--ref-step-ms") {
+        let ms: f64 = args
+            .get(i + 1)
+            .ok_or("--ref-step-ms needs a step")?
+            .parse()?;
+        ref_step = Some(ms * 1e-3);
         args.drain(i..i + 2);
     }
     let path = args
@@ -69,15 +110,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         vec![(base.time.max_step, base.time.tolerance)]
     };
-    let r = reference()?;
+    let r = reference(ref_step)?;
     println!(
         "{path}: trained on {} ms steps ({}); gait cycle 1 s, communication 10 ms; \
-         errors against `reference` relative to its peak",
+         errors against `reference` (level 2, {} ms steps) relative to its peak",
         base.time.max_step * 1e3,
-        base.time.integrator
+        base.time.integrator,
+        ref_step.unwrap_or(Fidelity::Reference.preset().max_step) * 1e3
     );
     println!(
-        "{:>12} {:>7} {:>10} {:>9} {:>8} {:>10} {:>9} {:>9} {:>9}",
+        "{:>12} {:>7} {:>10} {:>9} {:>8} {:>10} {:>9} {:>9} {:>9} {:>9} {:>12}",
         "max_step_ms",
         "tol_mm",
         "wall_s",
@@ -86,7 +128,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "int_steps",
         "evals",
         "force_%",
-        "fasc_%"
+        "fasc_%",
+        "worst_ms",
+        "force_%_30ms"
     );
     let h = 0.01;
     for (ms, tol) in cases {
@@ -117,7 +161,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let setup = setups[setups.len() / 2];
         let (tr, steps, evals) = last.expect("at least one run");
         println!(
-            "{:>12.2} {:>7} {:>10.4} {:>9.4} {:>8.2} {:>10} {:>9} {:>9.3} {:>9.3}",
+            "{:>12.2} {:>7} {:>10.4} {:>9.4} {:>8.2} {:>10} {:>9} {:>9.3} {:>9.3} {:>9.0} {:>12.3}",
             ms * 1e3,
             tol,
             wall,
@@ -127,6 +171,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             evals,
             100.0 * max_rel(&tr.force, &r.force),
             100.0 * max_rel(&tr.fascicle, &r.fascicle),
+            1e3 * h * (worst_at(&tr.force, &r.force) + 1) as f64,
+            100.0 * max_rel_from(&tr.force, &r.force, SETTLE),
         );
     }
     Ok(())

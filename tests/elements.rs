@@ -4,7 +4,9 @@
 mod common;
 use common::{mask, Rng};
 use myofem::assembly::{FeSystem, Load};
-use myofem::element::hex8::{hex8, Formulation, Hex8Out, Hex8Ref, Mat24, Vec24, NODE_XI};
+use myofem::element::hex8::{
+    hex8, hex8_force_at_pressure, Formulation, Hex8Out, Hex8Ref, Mat24, Vec24, NODE_XI,
+};
 use myofem::element::line::LineGeom;
 use myofem::material::mooney_rivlin::{MooneyRivlin, Volumetric};
 use myofem::mesh::{LineElement, LineKind, Mesh, Tissue};
@@ -133,6 +135,68 @@ fn mixed_hex8_matches_finite_differences_near_isochoric() {
         assert!((J - 1.0).abs() <= 0.05, "Gauss point {q}: J = {J}");
     }
     check_kernel(&r, &x, &mat, &vol, 0.1, Formulation::Mixed);
+}
+
+/// The reduced model's kernel at a given pressure is the mixed kernel's force with κ = 0
+/// and λ = p, to rounding, and its Θ: on distorted elements (|J − 1| beyond 0.05, the
+/// cube-root branch) and near isochoric ones (the Taylor–Newton branch), for pressures
+/// of both signs; an inverted element is refused as by the general kernel.
+#[test]
+fn hex8_force_at_pressure_is_the_mixed_kernels_force() {
+    let mut rng = Rng(29);
+    let mat = MooneyRivlin::from_mu(1.0, 0.4);
+    let free = Volumetric { kappa: 0.0 };
+    let (mut near, mut far) = (0, 0);
+    for case in 0..40 {
+        let X = distorted_hex(&mut rng);
+        let r = Hex8Ref::new(&X).unwrap();
+        let amp = if case % 2 == 0 { 0.01 } else { 0.15 };
+        let (sx, sy) = if case % 2 == 0 {
+            (1.04, 1.0 / 1.02)
+        } else {
+            (1.2, 0.9)
+        };
+        let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+            [
+                X[a][0] * sx + amp * rng.symmetric(),
+                X[a][1] * sy + amp * rng.symmetric(),
+                X[a][2] * sy + amp * rng.symmetric(),
+            ]
+        });
+        let js: Vec<f64> = (0..8)
+            .map(|q| r.deformation_gradient(q, &x).determinant())
+            .collect();
+        if js.iter().all(|j| (j - 1.0).abs() <= 0.05) {
+            near += 1;
+        }
+        if js.iter().any(|j| (j - 1.0).abs() > 0.05) {
+            far += 1;
+        }
+        let p = 0.3 * rng.symmetric();
+        let (mut fa, mut fb) = (Vec24::zeros(), Vec24::zeros());
+        let out = hex8(&r, &x, &mat, &free, p, Formulation::Mixed, &mut fa, None).unwrap();
+        let theta = hex8_force_at_pressure(&r, &x, &mat, p, &mut fb).unwrap();
+        let scale = fa.amax();
+        assert!(scale > 1e-3, "case {case}: no force to compare");
+        assert!(
+            (fa - fb).amax() <= 1e-12 * scale,
+            "case {case}: {:e} of {scale:e}",
+            (fa - fb).amax()
+        );
+        assert!((theta - out.theta).abs() <= 1e-14, "case {case}");
+    }
+    assert!(
+        near >= 10 && far >= 10,
+        "branches not both covered: {near} / {far}"
+    );
+    // Inverted: one node pushed through the opposite face.
+    let X = distorted_hex(&mut rng);
+    let r = Hex8Ref::new(&X).unwrap();
+    let mut x = X;
+    x[0] = [3.0, 3.0, 3.0];
+    let mut f = Vec24::zeros();
+    assert!(hex8(&r, &x, &mat, &free, 0.0, Formulation::Mixed, &mut f, None).is_err());
+    assert!(hex8_force_at_pressure(&r, &x, &mat, 0.0, &mut f).is_err());
 }
 
 #[test]

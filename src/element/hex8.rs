@@ -22,7 +22,7 @@
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
-use crate::material::mooney_rivlin::{Kinematics, MooneyRivlin, Volumetric};
+use crate::material::mooney_rivlin::{j_powers, Kinematics, MooneyRivlin, Volumetric};
 use crate::material::Mat3;
 
 pub type Vec24 = SVector<f64, 24>;
@@ -381,6 +381,131 @@ fn hex8_residual_mixed(
         vol_energy,
         dv: std::array::from_fn(|m| gc[m % 3][m / 3]),
     })
+}
+
+/// The internal force of the mixed element at a given element pressure `p` (the reduced
+/// model's mixed form, where p is an unknown of its own): `f = Σ_q w_q (P_q + p cof F_q)
+/// ∇N_a` (J F⁻ᵀ = cof F), the force of [`hex8`] with κ = 0 and λ = p. Returns Θ = v / V;
+/// no energy, no ∂v/∂x, no tangent.
+///
+/// The Mooney–Rivlin stress is that of [`MooneyRivlin::energy_stress`] written out per
+/// component, `P = 2a J^{-2/3} F + 2b J^{-4/3} (I₁ F − F C) + p_J cof F`, and evaluated
+/// for the eight Gauss points side by side (each quantity an array over the points, so
+/// that the compiler runs the points in vector lanes), then summed over the nodes in one
+/// pass. The same formulas as the general kernel in another order of the sums: equal to
+/// rounding (`tests/elements.rs`, `hex8_force_at_pressure_is_the_mixed_kernels_force`).
+pub fn hex8_force_at_pressure(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    p: f64,
+    f: &mut Vec24,
+) -> Result<f64, KernelError> {
+    type Lanes = [f64; 8];
+    let xc: [[f64; 8]; 3] = std::array::from_fn(|i| std::array::from_fn(|a| x[a][i]));
+    // F_iJ at the eight points.
+    let mut fm = [[[0.0f64; 8]; 3]; 3];
+    for q in 0..8 {
+        for i in 0..3 {
+            for J in 0..3 {
+                fm[i][J][q] = dot8(&xc[i], &r.dn[q][J]);
+            }
+        }
+    }
+    let mut cof = [[[0.0f64; 8]; 3]; 3];
+    let mut jac: Lanes = [0.0; 8];
+    let mut i1: Lanes = [0.0; 8];
+    let mut i2: Lanes = [0.0; 8];
+    let mut cm = [[[0.0f64; 8]; 3]; 3];
+    for q in 0..8 {
+        let g = |i: usize, j: usize| fm[i][j][q];
+        cof[0][0][q] = g(1, 1) * g(2, 2) - g(1, 2) * g(2, 1);
+        cof[0][1][q] = g(1, 2) * g(2, 0) - g(1, 0) * g(2, 2);
+        cof[0][2][q] = g(1, 0) * g(2, 1) - g(1, 1) * g(2, 0);
+        cof[1][0][q] = g(0, 2) * g(2, 1) - g(0, 1) * g(2, 2);
+        cof[1][1][q] = g(0, 0) * g(2, 2) - g(0, 2) * g(2, 0);
+        cof[1][2][q] = g(0, 1) * g(2, 0) - g(0, 0) * g(2, 1);
+        cof[2][0][q] = g(0, 1) * g(1, 2) - g(0, 2) * g(1, 1);
+        cof[2][1][q] = g(0, 2) * g(1, 0) - g(0, 0) * g(1, 2);
+        cof[2][2][q] = g(0, 0) * g(1, 1) - g(0, 1) * g(1, 0);
+        jac[q] = g(0, 0) * cof[0][0][q] + g(0, 1) * cof[0][1][q] + g(0, 2) * cof[0][2][q];
+        // C = FᵀF.
+        for a in 0..3 {
+            for b in 0..3 {
+                cm[a][b][q] = g(0, a) * g(0, b) + g(1, a) * g(1, b) + g(2, a) * g(2, b);
+            }
+        }
+        let mut cc = 0.0;
+        for a in 0..3 {
+            for b in 0..3 {
+                cc += cm[a][b][q] * cm[a][b][q];
+            }
+        }
+        i1[q] = cm[0][0][q] + cm[1][1][q] + cm[2][2][q];
+        i2[q] = 0.5 * (i1[q] * i1[q] - cc);
+    }
+    let mut v = 0.0;
+    for q in 0..8 {
+        if jac[q] <= 0.0 || !jac[q].is_finite() {
+            return Err(KernelError::Inverted);
+        }
+        v += jac[q] * r.w[q];
+    }
+    // J^{-2/3}, J^{-4/3}: the Taylor start and two Newton steps of `j_powers` in every
+    // lane, then the lanes beyond its range again by the cube root.
+    let mut j23: Lanes = [0.0; 8];
+    for q in 0..8 {
+        let (jq, e) = (jac[q], jac[q] - 1.0);
+        let mut y = 1.0 + e * (-1.0 / 3.0 + e * (2.0 / 9.0 - e * (14.0 / 81.0)));
+        for _ in 0..2 {
+            y *= (4.0 - jq * (y * y * y)) * (1.0 / 3.0);
+        }
+        j23[q] = y * y;
+    }
+    for q in 0..8 {
+        if (jac[q] - 1.0).abs() > 0.05 {
+            j23[q] = j_powers(jac[q]).0;
+        }
+    }
+    let (a, b) = (mat.a, mat.b);
+    // s_ic = w (P_ic + p cof_ic) at each point.
+    let mut st = [[[0.0f64; 8]; 3]; 3];
+    for q in 0..8 {
+        let (jq, j23q) = (jac[q], j23[q]);
+        let j43q = j23q * j23q;
+        let (p1, p2) = (a * j23q, b * j43q);
+        let pj = -2.0 / 3.0 * a * j23q * i1[q] / jq - 4.0 / 3.0 * b * j43q * i2[q] / jq;
+        let w = r.w[q];
+        for i in 0..3 {
+            for c in 0..3 {
+                let fcq = fm[i][0][q] * cm[0][c][q]
+                    + fm[i][1][q] * cm[1][c][q]
+                    + fm[i][2][q] * cm[2][c][q];
+                let pic = 2.0 * p1 * fm[i][c][q]
+                    + 2.0 * p2 * (i1[q] * fm[i][c][q] - fcq)
+                    + pj * cof[i][c][q];
+                st[i][c][q] = w * (pic + p * cof[i][c][q]);
+            }
+        }
+    }
+    let mut fc = [[0.0f64; 8]; 3];
+    for q in 0..8 {
+        let dn = &r.dn[q];
+        for i in 0..3 {
+            for c in 0..3 {
+                let s = st[i][c][q];
+                for n in 0..8 {
+                    fc[i][n] += s * dn[c][n];
+                }
+            }
+        }
+    }
+    for n in 0..8 {
+        for i in 0..3 {
+            f[3 * n + i] = fc[i][n];
+        }
+    }
+    Ok(v / r.volume)
 }
 
 /// Σ_a x_a y_a over the 8 nodes.

@@ -22,7 +22,7 @@ use super::{flat, Mat3, Tangent};
 /// Newton steps, which is cheaper than the library's cube root; else from one cube root
 /// (much cheaper than two `powf`).
 #[inline]
-fn j_powers(J: f64) -> (f64, f64) {
+pub(crate) fn j_powers(J: f64) -> (f64, f64) {
     let e = J - 1.0;
     if e.abs() <= 0.05 {
         // y = J^{-1/3}: its Taylor polynomial about 1 (error ≤ 1e-6 here), then two Newton

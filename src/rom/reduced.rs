@@ -34,7 +34,7 @@
 
 use crate::assembly::{FeSystem, Load};
 use crate::codec::{self, CodecError, Content, Writer};
-use crate::element::hex8::{hex8, Hex8Out, Mat24, Vec24};
+use crate::element::hex8::{hex8, hex8_force_at_pressure, Hex8Out, Mat24, Vec24};
 use crate::integrator::{History, Houbolt};
 use crate::material::active::Memory;
 use crate::material::mooney_rivlin::Volumetric;
@@ -209,6 +209,37 @@ pub fn element_force_vol(
         }
     }
     Ok(out)
+}
+
+/// What a sampled element's evaluation gives the reduced sums: Θ, and ∂v/∂x when the
+/// tangent is built.
+struct ElementOut {
+    theta: f64,
+    dv: Option<[f64; 24]>,
+}
+
+/// [`element_force_vol`] without a tangent in the mixed reduced form (κ = 0, λ = p_e):
+/// the element's force at the pressure `p` and its hosted lines'; returns Θ. The kernel
+/// sums each Gauss point's two stresses first ([`hex8_force_at_pressure`]): the same
+/// force to rounding, without ∂v/∂x (the constraint rows need only Θ).
+fn element_force_at_pressure(
+    sys: &FeSystem,
+    e: usize,
+    x: &[[f64; 3]; 8],
+    load: &Load,
+    p: f64,
+    f: &mut Vec24,
+) -> Result<f64, EvalError> {
+    let theta = hex8_force_at_pressure(&sys.refs[e], x, &sys.mr[e], p, f)
+        .map_err(|_| EvalError::Inverted { element: e })?;
+    for &i in &sys.hosted[e] {
+        let l = sys.lines[i].length(x);
+        let (n, dn) = sys.line_force(i, l, load);
+        if n != 0.0 || dn != 0.0 {
+            sys.lines[i].add_force(x, n, dn, f, None);
+        }
+    }
+    Ok(theta)
 }
 
 /// The displacements [V_n | ℓ_n] (q, d) of the sampled nodes' rows into `out`.
@@ -1056,16 +1087,26 @@ impl Rom {
             } else {
                 (sys.lambda[e], &sys.vol[e])
             };
-            let out = element_force_vol(
-                sys,
-                e,
-                &x,
-                &sd.load,
-                lambda,
-                vol,
-                &mut f,
-                if want_k { Some(&mut ke) } else { None },
-            )?;
+            // The mixed form's residual alone needs the force and Θ only.
+            let out = if kp > 0 && !want_k {
+                let theta = element_force_at_pressure(sys, e, &x, &sd.load, lambda, &mut f)?;
+                ElementOut { theta, dv: None }
+            } else {
+                let o = element_force_vol(
+                    sys,
+                    e,
+                    &x,
+                    &sd.load,
+                    lambda,
+                    vol,
+                    &mut f,
+                    if want_k { Some(&mut ke) } else { None },
+                )?;
+                ElementOut {
+                    theta: o.theta,
+                    dv: Some(o.dv),
+                }
+            };
             self.theta[e] = out.theta;
             for &a in &s.tendon_local {
                 reaction += f[3 * a];
@@ -1084,12 +1125,12 @@ impl Rom {
                 for j in 0..kp {
                     r[k + j] += s.w * s.pe[j] * c;
                 }
-                if let Some(kq) = kq.as_deref_mut() {
-                    let bl: f64 = (0..24).map(|a| out.dv[a] * s.lift[a]).sum();
+                if let (Some(kq), Some(dv)) = (kq.as_deref_mut(), out.dv.as_ref()) {
+                    let bl: f64 = (0..24).map(|a| dv[a] * s.lift[a]).sum();
                     for j in 0..kp {
                         let c = s.w * s.pe[j];
                         for a in 0..24 {
-                            self.kvstack[(rows + a, k + 1 + j)] = c * out.dv[a];
+                            self.kvstack[(rows + a, k + 1 + j)] = c * dv[a];
                         }
                         for l in 0..kp {
                             kq[(k + j) * n + k + l] -= c * s.pe[l] * ve_ref / kappa;
