@@ -52,10 +52,12 @@ pub fn setting(
 
 /// The settings `myofem bench` runs against `Setting::preset(Fidelity::Reference)`:
 /// the `fast` and `default` presets (exactly what the FMU parameter `fidelity` gives) and
-/// single changes of the default (level 1, Newton, Houbolt, 5 ms, 1e-3 N).
+/// single changes of the default (level 1, Newton, Houbolt, 1/300 s, 1e-3 N), among them
+/// its step before, 5 ms.
 pub fn settings() -> Vec<Setting> {
     use IntegratorKind::*;
     use SolverKind::*;
+    let h = Fidelity::Default.preset().max_step;
     vec![
         Setting::preset(Fidelity::Fast),
         setting(
@@ -66,24 +68,31 @@ pub fn settings() -> Vec<Setting> {
             0.01,
             1e-3,
         ),
-        setting("L0", 0, Newton, Houbolt, 0.005, 1e-3),
+        setting("L0", 0, Newton, Houbolt, h, 1e-3),
         Setting::preset(Fidelity::Default),
         setting("L1 dt 10 ms", 1, Newton, Houbolt, 0.01, 1e-3),
+        setting("L1 dt 5 ms", 1, Newton, Houbolt, 0.005, 1e-3),
         setting("L1 dt 2.5 ms", 1, Newton, Houbolt, 0.0025, 1e-3),
-        setting("L1 quasistatic", 1, Newton, QuasiStatic, 0.005, 1e-3),
-        setting("L1 broyden", 1, Broyden, Houbolt, 0.005, 1e-3),
-        setting("L1 tol 1e-5 N", 1, Newton, Houbolt, 0.005, 1e-5),
-        setting("L2", 2, Newton, Houbolt, 0.005, 1e-3),
+        setting("L1 quasistatic", 1, Newton, QuasiStatic, h, 1e-3),
+        setting("L1 broyden", 1, Broyden, Houbolt, h, 1e-3),
+        setting("L1 tol 1e-5 N", 1, Newton, Houbolt, h, 1e-5),
+        setting("L2", 2, Newton, Houbolt, h, 1e-3),
     ]
 }
 
 /// The settings for one scene: all of [`settings`], except that the paper protocol
-/// (6 s simulated, one timed run) leaves out the two slowest level-1 variations.
+/// (6 s simulated, one timed run) leaves out three level-1 variations: Broyden and the
+/// 2.5 and 5 ms steps (its runs stay near equilibrium: level 2 on 5 ms steps is within
+/// 1e-6 of its 2.5 ms steps there).
 pub fn settings_for(scene: Scene) -> Vec<Setting> {
     settings()
         .into_iter()
         .filter(|s| {
-            scene != Scene::Paper || !matches!(s.name.as_str(), "L1 broyden" | "L1 dt 2.5 ms")
+            scene != Scene::Paper
+                || !matches!(
+                    s.name.as_str(),
+                    "L1 broyden" | "L1 dt 2.5 ms" | "L1 dt 5 ms"
+                )
         })
         .collect()
 }
