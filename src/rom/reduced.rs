@@ -201,6 +201,19 @@ pub fn element_force_vol(
         k.as_deref_mut(),
     )
     .map_err(|_| EvalError::Inverted { element: e })?;
+    add_hosted_lines(sys, e, x, load, f, k);
+    Ok(out)
+}
+
+/// Adds the forces (and with `k` the stiffnesses) of the lines hosted by element `e`.
+fn add_hosted_lines(
+    sys: &FeSystem,
+    e: usize,
+    x: &[[f64; 3]; 8],
+    load: &Load,
+    f: &mut Vec24,
+    mut k: Option<&mut Mat24>,
+) {
     for &i in &sys.hosted[e] {
         let l = sys.lines[i].length(x);
         let (n, dn) = sys.line_force(i, l, load);
@@ -208,7 +221,6 @@ pub fn element_force_vol(
             sys.lines[i].add_force(x, n, dn, f, k.as_deref_mut());
         }
     }
-    Ok(out)
 }
 
 /// What a sampled element's evaluation gives the reduced sums: Θ, and ∂v/∂x when the
@@ -232,13 +244,7 @@ fn element_force_at_pressure(
 ) -> Result<f64, EvalError> {
     let theta = hex8_force_at_pressure(&sys.refs[e], x, &sys.mr[e], p, f)
         .map_err(|_| EvalError::Inverted { element: e })?;
-    for &i in &sys.hosted[e] {
-        let l = sys.lines[i].length(x);
-        let (n, dn) = sys.line_force(i, l, load);
-        if n != 0.0 || dn != 0.0 {
-            sys.lines[i].add_force(x, n, dn, f, None);
-        }
-    }
+    add_hosted_lines(sys, e, x, load, f, None);
     Ok(theta)
 }
 
