@@ -226,6 +226,11 @@ class PaperRunner:
 def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton",
                  integrator: str = "houbolt", progress: bool = True,
                  order: str = "full", max_step: float | None = None) -> dict:
+    # fmpy is imported before the clock starts (about 0.3 s, once per Python process): the
+    # protocol's time runs from reading and extracting the FMU to the last run's outputs.
+    t_import = time.perf_counter()
+    import fmpy.fmi2  # noqa: F401
+    import_s = time.perf_counter() - t_import
     t0 = time.perf_counter()
     runs = ([("passive", th) for th in PASSIVE_ANGLES]
             + [("isometric", a) for a in ACTIVATIONS]
@@ -263,6 +268,7 @@ def run_protocol(fmu_path: Path, level: int | None = None, solver: str = "newton
     c["f_nl_total_n"] = f_ab - f_a - f_b
     c["f_nl_active_n"] = (f_ab - p) - (f_a - p) - (f_b - p)
     result["wall_time_s"] = time.perf_counter() - t0
+    result["fmpy_import_s"] = import_s
     return result
 
 
@@ -356,7 +362,7 @@ def format_table(res: dict) -> str:
            f"{cfg['integrator']}"
            + (f", internal steps of {cfg['max_step'] * 1e3:g} ms" if "max_step" in cfg else "")
            + (", reduced-order model" if res.get("model_order") == "reduced" else "")
-           + f"; {res['wall_time_s']:.1f} s)",
+           + f"; {res['wall_time_s']:.2f} s, FMU read to the last output)",
            line(head), line(tuple("-" * w for w in widths))]
     out += [line(r) for r in rows]
     n_pass = sum(r[4] == "PASS" for r in rows)

@@ -134,7 +134,7 @@ def test_script_exit_code_table_and_progress(runs, fmu_result):
 def test_json_schema(fmu_result, config):
     r = fmu_result
     assert set(r) == {"source", "config", "model_order", "passive", "isometric", "compartments",
-                      "wall_time_s", "fmu_warnings"}
+                      "wall_time_s", "fmpy_import_s", "fmu_warnings"}
     assert r["source"] == "fmu"
     assert (r["model_order"], r["fmu_warnings"]) == ("full", [])
     assert r["config"] == config
@@ -156,7 +156,7 @@ def test_json_schema(fmu_result, config):
     assert c["f_nl_total_n"] == pytest.approx(f_ab - f_a - f_b)
     assert c["f_nl_active_n"] == pytest.approx((f_ab - p30) - (f_a - p30) - (f_b - p30))
     assert c["both"] == {k: v for k, v in r["isometric"][-1].items() if k != "activation"}
-    assert r["wall_time_s"] > 0
+    assert r["wall_time_s"] > 0 and r["fmpy_import_s"] >= 0
     values = [v for p in [*r["passive"], *r["isometric"]] for v in p.values()]
     assert all(math.isfinite(v) for v in values)
 
