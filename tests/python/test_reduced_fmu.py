@@ -237,9 +237,9 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     reduced model hands the muscle to the full model with a Warning naming the length,
     and no step is discarded. On `default` (Houbolt) the full model goes on from the
     lifted state: the forces stay within 1 % of an instance on the full model up to the
-    hand-over; the step after it dips (the lifted state of the 20 + 5 mode model is not
-    the full model's, and the Houbolt acceleration of the first full step carries the
-    difference: measured 1.58 %, against 0.12 % with the 30 + 10 mode `default.rom`), and
+    hand-over; the step after it dips (the full model's first step from the lifted state
+    of the 20 + 5 mode model is a hard one, about 1000 factorisations: measured 1.58 %,
+    against 0.12 % from the 30 + 10 mode `default.rom`), and
     from the third step after it on they are within 0.2 % again (measured 0.10 %). On
     `fast` (quasi-static) the lifted state is no full equilibrium; the full
     model relaxes it (Houbolt at rest, then a static solve) and goes on: the force of the
