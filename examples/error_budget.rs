@@ -6,15 +6,7 @@
 //! e.g. `-- 0,1,2 10,5,2.5,1`
 
 use myofem::model::ModelConfig;
-use myofem::scenes::{Scene, Trace};
-
-fn max_rel(a: &[f64], r: &[f64]) -> f64 {
-    let s = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    a.iter()
-        .zip(r)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / s
-}
+use myofem::scenes::{max_rel_err as max_rel, Scene, Trace};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

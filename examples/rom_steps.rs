@@ -22,7 +22,7 @@ use std::time::Instant;
 use myofem::model::ModelConfig;
 use myofem::params::Fidelity;
 use myofem::rom::TrainedRom;
-use myofem::scenes::{gait_inputs, Scene, Trace};
+use myofem::scenes::{gait_inputs, max_rel_err, max_rel_err_from, Scene, Trace};
 
 /// The output index of the largest |a − r|.
 fn worst_at(a: &[f64], r: &[f64]) -> usize {
@@ -31,24 +31,10 @@ fn worst_at(a: &[f64], r: &[f64]) -> usize {
         .unwrap_or(0)
 }
 
-fn max_rel(a: &[f64], r: &[f64]) -> f64 {
-    max_rel_from(a, r, 0)
-}
-
 /// Outputs left out of the `force_%_30ms` column: the first three (10, 20 and 30 ms), the
 /// start-up transient of a muscle initialised at rest while the cycle's MTU already moves
 /// at its fastest.
 const SETTLE: usize = 3;
-
-/// [`max_rel`] over the outputs from index `from` on (relative to the whole trace's peak).
-fn max_rel_from(a: &[f64], r: &[f64], from: usize) -> f64 {
-    let scale = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    a.iter()
-        .zip(r)
-        .skip(from)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
-}
 
 /// The reference trace on internal steps of `step` s (`None`: the preset's 2.5 ms).
 fn reference(step: Option<f64>) -> Result<Trace, Box<dyn std::error::Error>> {
@@ -169,10 +155,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             1.0 / wall,
             steps,
             evals,
-            100.0 * max_rel(&tr.force, &r.force),
-            100.0 * max_rel(&tr.fascicle, &r.fascicle),
+            100.0 * max_rel_err(&tr.force, &r.force),
+            100.0 * max_rel_err(&tr.fascicle, &r.fascicle),
             1e3 * h * (worst_at(&tr.force, &r.force) + 1) as f64,
-            100.0 * max_rel_from(&tr.force, &r.force, SETTLE),
+            100.0 * max_rel_err_from(&tr.force, &r.force, SETTLE),
         );
     }
     Ok(())

@@ -113,6 +113,23 @@ pub fn gait_inputs(t: f64) -> Inputs {
     }
 }
 
+/// The bench's error of a trace `a` against the reference `r`: the largest |a − r|,
+/// relative to the reference's peak |r|.
+pub fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
+    max_rel_err_from(a, r, 0)
+}
+
+/// [`max_rel_err`] over the outputs from index `from` on (still relative to the whole
+/// reference's peak).
+pub fn max_rel_err_from(a: &[f64], r: &[f64], from: usize) -> f64 {
+    let scale = r.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    a.iter()
+        .zip(r)
+        .skip(from)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
+
 /// A scene's trace: tendon force (N) and superficial fascicle length (m) per step.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Trace {

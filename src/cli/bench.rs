@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use myofem::model::{Inputs, ModelConfig, ModelError, Muscle};
 use myofem::rom::TrainedRom;
-use myofem::scenes::{Scene, Setting, Trace};
+use myofem::scenes::{max_rel_err, Scene, Setting, Trace};
 use myofem::solver::linear::SparseCholesky;
 use myofem::ta::ankle::mtu_length_mm;
 /// One row of the run-time / error table.
@@ -32,14 +32,6 @@ pub struct BenchRow {
     pub fascicle_error: f64,
     /// Why the setting could not run the scene, if it could not.
     pub failure: Option<String>,
-}
-
-fn max_rel_err(a: &[f64], r: &[f64]) -> f64 {
-    let scale = r.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
-    a.iter()
-        .zip(r)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
 }
 
 /// The solver column of the reduced models' rows.
