@@ -22,7 +22,9 @@
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
-use crate::material::mooney_rivlin::{j_powers, Kinematics, MooneyRivlin, Volumetric};
+use crate::material::mooney_rivlin::{
+    cofactor_of, j23_near_one, j_powers, Kinematics, MooneyRivlin, Volumetric, J_NEAR_ONE,
+};
 use crate::material::Mat3;
 
 pub type Vec24 = SVector<f64, 24>;
@@ -419,15 +421,12 @@ pub fn hex8_force_at_pressure(
     let mut cm = [[[0.0f64; 8]; 3]; 3];
     for q in 0..8 {
         let g = |i: usize, j: usize| fm[i][j][q];
-        cof[0][0][q] = g(1, 1) * g(2, 2) - g(1, 2) * g(2, 1);
-        cof[0][1][q] = g(1, 2) * g(2, 0) - g(1, 0) * g(2, 2);
-        cof[0][2][q] = g(1, 0) * g(2, 1) - g(1, 1) * g(2, 0);
-        cof[1][0][q] = g(0, 2) * g(2, 1) - g(0, 1) * g(2, 2);
-        cof[1][1][q] = g(0, 0) * g(2, 2) - g(0, 2) * g(2, 0);
-        cof[1][2][q] = g(0, 1) * g(2, 0) - g(0, 0) * g(2, 1);
-        cof[2][0][q] = g(0, 1) * g(1, 2) - g(0, 2) * g(1, 1);
-        cof[2][1][q] = g(0, 2) * g(1, 0) - g(0, 0) * g(1, 2);
-        cof[2][2][q] = g(0, 0) * g(1, 1) - g(0, 1) * g(1, 0);
+        let c = cofactor_of(g);
+        for i in 0..3 {
+            for j in 0..3 {
+                cof[i][j][q] = c[i][j];
+            }
+        }
         jac[q] = g(0, 0) * cof[0][0][q] + g(0, 1) * cof[0][1][q] + g(0, 2) * cof[0][2][q];
         // C = FᵀF.
         for a in 0..3 {
@@ -451,19 +450,14 @@ pub fn hex8_force_at_pressure(
         }
         v += jac[q] * r.w[q];
     }
-    // J^{-2/3}, J^{-4/3}: the Taylor start and two Newton steps of `j_powers` in every
-    // lane, then the lanes beyond its range again by the cube root.
+    // J^{-2/3}: `j_powers`' near-one branch in every lane, then the lanes beyond its
+    // range by `j_powers` itself (the cube root).
     let mut j23: Lanes = [0.0; 8];
     for q in 0..8 {
-        let (jq, e) = (jac[q], jac[q] - 1.0);
-        let mut y = 1.0 + e * (-1.0 / 3.0 + e * (2.0 / 9.0 - e * (14.0 / 81.0)));
-        for _ in 0..2 {
-            y *= (4.0 - jq * (y * y * y)) * (1.0 / 3.0);
-        }
-        j23[q] = y * y;
+        j23[q] = j23_near_one(jac[q]);
     }
     for q in 0..8 {
-        if (jac[q] - 1.0).abs() > 0.05 {
+        if (jac[q] - 1.0).abs() > J_NEAR_ONE {
             j23[q] = j_powers(jac[q]).0;
         }
     }

@@ -23,20 +23,29 @@ use super::{flat, Mat3, Tangent};
 /// (much cheaper than two `powf`).
 #[inline]
 pub(crate) fn j_powers(J: f64) -> (f64, f64) {
-    let e = J - 1.0;
-    if e.abs() <= 0.05 {
-        // y = J^{-1/3}: its Taylor polynomial about 1 (error ≤ 1e-6 here), then two Newton
-        // steps on y⁻³ = J, each squaring the relative error: to rounding.
-        let mut y = 1.0 + e * (-1.0 / 3.0 + e * (2.0 / 9.0 - e * (14.0 / 81.0)));
-        for _ in 0..2 {
-            y *= (4.0 - J * (y * y * y)) * (1.0 / 3.0);
-        }
-        let j23 = y * y;
+    if (J - 1.0).abs() <= J_NEAR_ONE {
+        let j23 = j23_near_one(J);
         return (j23, j23 * j23);
     }
     let c = J.cbrt();
     let j23 = 1.0 / (c * c);
     (j23, j23 * j23)
+}
+
+/// The range |J − 1| ≤ `J_NEAR_ONE` of [`j23_near_one`].
+pub(crate) const J_NEAR_ONE: f64 = 0.05;
+
+/// J^{-2/3} for |J − 1| ≤ [`J_NEAR_ONE`]: y = J^{-1/3} from its Taylor polynomial about 1
+/// (error ≤ 1e-6 there), then two Newton steps on y⁻³ = J, each squaring the relative
+/// error: to rounding. Branch-free, so that a kernel can run it in vector lanes.
+#[inline(always)]
+pub(crate) fn j23_near_one(J: f64) -> f64 {
+    let e = J - 1.0;
+    let mut y = 1.0 + e * (-1.0 / 3.0 + e * (2.0 / 9.0 - e * (14.0 / 81.0)));
+    for _ in 0..2 {
+        y *= (4.0 - J * (y * y * y)) * (1.0 / 3.0);
+    }
+    y * y
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -242,18 +251,31 @@ impl Kinematics {
 /// The cofactor matrix cof F = det(F) F⁻ᵀ (defined for every F).
 #[inline]
 pub fn cofactor(F: &Mat3) -> Mat3 {
-    let f = |i: usize, j: usize| F[(i, j)];
-    Mat3::new(
-        f(1, 1) * f(2, 2) - f(1, 2) * f(2, 1),
-        f(1, 2) * f(2, 0) - f(1, 0) * f(2, 2),
-        f(1, 0) * f(2, 1) - f(1, 1) * f(2, 0),
-        f(0, 2) * f(2, 1) - f(0, 1) * f(2, 2),
-        f(0, 0) * f(2, 2) - f(0, 2) * f(2, 0),
-        f(0, 1) * f(2, 0) - f(0, 0) * f(2, 1),
-        f(0, 1) * f(1, 2) - f(0, 2) * f(1, 1),
-        f(0, 2) * f(1, 0) - f(0, 0) * f(1, 2),
-        f(0, 0) * f(1, 1) - f(0, 1) * f(1, 0),
-    )
+    let c = cofactor_of(|i, j| F[(i, j)]);
+    Mat3::from_fn(|i, j| c[i][j])
+}
+
+/// The cofactors `[i][j]` of the matrix with entries `f(i, j)` (for [`cofactor`], and for
+/// kernels that hold F entry by entry).
+#[inline(always)]
+pub(crate) fn cofactor_of(f: impl Fn(usize, usize) -> f64) -> [[f64; 3]; 3] {
+    [
+        [
+            f(1, 1) * f(2, 2) - f(1, 2) * f(2, 1),
+            f(1, 2) * f(2, 0) - f(1, 0) * f(2, 2),
+            f(1, 0) * f(2, 1) - f(1, 1) * f(2, 0),
+        ],
+        [
+            f(0, 2) * f(2, 1) - f(0, 1) * f(2, 2),
+            f(0, 0) * f(2, 2) - f(0, 2) * f(2, 0),
+            f(0, 1) * f(2, 0) - f(0, 0) * f(2, 1),
+        ],
+        [
+            f(0, 1) * f(1, 2) - f(0, 2) * f(1, 1),
+            f(0, 2) * f(1, 0) - f(0, 0) * f(1, 2),
+            f(0, 0) * f(1, 1) - f(0, 1) * f(1, 0),
+        ],
+    ]
 }
 
 /// Volumetric part `U(Θ) = λ(Θ − 1) + κ/2 (Θ − 1)²` on a volume ratio Θ: λ is the
