@@ -66,48 +66,75 @@ pub struct Pattern {
 }
 
 impl Pattern {
+    /// The pattern of the free-free block of `elem_dofs` (dofs `3 node + c`, as
+    /// [`FeSystem`] numbers them), built node by node: the rows of a column are the free
+    /// dofs of the nodes that share an element with its node, at or below the diagonal,
+    /// so each column comes out sorted without a sort, and each element slot is found
+    /// from a per-column position table instead of a search.
     pub fn new(elem_dofs: &[[usize; 24]], dofs: &DofMap) -> Self {
         let n = dofs.n_free();
-        let mut cols: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let nn = dofs.free_index.len().div_ceil(3);
+        let node = |ed: &[usize; 24], a: usize| ed[3 * a] / 3;
+        debug_assert!(elem_dofs
+            .iter()
+            .all(|ed| (0..24).all(|i| ed[i] == 3 * (ed[3 * (i / 3)] / 3) + i % 3)));
+        // Elements (and local node) at each node, in CSR form.
+        let mut start = vec![0usize; nn + 1];
         for ed in elem_dofs {
-            for &da in ed {
-                let ia = dofs.free_index[da];
-                if ia == NONE {
-                    continue;
-                }
-                for &db in ed {
-                    let ib = dofs.free_index[db];
-                    if ib != NONE && ia >= ib {
-                        cols[ib as usize].push(ia as usize);
-                    }
-                }
+            for a in 0..8 {
+                start[node(ed, a) + 1] += 1;
+            }
+        }
+        for i in 0..nn {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut at = vec![(0u32, 0u8); start[nn]];
+        for (e, ed) in elem_dofs.iter().enumerate() {
+            for a in 0..8 {
+                let m = node(ed, a);
+                at[fill[m]] = (e as u32, a as u8);
+                fill[m] += 1;
             }
         }
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx = Vec::new();
-        col_ptr.push(0);
-        for c in cols.iter_mut() {
-            c.sort_unstable();
-            c.dedup();
-            row_idx.extend_from_slice(c);
-            col_ptr.push(row_idx.len());
-        }
         let mut slots = vec![NONE; 576 * elem_dofs.len()];
-        for (e, ed) in elem_dofs.iter().enumerate() {
-            for a in 0..24 {
-                let ia = dofs.free_index[ed[a]];
-                if ia == NONE {
-                    continue;
-                }
-                for b in 0..24 {
-                    let ib = dofs.free_index[ed[b]];
-                    if ib == NONE || ia < ib {
-                        continue;
+        let mut pos = vec![NONE; n];
+        let mut adj: Vec<usize> = Vec::with_capacity(64);
+        col_ptr.push(0);
+        for nb in 0..nn {
+            adj.clear();
+            for &(e, _) in &at[start[nb]..start[nb + 1]] {
+                let ed = &elem_dofs[e as usize];
+                adj.extend((0..8).map(|a| node(ed, a)).filter(|&m| m >= nb));
+            }
+            adj.sort_unstable();
+            adj.dedup();
+            for cb in 0..3 {
+                let ib = match dofs.free_index.get(3 * nb + cb) {
+                    Some(&i) if i != NONE => i,
+                    _ => continue,
+                };
+                for &m in &adj {
+                    for cm in 0..3 {
+                        let ia = dofs.free_index[3 * m + cm];
+                        if ia != NONE && ia >= ib {
+                            pos[ia as usize] = row_idx.len() as u32;
+                            row_idx.push(ia as usize);
+                        }
                     }
-                    let c = ib as usize;
-                    let rows = &row_idx[col_ptr[c]..col_ptr[c + 1]];
-                    let pos = rows.binary_search(&(ia as usize)).expect("pattern entry");
-                    slots[576 * e + 24 * a + b] = (col_ptr[c] + pos) as u32;
+                }
+                col_ptr.push(row_idx.len());
+                for &(e, lb) in &at[start[nb]..start[nb + 1]] {
+                    let (e, b) = (e as usize, 3 * lb as usize + cb);
+                    let ed = &elem_dofs[e];
+                    for a in 0..24 {
+                        let ia = dofs.free_index[ed[a]];
+                        if ia != NONE && ia >= ib {
+                            slots[576 * e + 24 * a + b] = pos[ia as usize];
+                        }
+                    }
                 }
             }
         }
@@ -326,7 +353,8 @@ impl FeSystem {
             elem_state: vec![ElemState::default(); ne],
             f_int: vec![0.0; 3 * nn],
             kfp_du: vec![0.0; dofs_n_free],
-            local: vec![(Vec24::zeros(), Mat24::zeros()); ne.max(1)],
+            // One buffer; the parallel path grows it to one per element on first use.
+            local: vec![(Vec24::zeros(), Mat24::zeros()); 1],
             evaluations: 0,
             mesh,
         })
@@ -523,6 +551,9 @@ impl FeSystem {
         let mut info = EvalInfo::default();
         let mut err = None;
         if self.parallel {
+            if local.len() < ne {
+                local.resize(ne, (Vec24::zeros(), Mat24::zeros()));
+            }
             // Kernels on the pool into per-element buffers, then one serial scatter in
             // element order (bit-identical to the serial path).
             let mut results: Vec<Result<(f64, ElemState), KernelError>> = Vec::with_capacity(ne);

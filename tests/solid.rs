@@ -206,3 +206,74 @@ fn residual_location_names_the_node_and_tissue_that_carry_the_residual() {
     let total = (25.0 + 1e-6 * (n - 1) as f64).sqrt();
     assert!(text.contains(&format!("Muscle {total:.2e}")), "{text}");
 }
+
+/// The sparse pattern against its definition, on the TA mesh with its own prescribed
+/// dofs and with random ones: the entries of each column are exactly the free rows at or
+/// below the diagonal that share an element with it, ascending; every element slot points
+/// at its own entry, and is `u32::MAX` exactly where a dof is prescribed or the entry lies
+/// above the diagonal; and every entry is some element's slot.
+#[test]
+fn sparse_pattern_is_the_element_connectivity_of_the_free_dofs() {
+    use myofem::assembly::{DofMap, Pattern};
+    use std::collections::BTreeSet;
+    let m = myofem::model::Muscle::new(&myofem::model::ModelConfig::preset(
+        myofem::params::Fidelity::Fast,
+    ))
+    .unwrap();
+    let sys = &m.simulation().sys;
+    let mut rng = myofem::rng::Rng::new(7);
+    let random = DofMap::new(
+        &(0..sys.dofs.free_index.len())
+            .map(|_| rng.chance(0.3))
+            .collect::<Vec<_>>(),
+    );
+    for dofs in [&sys.dofs, &random] {
+        let p = Pattern::new(&sys.elem_dofs, dofs);
+        let n = dofs.n_free();
+        assert_eq!(p.n, n);
+        assert_eq!(p.col_ptr.len(), n + 1);
+        let mut want = BTreeSet::new();
+        for ed in &sys.elem_dofs {
+            for &da in ed {
+                for &db in ed {
+                    let (ia, ib) = (dofs.free_index[da], dofs.free_index[db]);
+                    if ia != u32::MAX && ib != u32::MAX && ia >= ib {
+                        want.insert((ib as usize, ia as usize));
+                    }
+                }
+            }
+        }
+        let mut got = BTreeSet::new();
+        for c in 0..n {
+            let rows = &p.row_idx[p.col_ptr[c]..p.col_ptr[c + 1]];
+            assert!(
+                rows.windows(2).all(|w| w[0] < w[1]),
+                "column {c} not ascending"
+            );
+            got.extend(rows.iter().map(|&r| (c, r)));
+        }
+        assert_eq!(got, want);
+        let mut hit = vec![false; p.nnz()];
+        for (e, ed) in sys.elem_dofs.iter().enumerate() {
+            for a in 0..24 {
+                for b in 0..24 {
+                    let s = p.slots[576 * e + 24 * a + b];
+                    let (ia, ib) = (dofs.free_index[ed[a]], dofs.free_index[ed[b]]);
+                    if ia == u32::MAX || ib == u32::MAX || ia < ib {
+                        assert_eq!(s, u32::MAX, "element {e} ({a}, {b})");
+                        continue;
+                    }
+                    let s = s as usize;
+                    let c = ib as usize;
+                    assert!(
+                        p.col_ptr[c] <= s && s < p.col_ptr[c + 1],
+                        "element {e} ({a}, {b})"
+                    );
+                    assert_eq!(p.row_idx[s], ia as usize, "element {e} ({a}, {b})");
+                    hit[s] = true;
+                }
+            }
+        }
+        assert!(hit.iter().all(|&h| h), "an entry no element fills");
+    }
+}

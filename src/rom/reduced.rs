@@ -612,12 +612,13 @@ impl Rom {
         let mut mg = vec![0.0; k];
         let lift_f: Vec<f64> = sys.dofs.free_dofs.iter().map(|&g| basis.lift[g]).collect();
         for i in 0..k {
-            for j in 0..k {
-                mq[i * k + j] = (0..nf)
-                    .map(|a| basis.modes[i][a] * mf[a] * basis.modes[j][a])
-                    .sum();
+            let mv: Vec<f64> = basis.modes[i].iter().zip(&mf).map(|(v, m)| v * m).collect();
+            for j in 0..=i {
+                let m: f64 = mv.iter().zip(&basis.modes[j]).map(|(a, b)| a * b).sum();
+                mq[i * k + j] = m;
+                mq[j * k + i] = m;
             }
-            mg[i] = (0..nf).map(|a| basis.modes[i][a] * mf[a] * lift_f[a]).sum();
+            mg[i] = mv.iter().zip(&lift_f).map(|(a, b)| a * b).sum();
         }
         let mll = (0..nf).map(|a| lift_f[a] * mf[a] * lift_f[a]).sum();
         if let Some(s) = sampling {
