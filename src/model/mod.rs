@@ -41,6 +41,8 @@ pub struct Muscle {
     bc_mm: f64,
     inputs: Option<Inputs>,
     last: StepReport,
+    /// The work of a take-over (`Muscle::take_over`), counted in the next step's report.
+    pending_work: Option<StepReport>,
     initial: BodyState,
     cache: Option<Outputs>,
     /// Initial equilibria solved so far, by the bits of `mtu.length`, with the report of
@@ -53,6 +55,16 @@ pub struct Muscle {
 
 /// Initial equilibria kept per instance.
 const INIT_CACHE: usize = 8;
+
+/// Step (s) of the Houbolt projection of a lifted state ([`Muscle::project_lifted`]): a
+/// numerical choice, measured at the hand-over of `tests/python/test_reduced_fmu.py`
+/// (largest force gap to a full instance after it, factorisations of the projection):
+/// 50 µs over 0.5 ms: 0.049 %, 50; 50 µs over 0.1 ms: 0.10 %, 26; 0.1 ms over 2 ms:
+/// 0.11 %, 128; 1 ms over 10 ms: 0.55 %, 1181 (longer holds relax the body away from
+/// the moving state it is to go on from; none: 1.58 %, 1053 in the step).
+const PROJECTION_STEP: f64 = 5e-5;
+/// Span (s) of the Houbolt projection: ten steps of [`PROJECTION_STEP`].
+const PROJECTION_SPAN: f64 = 5e-4;
 
 /// A solved initial equilibrium: the state, and what the last evaluation left behind
 /// that outputs read (internal forces for the reaction, element volume ratios).
@@ -147,6 +159,7 @@ impl Muscle {
             bc_mm: 0.0,
             inputs: None,
             last: StepReport::default(),
+            pending_work: None,
             initial,
             cache: None,
             init_cache: Vec::new(),
@@ -350,6 +363,7 @@ impl Muscle {
     /// Bookkeeping of a reached initial equilibrium (solved, or restored from the cache).
     fn initialized(&mut self, rep: StepReport, target_mm: f64, u: &Inputs, from_cache: bool) {
         self.last = rep;
+        self.pending_work = None;
         self.time = 0.0;
         self.bc_mm = target_mm;
         self.inputs = Some(u.clone());
@@ -390,7 +404,7 @@ impl Muscle {
             .advance(t, t + h, &bc, &act, mode, self.cfg.time.max_step)
         {
             Ok(rep) => {
-                self.last = rep;
+                self.last = self.with_pending_work(rep);
                 self.time = t + h;
                 self.bc_mm = l0 + v * h;
                 self.inputs = Some(u.clone());
@@ -467,7 +481,7 @@ impl Muscle {
                 }
             }
         }
-        self.last = rep;
+        self.last = self.with_pending_work(rep);
         self.time = t + h;
         self.bc_mm = l0 + v * h;
         let mut end = u.clone();
@@ -583,17 +597,23 @@ impl Muscle {
     /// element pressures), the multipliers are set so that the full model's element
     /// pressures λ_e + κ_e(Θ_e − 1) at this state are those pressures.
     ///
-    /// Houbolt steps go on from that state (their inertia carries the lifted history).
-    /// Without inertia the lifted state must be a full equilibrium first, and it may not
-    /// be close to one: the reduced space leaves element volume errors of ≈ 1e-2 (the
-    /// full model's are ≈ 1e-5), and a static solve from there stalls (|R| ≈ 5e4 N on the
-    /// shipped `fast` model). So it is equilibrated at the same tendon end, activation
-    /// and memories: statically; failing that, after 10 ms of Houbolt relaxation at rest
-    /// (1 ms steps: the inertia regularises the first iterations); failing that, the full
-    /// model restarts from its passive equilibrium at that length with the lifted
-    /// memories, and the next step takes the activation on as an activation step. If
-    /// the passive equilibrium fails too, the take-over fails with `NotConverged` and
-    /// nothing changes.
+    /// Houbolt steps go on from that state (their inertia carries the lifted history),
+    /// once it is moved onto the full model's volume constraints with its velocities kept
+    /// ([`Muscle::project_lifted`]). Without inertia the lifted state must be a full
+    /// equilibrium first, and it may not be close to one: the reduced space leaves
+    /// element volume errors of ≈ 1e-2 (the full model's are ≈ 1e-5), and a static solve
+    /// from there stalls (|R| ≈ 5e4 N on the shipped `fast` model). So it is equilibrated
+    /// at the same tendon end, activation and memories: statically from the projected
+    /// state; failing that, statically from the lifted state; failing that, after 10 ms
+    /// of Houbolt relaxation at rest (1 ms steps: the inertia regularises the first
+    /// iterations); failing that, the full model restarts from its passive equilibrium at
+    /// that length with the lifted memories, and the next step takes the activation on
+    /// as an activation step. If the passive equilibrium fails too, the take-over fails
+    /// with `NotConverged` and nothing changes.
+    ///
+    /// The work of the take-over (iterations of the projection, factorisations and
+    /// residual evaluations of all of it) is counted in the next step's report, so that
+    /// the hand-over step's `solver.factorizations` output shows it.
     pub(crate) fn take_over(
         &mut self,
         st: &BodyState,
@@ -604,6 +624,8 @@ impl Muscle {
     ) -> Result<(), ModelError> {
         self.check_inputs(inputs)?;
         let backup = self.sim.state();
+        let work0 = (self.sim.chol.factorizations, self.sim.sys.evaluations);
+        let mut iterations = 0;
         let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("take-over: {e}"));
         self.sim.set_state(st).map_err(|e| bad(&e))?;
         let mut r = vec![0.0; self.sim.sys.n_free()];
@@ -626,10 +648,19 @@ impl Muscle {
         }
         if self.cfg.time.integrator == crate::params::IntegratorKind::QuasiStatic {
             let lifted = self.sim.state();
-            let from_lifted = self.equilibrate(time, bc_mm).or_else(|_| {
-                self.sim.set_state(&lifted).map_err(|e| bad(&e))?;
-                self.relax(time, bc_mm)
-            });
+            let projected = match self.project_lifted(time, bc_mm)? {
+                Some(_) => self.equilibrate(time, bc_mm),
+                None => Err(ModelError::NotConverged("projection failed".into())),
+            };
+            let from_lifted = projected
+                .or_else(|_| {
+                    self.sim.set_state(&lifted).map_err(|e| bad(&e))?;
+                    self.equilibrate(time, bc_mm)
+                })
+                .or_else(|_| {
+                    self.sim.set_state(&lifted).map_err(|e| bad(&e))?;
+                    self.relax(time, bc_mm)
+                });
             let res = from_lifted.or_else(|_| {
                 // From the passive equilibrium at this length, with the lifted memories.
                 let mut passive = inputs.clone();
@@ -646,13 +677,104 @@ impl Muscle {
                     "the full model's equilibrium at the reduced state: {e}"
                 )));
             }
+        } else if let Some(rep) = self.project_lifted(time, bc_mm)? {
+            iterations = rep.iterations;
         }
         self.time = time;
         self.bc_mm = bc_mm;
         self.inputs = Some(inputs.clone());
         self.last = StepReport::default();
+        self.pending_work = Some(StepReport {
+            iterations,
+            factorizations: (self.sim.chol.factorizations - work0.0) as usize,
+            residual_evaluations: (self.sim.sys.evaluations - work0.1) as usize,
+            ..StepReport::default()
+        });
         self.cache = None;
         Ok(())
+    }
+
+    /// `rep` with the work of a take-over before it added (iterations, factorisations and
+    /// residual evaluations), which is then cleared.
+    fn with_pending_work(&mut self, mut rep: StepReport) -> StepReport {
+        if let Some(w) = self.pending_work.take() {
+            rep.iterations += w.iterations;
+            rep.factorizations += w.factorizations;
+            rep.residual_evaluations += w.residual_evaluations;
+        }
+        rep
+    }
+
+    /// Moves a lifted state that Houbolt steps go on from onto the full model's volume
+    /// constraints, keeping its velocities and accelerations: Houbolt steps of
+    /// [`PROJECTION_STEP`] over [`PROJECTION_SPAN`] with everything held (tendon end,
+    /// activation), from the state at rest, at frozen model time. On steps that short the
+    /// inertia M/h² dominates the tangent, so the steps move the body by about the least
+    /// change in the mass norm that brings it to equilibrium and its element volumes to
+    /// the tolerance; the multipliers converge with it. The change Δu is then added to
+    /// every level of the lifted history (so the differences, the velocity and
+    /// acceleration the reduced model had, are kept) and the lifted memories and
+    /// activation are restored. `None`, with the lifted state kept, if the steps fail,
+    /// or if the lifted state meets the volume tolerance already (then the steps would
+    /// only move it: they start at rest, where the force–velocity factor is 1).
+    ///
+    /// Why: the reduced state leaves element volume errors of up to ≈ 3e-2 (20 + 5 mode
+    /// `default-3.3ms.rom`, 596 of 824 elements above the 1e-3 tolerance at the hand-over
+    /// of `tests/python/test_reduced_fmu.py`). A Houbolt step straight from it must make
+    /// that correction inside one step: 6 cut-backs, 192 sub-steps and 1053
+    /// factorisations, and the correction is left in the history as a velocity, so the
+    /// next step's tendon force dips 1.6 % below a full instance's. A static solve from
+    /// it fails at the first multiplier update (|R| 11 N → 4e-6 N at the lifted
+    /// multipliers, then 2.9e5 N).
+    fn project_lifted(&mut self, time: f64, bc_mm: f64) -> Result<Option<StepReport>, ModelError> {
+        let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("take-over: {e}"));
+        let volume_error = self
+            .sim
+            .sys
+            .elem_state
+            .iter()
+            .fold(0.0f64, |m, s| m.max((s.theta - 1.0).abs()));
+        if volume_error <= self.sim.volume_tol {
+            return Ok(None);
+        }
+        let lifted = self.sim.state();
+        self.sim.settle();
+        let act = self.sim.activation.clone();
+        let ends = &self.tendon_end;
+        let bc = |_: f64, out: &mut [f64]| set_tendon_end(ends, bc_mm, out);
+        let dt = PROJECTION_STEP;
+        // Fixed steps: the error control would take them long.
+        let step_tol = std::mem::replace(&mut self.sim.step_tol, 0.0);
+        let held = self.sim.advance(
+            time,
+            time + PROJECTION_SPAN,
+            &bc,
+            &act,
+            Mode::Houbolt { dt },
+            dt,
+        );
+        self.sim.step_tol = step_tol;
+        match held {
+            Ok(rep) => {
+                let mut s = self.sim.state();
+                let du: Vec<f64> = s.u.iter().zip(&lifted.u).map(|(a, b)| a - b).collect();
+                s.hist = lifted.hist.clone();
+                for level in s.hist.levels.iter_mut() {
+                    for (x, d) in level.iter_mut().zip(&du) {
+                        *x += d;
+                    }
+                }
+                s.memory.clone_from(&lifted.memory);
+                s.activation.clone_from(&lifted.activation);
+                s.next_step = lifted.next_step;
+                self.sim.set_state(&s).map_err(|e| bad(&e))?;
+                Ok(Some(rep))
+            }
+            Err(_) => {
+                self.sim.set_state(&lifted).map_err(|e| bad(&e))?;
+                Ok(None)
+            }
+        }
     }
 
     /// Relaxes the present state at rest towards equilibrium with Houbolt steps of 1 ms
@@ -692,6 +814,7 @@ impl Muscle {
         self.bc_mm = 0.0;
         self.inputs = None;
         self.last = StepReport::default();
+        self.pending_work = None;
         self.cache = None;
     }
 }

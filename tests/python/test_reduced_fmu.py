@@ -235,22 +235,25 @@ def test_a_missing_or_corrupted_basis_is_refused(md, vr, tmp_path):
 def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_path, fidelity):
     """A shortening below the shortest trained MTU length (292.6 mm) while active: the
     reduced model hands the muscle to the full model with a Warning naming the length,
-    and no step is discarded. On `default` (Houbolt) the full model goes on from the
-    lifted state: the forces stay within 1 % of an instance on the full model up to the
-    hand-over; the step after it dips (the full model's first step from the lifted state
-    of the 20 + 5 mode model is a hard one, about 1000 factorisations: measured 1.58 %,
-    against 0.12 % from the 30 + 10 mode `default.rom`), and
-    from the third step after it on they are within 0.2 % again (measured 0.10 %). On
-    `fast` (quasi-static) the lifted state is no full equilibrium; the full
-    model relaxes it (Houbolt at rest, then a static solve) and goes on: the force of the
-    hand-over step must be within 3 % of the full instance's (measured 1.8 %), and within
-    0.5 % from 50 ms after it (measured 0.14 %)."""
+    and no step is discarded. The forces stay within 1 % of an instance on the full model
+    up to the hand-over. The lifted state carries the reduced model's element volume
+    errors (up to 3e-2 on `default`); the full model first moves it onto its volume
+    constraints (`Muscle::project_lifted`: ten held Houbolt steps of 50 us), and the
+    work of that is counted in the hand-over step's `solver.factorizations`. On `default`
+    (Houbolt) the velocities are kept through it, and the forces stay within 0.5 % of the
+    full instance's after the hand-over (measured 0.049 %; 1.58 % without the projection)
+    and 0.1 % from the third step after it on (measured 0.022 %), with at most 200
+    factorisations in the hand-over step (measured 60; 1053 without). On `fast`
+    (quasi-static) the projected state is then equilibrated statically; the force of the
+    hand-over step must be within 3 % of the full instance's (measured 1.8 %, a gap that
+    decays over the next steps), within 0.5 % from 50 ms after it (measured 0.14 %), with
+    at most 200 factorisations (measured 33; 797 without the projection)."""
     folder = unzip(tmp_path)
     red, full = instance(md, folder, "reduced"), instance(md, folder, "full")
     start = {"mtu.length": 0.300}  # no length gap to blend out in the first step
     initialise(red, vr, fidelity=fidelity, reals=start)
     initialise(full, vr, order=1, fidelity=fidelity, reals=start)
-    forces = []
+    forces, facts = [], []
     for k in range(30):
         t = 0.01 * k
         for f in (red, full):
@@ -260,15 +263,17 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
                       [0.300 - 0.05 * t, -0.05, min(0.5, 10.0 * (t + 0.01))])
             f.doStep(t, 0.01)
         forces.append([f.getReal([vr["tendon.force"]])[0] for f in (red, full)])
+        facts.append(red.getInteger([vr["solver.factorizations"]])[0])
     warnings = [m for s, m in red.log.items if s == 1]
     assert any("full model takes over" in m and "mtu.length" in m for m in warnings), red.log.text()
     f = np.array(forces)
     gap = np.abs(f[:, 0] - f[:, 1]) / np.max(np.abs(f[:, 1]))
     handed = 15  # the first step starting below 292.6 mm
     assert np.max(gap[:handed]) < 0.01, gap
+    assert 0 < facts[handed] < 200, facts
     if fidelity == "default":
-        assert np.max(gap[handed:]) < 0.02, gap
-        assert np.max(gap[handed + 3:]) < 0.002, gap
+        assert np.max(gap[handed:]) < 0.005, gap
+        assert np.max(gap[handed + 3:]) < 0.001, gap
     else:
         assert np.max(gap[handed:]) < 0.03, gap
         assert np.max(gap[handed + 5:]) < 0.005, gap
