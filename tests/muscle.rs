@@ -200,3 +200,46 @@ fn outputs_after_a_failed_step_are_those_of_the_kept_state() {
     assert_eq!(kept.fascicle_deep_length, rest.fascicle_deep_length);
     assert_eq!(kept.volume_error, rest.volume_error);
 }
+
+/// A start consistent with the initial MTU velocity: initialised at 306 mm while the MTU
+/// lengthens at 62.8 mm/s (the bench gait cycle's start), passive, on Houbolt steps, the
+/// tendon force over the first 50 ms is the same on 1/300 s and on 0.5 ms steps to
+/// 2e-4 of itself: the smooth response of a body already in steady motion. Started at
+/// rest instead, the body rings after the impulsive start, differently for each step
+/// (level 0: 29.71 against 29.37 N at 10 ms, 1.1 %). The history's tendon-end levels are
+/// those of the motion, spaced by h v.
+#[test]
+fn houbolt_start_follows_the_initial_mtu_velocity() {
+    let v = 0.0628;
+    let run = |h: f64| -> (Vec<f64>, Vec<f64>) {
+        let mut cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+        cfg.time.integrator = IntegratorKind::Houbolt;
+        cfg.time.max_step = h;
+        let mut m = Muscle::new(&cfg).unwrap();
+        m.initialize(&inputs(&m, 0.306, v, 0.0)).unwrap();
+        let end = m.simulation().sys.mesh.node_set("tendon_end").unwrap()[0];
+        let levels: Vec<f64> = m
+            .simulation()
+            .hist
+            .levels
+            .iter()
+            .map(|l| l[3 * end])
+            .collect();
+        let mut f = Vec::new();
+        for k in 0..5 {
+            let t = k as f64 * 0.01;
+            m.step(t, 0.01, &inputs(&m, 0.306 + v * t, v, 0.0)).unwrap();
+            f.push(m.tendon_force());
+        }
+        (f, levels)
+    };
+    let (coarse, levels) = run(1.0 / 300.0);
+    for (k, l) in levels.iter().enumerate() {
+        let want = levels[0] - k as f64 * (1.0 / 300.0) * v * 1e3;
+        assert!((l - want).abs() < 1e-12, "level {k}: {l} mm, want {want}");
+    }
+    let (fine, _) = run(5e-4);
+    for (a, b) in coarse.iter().zip(&fine) {
+        assert!((a - b).abs() < 2e-4 * b, "{coarse:?} against {fine:?}");
+    }
+}

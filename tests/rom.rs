@@ -1292,3 +1292,43 @@ fn fibre_damping_enters_the_model_hash_only_when_on() {
     let json = serde_json::to_value(&undamped).unwrap();
     assert_eq!(json["materials"]["fibre_damping"], serde_json::json!(0.0));
 }
+
+/// The reduced model starts in the same steady motion as the full one
+/// (`Muscle::start_moving`): on the complete mixed basis, initialised while the MTU
+/// lengthens at 62.8 mm/s, its lifted Houbolt history moves the tendon end by h v per
+/// level, and its tendon force over the first five 10 ms steps is the full model's to
+/// 1e-4 (a reduced model started at rest would be off by the full model's start-up
+/// ringing, ≈ 1 %).
+#[test]
+fn reduced_start_follows_the_initial_mtu_velocity_as_the_full_one() {
+    use myofem::model::Inputs;
+    let cfg = tiny();
+    let mut rom = Rom::new(&cfg, complete_mixed_basis(&cfg), None).unwrap();
+    let mut full = Muscle::new(&cfg).unwrap();
+    let v = 0.0628;
+    let u = |t: f64| {
+        let mut x = Inputs::held(306.0 + v * 1e3 * t, 0.0, &[1.0, 1.0]);
+        x.mtu_velocity = v;
+        x
+    };
+    rom.initialize(&u(0.0)).unwrap();
+    full.initialize(&u(0.0)).unwrap();
+    let (st, _, _) = rom.lifted_state();
+    let end = full.simulation().sys.mesh.node_set("tendon_end").unwrap()[0];
+    let h = cfg.time.max_step;
+    for k in 0..3 {
+        let want = st.hist.levels[0][3 * end] - k as f64 * h * v * 1e3;
+        let got = st.hist.levels[k][3 * end];
+        assert!(
+            (got - want).abs() < 1e-9,
+            "level {k}: {got} mm, want {want}"
+        );
+    }
+    for k in 0..5 {
+        let t = k as f64 * 0.01;
+        rom.step(t, 0.01, &u(t)).unwrap();
+        full.step(t, 0.01, &u(t)).unwrap();
+        let (a, b) = (rom.tendon_force(), full.tendon_force());
+        assert!((a - b).abs() < 1e-4 * b, "step {k}: {a} N against {b} N");
+    }
+}

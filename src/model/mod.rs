@@ -369,6 +369,58 @@ impl Muscle {
         self.inputs = Some(u.clone());
         self.cache = None;
         self.init_from_cache = from_cache;
+        self.start_moving(u.mtu_velocity * 1e3);
+    }
+
+    /// A Houbolt start consistent with the MTU velocity `v` (mm/s) of the initial inputs:
+    /// the history levels u₋ₖ = u₀ − k h v ∂u/∂L of a body in steady motion through the
+    /// initial equilibrium (h = `time.max_step`), with ∂u/∂L the equilibrium's response
+    /// to a unit tendon-end displacement (one tangent, one solve: K_ff ∂u_f = −K_fp e).
+    /// Without it the body starts at rest while its tendon end moves: Houbolt's velocity
+    /// formula then makes the first sub-steps' fibre velocities 11/6 and 2/3 of the
+    /// motion's, an artificial start-up transient whose size grows with h. At rest
+    /// (v = 0), on quasi-static steps, or if the solve fails, the history stays at rest.
+    fn start_moving(&mut self, v: f64) {
+        if v == 0.0 || self.cfg.time.integrator != crate::params::IntegratorKind::Houbolt {
+            return;
+        }
+        let sim = &mut self.sim;
+        let u0 = sim.u.clone();
+        let mut du = vec![0.0; u0.len()];
+        for &nd in &self.tendon_end {
+            du[3 * nd] = 1.0;
+        }
+        let load = sim.static_load();
+        let mut r = vec![0.0; sim.sys.n_free()];
+        let (f_int, elem_state) = (sim.sys.f_int.clone(), sim.sys.elem_state.clone());
+        let solved = sim
+            .sys
+            .evaluate(&u0, &load, &mut r, true, Some(&du))
+            .is_ok()
+            && sim.chol.factorize(&sim.sys.values).is_ok();
+        // The converged state's own evaluation stays what outputs read.
+        (sim.sys.f_int, sim.sys.elem_state) = (f_int, elem_state);
+        if !solved {
+            return;
+        }
+        let mut df: Vec<f64> = sim.sys.kfp_du.iter().map(|v| -v).collect();
+        sim.chol.solve(&mut df);
+        if !df.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        for (i, &g) in sim.sys.dofs.free_dofs.iter().enumerate() {
+            du[g] = df[i];
+        }
+        let h = self.cfg.time.max_step;
+        sim.hist = crate::integrator::History {
+            levels: std::array::from_fn(|k| {
+                u0.iter()
+                    .zip(&du)
+                    .map(|(a, b)| a - k as f64 * h * v * b)
+                    .collect()
+            }),
+            dt: h,
+        };
     }
 
     /// Advances from `t` to `t + h`: activation held, the tendon end moved along

@@ -1625,6 +1625,7 @@ impl Rom {
             if *k == key {
                 let st = st.clone();
                 self.restore(st);
+                self.start_moving(u.mtu_velocity * 1e3);
                 return Ok(());
             }
         }
@@ -1665,7 +1666,57 @@ impl Rom {
         self.bc_mm = target;
         self.step_counts = self.counts_since(work0);
         self.initial = Some((key, self.snapshot()));
+        self.start_moving(u.mtu_velocity * 1e3);
         Ok(())
+    }
+
+    /// The Houbolt history of steady motion at the MTU velocity `v` (mm/s) through the
+    /// initial equilibrium, as the full model's `Muscle::start_moving`: levels
+    /// (q, d)₋ₖ = (q, d) − k h v (∂q/∂d, 1), ∂q/∂d = −K⁻¹ ∂r/∂d from the reduced tangent
+    /// there (in the mixed form the first k entries of the solve). At rest (v = 0), on
+    /// quasi-static steps, or if the solve fails, the history stays at rest.
+    fn start_moving(&mut self, v: f64) {
+        if v == 0.0 || self.integrator != IntegratorKind::Houbolt {
+            return;
+        }
+        let k = self.basis.k();
+        let n = k + self.basis.kp();
+        let zq: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
+        let sd = self.static_step();
+        let kept = (self.theta.clone(), self.reaction, self.reaction_var);
+        let e = self.evaluate(&zq, &sd, true);
+        (self.theta, self.reaction, self.reaction_var) = kept;
+        let Ok(RedEval {
+            k: Some(mut lu),
+            g: Some(g),
+            ..
+        }) = e
+        else {
+            return;
+        };
+        let mut piv = vec![0; n];
+        if !lu_factor(&mut lu, n, &mut piv) {
+            return;
+        }
+        let mut dq: Vec<f64> = g.iter().map(|v| -v).collect();
+        lu_solve(&lu, n, &piv, &mut dq);
+        if !dq.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let mut z = self.q.clone();
+        z.push(self.d);
+        let mut rate = dq[..k].to_vec();
+        rate.push(1.0);
+        let h = self.max_step;
+        self.hist = History {
+            levels: std::array::from_fn(|j| {
+                z.iter()
+                    .zip(&rate)
+                    .map(|(a, b)| a - j as f64 * h * v * b)
+                    .collect()
+            }),
+            dt: h,
+        };
     }
 
     /// [`Rom::initialize`], then the state replaced by the given reduced coordinates
