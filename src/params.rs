@@ -202,8 +202,8 @@ named_enum!(
 /// `default`'s internal step, 1/300 s (three steps per 10 ms communication step), is set
 /// by the time error on the bench's gait-like cycle against `reference`, the one part of
 /// that error the mesh does not set: the reduced `default` model (`rom/default-3.3ms.rom`)
-/// is 1.52 % off in force on 5 ms steps, 0.82 % on 1/300 s and 0.61 % on 2.5 ms, the full
-/// model 1.52 / 0.77 / 0.56 % (`cargo run --release --example rom_steps --
+/// is 1.52 % off in force on 5 ms steps, 0.77 % on 1/300 s and 0.61 % on 2.5 ms, the full
+/// model 1.52 / 0.73 / 0.56 % (`cargo run --release --example rom_steps --
 /// rom/default-3.3ms.rom 5 3.3333333333333335 2.5`; `myofem bench`; README, "Reduced-order
 /// model", which also gives the reference's own time error). 5 ms, the step up to commit
 /// fc3d8b0, misses the 1 % goal on the time step alone; 1/300 s is the longest step

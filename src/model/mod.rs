@@ -74,6 +74,8 @@ struct InitialEquilibrium {
     f_int: Vec<f64>,
     elem_state: Vec<crate::assembly::ElemState>,
     report: StepReport,
+    /// ∂u/∂L there, once [`Muscle::start_moving`] has solved for it.
+    rate: Option<Vec<f64>>,
 }
 
 fn finite_in(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), ModelError> {
@@ -344,6 +346,7 @@ impl Muscle {
                     f_int: self.sim.sys.f_int.clone(),
                     elem_state: self.sim.sys.elem_state.clone(),
                     report: rep.clone(),
+                    rate: None,
                 });
                 self.initialized(rep, target, u, false);
                 Ok(())
@@ -369,21 +372,14 @@ impl Muscle {
         self.inputs = Some(u.clone());
         self.cache = None;
         self.init_from_cache = from_cache;
-        self.start_moving(u.mtu_velocity * 1e3);
+        self.start_moving(u.mtu_length.to_bits(), u.mtu_velocity * 1e3);
     }
 
-    /// A Houbolt start consistent with the MTU velocity `v` (mm/s) of the initial inputs:
-    /// the history levels u₋ₖ = u₀ − k h v ∂u/∂L of a body in steady motion through the
-    /// initial equilibrium (h = `time.max_step`), with ∂u/∂L the equilibrium's response
-    /// to a unit tendon-end displacement (one tangent, one solve: K_ff ∂u_f = −K_fp e).
-    /// Without it the body starts at rest while its tendon end moves: Houbolt's velocity
-    /// formula then makes the first sub-steps' fibre velocities 11/6 and 2/3 of the
-    /// motion's, an artificial start-up transient whose size grows with h. At rest
-    /// (v = 0), on quasi-static steps, or if the solve fails, the history stays at rest.
-    fn start_moving(&mut self, v: f64) {
-        if v == 0.0 || self.cfg.time.integrator != crate::params::IntegratorKind::Houbolt {
-            return;
-        }
+    /// ∂u/∂L (mm/mm) at the present (converged, passive) state: the response of the body to
+    /// a unit tendon-end displacement, K_ff ∂u_f = −K_fp e, 1 on the tendon end's x dofs
+    /// and 0 on the other fixed ones; `None` if the tangent cannot be factorised. The
+    /// state's own evaluation (what outputs read) is kept.
+    fn length_rate(&mut self) -> Option<Vec<f64>> {
         let sim = &mut self.sim;
         let u0 = sim.u.clone();
         let mut du = vec![0.0; u0.len()];
@@ -398,19 +394,59 @@ impl Muscle {
             .evaluate(&u0, &load, &mut r, true, Some(&du))
             .is_ok()
             && sim.chol.factorize(&sim.sys.values).is_ok();
-        // The converged state's own evaluation stays what outputs read.
         (sim.sys.f_int, sim.sys.elem_state) = (f_int, elem_state);
         if !solved {
-            return;
+            return None;
         }
         let mut df: Vec<f64> = sim.sys.kfp_du.iter().map(|v| -v).collect();
         sim.chol.solve(&mut df);
         if !df.iter().all(|v| v.is_finite()) {
-            return;
+            return None;
         }
         for (i, &g) in sim.sys.dofs.free_dofs.iter().enumerate() {
             du[g] = df[i];
         }
+        Some(du)
+    }
+
+    /// A Houbolt start consistent with the MTU velocity `v` (mm/s) of the initial inputs:
+    /// the history levels u₋ₖ = u₀ − k h v ∂u/∂L of a body in steady motion through the
+    /// initial equilibrium (h = `time.max_step`), with ∂u/∂L the equilibrium's response
+    /// to a unit tendon-end displacement (one tangent, one solve: K_ff ∂u_f = −K_fp e).
+    /// Without it the body starts at rest while its tendon end moves: Houbolt's velocity
+    /// formula then makes the first sub-steps' fibre velocities 11/6 and 2/3 of the
+    /// motion's, an artificial start-up transient whose size grows with h. At rest
+    /// (v = 0), on quasi-static steps, or if the solve fails, the history stays at rest.
+    /// ∂u/∂L is kept with the cached initial equilibrium of `length_bits`, so that a
+    /// restored one costs no evaluation.
+    fn start_moving(&mut self, length_bits: u64, v: f64) {
+        if v == 0.0 || self.cfg.time.integrator != crate::params::IntegratorKind::Houbolt {
+            return;
+        }
+        let cached = self
+            .init_cache
+            .iter()
+            .find(|c| c.length_bits == length_bits)
+            .and_then(|c| c.rate.clone());
+        let du = match cached {
+            // Kept with the initial equilibrium: a restored one needs no evaluation.
+            Some(du) => du,
+            None => match self.length_rate() {
+                Some(du) => {
+                    if let Some(c) = self
+                        .init_cache
+                        .iter_mut()
+                        .find(|c| c.length_bits == length_bits)
+                    {
+                        c.rate = Some(du.clone());
+                    }
+                    du
+                }
+                None => return,
+            },
+        };
+        let sim = &mut self.sim;
+        let u0 = sim.u.clone();
         let h = self.cfg.time.max_step;
         sim.hist = crate::integrator::History {
             levels: std::array::from_fn(|k| {

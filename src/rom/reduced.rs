@@ -429,6 +429,8 @@ pub struct Rom {
     /// `fmi2Reset` and re-initialisation, the paper protocol's isometric runs). A cache,
     /// not part of the state.
     initial: Option<(InitialKey, SavedState)>,
+    /// ∂(q, π)/∂d at that equilibrium, once [`Rom::start_moving`] has solved for it.
+    initial_rate: Option<Vec<f64>>,
     pub work: RomWork,
 }
 
@@ -807,6 +809,7 @@ impl Rom {
             step_counts: [0; 2],
             next_step: 0.0,
             initial: None,
+            initial_rate: None,
             work: RomWork::default(),
             muscle,
         })
@@ -1666,6 +1669,7 @@ impl Rom {
         self.bc_mm = target;
         self.step_counts = self.counts_since(work0);
         self.initial = Some((key, self.snapshot()));
+        self.initial_rate = None;
         self.start_moving(u.mtu_velocity * 1e3);
         Ok(())
     }
@@ -1681,28 +1685,36 @@ impl Rom {
         }
         let k = self.basis.k();
         let n = k + self.basis.kp();
-        let zq: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
-        let sd = self.static_step();
-        let kept = (self.theta.clone(), self.reaction, self.reaction_var);
-        let e = self.evaluate(&zq, &sd, true);
-        (self.theta, self.reaction, self.reaction_var) = kept;
-        let Ok(RedEval {
-            k: Some(mut lu),
-            g: Some(g),
-            ..
-        }) = e
-        else {
-            return;
+        let dq = match self.initial_rate.clone() {
+            // Kept with the initial equilibrium: a restored one needs no evaluation.
+            Some(dq) => dq,
+            None => {
+                let zq: Vec<f64> = self.q.iter().chain(&self.pi).copied().collect();
+                let sd = self.static_step();
+                let kept = (self.theta.clone(), self.reaction, self.reaction_var);
+                let e = self.evaluate(&zq, &sd, true);
+                (self.theta, self.reaction, self.reaction_var) = kept;
+                let Ok(RedEval {
+                    k: Some(mut lu),
+                    g: Some(g),
+                    ..
+                }) = e
+                else {
+                    return;
+                };
+                let mut piv = vec![0; n];
+                if !lu_factor(&mut lu, n, &mut piv) {
+                    return;
+                }
+                let mut dq: Vec<f64> = g.iter().map(|v| -v).collect();
+                lu_solve(&lu, n, &piv, &mut dq);
+                if !dq.iter().all(|v| v.is_finite()) {
+                    return;
+                }
+                self.initial_rate = Some(dq.clone());
+                dq
+            }
         };
-        let mut piv = vec![0; n];
-        if !lu_factor(&mut lu, n, &mut piv) {
-            return;
-        }
-        let mut dq: Vec<f64> = g.iter().map(|v| -v).collect();
-        lu_solve(&lu, n, &piv, &mut dq);
-        if !dq.iter().all(|v| v.is_finite()) {
-            return;
-        }
         let mut z = self.q.clone();
         z.push(self.d);
         let mut rate = dq[..k].to_vec();
