@@ -40,6 +40,20 @@ impl History {
         }
     }
 
+    /// In steady motion through `u` at the rate `rate` (per second): levels u − k dt rate,
+    /// on which Houbolt's velocity formula gives `rate` exactly and its acceleration 0.
+    pub fn moving(u: &[f64], rate: &[f64], dt: f64) -> Self {
+        History {
+            levels: std::array::from_fn(|k| {
+                u.iter()
+                    .zip(rate)
+                    .map(|(a, b)| a - k as f64 * dt * b)
+                    .collect()
+            }),
+            dt,
+        }
+    }
+
     /// Resamples the history for a new step `dt` (no-op when unchanged).
     pub fn resample(&mut self, dt: f64) {
         if dt == self.dt {

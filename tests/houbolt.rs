@@ -153,3 +153,24 @@ fn the_step_control_predictor_is_exact_for_quadratics_and_its_error_scales_as_h_
         assert!(ratio > 6.0 && ratio < 10.0, "ratio {ratio} from {e:?}");
     }
 }
+
+/// A history in steady motion (`History::moving`): the step that continues the motion,
+/// u₊ = u + dt·rate, has Houbolt velocity `rate` and acceleration 0 to rounding, for any
+/// step; a history at rest would give 11/6 of the rate.
+#[test]
+fn a_moving_history_gives_the_motions_velocity_in_the_first_step() {
+    for dt in [1e-3, 1.0 / 300.0, 0.01] {
+        let (u, rate) = (0.25, -1.7);
+        let h = History::moving(&[u], &[rate], dt);
+        let q = [h.levels[0][0], h.levels[1][0], h.levels[2][0]];
+        let up = u + dt * rate;
+        let vel = Houbolt::vel_coef(dt) * up + Houbolt::vel_hist_of(q, dt);
+        let acc = Houbolt::acc_coef(dt) * up + Houbolt::acc_hist(&h, 0);
+        assert!((vel - rate).abs() < 1e-9, "dt {dt}: velocity {vel}");
+        assert!(acc.abs() < 1e-6, "dt {dt}: acceleration {acc}");
+        let rest = History::at_rest(&[u], dt);
+        let q0 = [rest.levels[0][0], rest.levels[1][0], rest.levels[2][0]];
+        let v0 = Houbolt::vel_coef(dt) * up + Houbolt::vel_hist_of(q0, dt);
+        assert!((v0 / rate - 11.0 / 6.0).abs() < 1e-9, "at rest: {v0}");
+    }
+}

@@ -445,18 +445,9 @@ impl Muscle {
                 None => return,
             },
         };
-        let sim = &mut self.sim;
-        let u0 = sim.u.clone();
-        let h = self.cfg.time.max_step;
-        sim.hist = crate::integrator::History {
-            levels: std::array::from_fn(|k| {
-                u0.iter()
-                    .zip(&du)
-                    .map(|(a, b)| a - k as f64 * h * v * b)
-                    .collect()
-            }),
-            dt: h,
-        };
+        let rate: Vec<f64> = du.iter().map(|b| v * b).collect();
+        self.sim.hist =
+            crate::integrator::History::moving(&self.sim.u, &rate, self.cfg.time.max_step);
     }
 
     /// Advances from `t` to `t + h`: activation held, the tendon end moved along

@@ -1717,18 +1717,9 @@ impl Rom {
         };
         let mut z = self.q.clone();
         z.push(self.d);
-        let mut rate = dq[..k].to_vec();
-        rate.push(1.0);
-        let h = self.max_step;
-        self.hist = History {
-            levels: std::array::from_fn(|j| {
-                z.iter()
-                    .zip(&rate)
-                    .map(|(a, b)| a - j as f64 * h * v * b)
-                    .collect()
-            }),
-            dt: h,
-        };
+        let mut rate: Vec<f64> = dq[..k].iter().map(|b| v * b).collect();
+        rate.push(v);
+        self.hist = History::moving(&z, &rate, self.max_step);
     }
 
     /// [`Rom::initialize`], then the state replaced by the given reduced coordinates
