@@ -433,6 +433,9 @@ impl Muscle {
             Some(du) => du,
             None => match self.length_rate() {
                 Some(du) => {
+                    // The initialisation's report counts the tangent and its factorisation.
+                    self.last.factorizations += 1;
+                    self.last.residual_evaluations += 1;
                     if let Some(c) = self
                         .init_cache
                         .iter_mut()
