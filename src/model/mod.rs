@@ -66,6 +66,16 @@ const PROJECTION_STEP: f64 = 5e-5;
 /// Span (s) of the Houbolt projection: ten steps of [`PROJECTION_STEP`].
 const PROJECTION_SPAN: f64 = 5e-4;
 
+/// What [`Muscle::project_lifted`] did.
+enum Projection {
+    /// The lifted state meets the volume tolerance: left as it is.
+    NotNeeded,
+    /// Moved onto the volume constraints, by these steps.
+    Projected(StepReport),
+    /// The steps failed: the lifted state is kept.
+    Failed,
+}
+
 /// A solved initial equilibrium: the state, and what the last evaluation left behind
 /// that outputs read (internal forces for the reaction, element volume ratios).
 struct InitialEquilibrium {
@@ -679,19 +689,20 @@ impl Muscle {
     /// element pressures), the multipliers are set so that the full model's element
     /// pressures λ_e + κ_e(Θ_e − 1) at this state are those pressures.
     ///
-    /// Houbolt steps go on from that state (their inertia carries the lifted history),
-    /// once it is moved onto the full model's volume constraints with its velocities kept
-    /// ([`Muscle::project_lifted`]). Without inertia the lifted state must be a full
-    /// equilibrium first, and it may not be close to one: the reduced space leaves
-    /// element volume errors of ≈ 1e-2 (the full model's are ≈ 1e-5), and a static solve
-    /// from there stalls (|R| ≈ 5e4 N on the shipped `fast` model). So it is equilibrated
-    /// at the same tendon end, activation and memories: statically from the projected
-    /// state; failing that, statically from the lifted state; failing that, after 10 ms
-    /// of Houbolt relaxation at rest (1 ms steps: the inertia regularises the first
-    /// iterations); failing that, the full model restarts from its passive equilibrium at
-    /// that length with the lifted memories, and the next step takes the activation on
-    /// as an activation step. If the passive equilibrium fails too, the take-over fails
-    /// with `NotConverged` and nothing changes.
+    /// Both integrators go on from that state once it is moved onto the full model's
+    /// volume constraints ([`Muscle::project_lifted`]; on Houbolt steps with the lifted
+    /// velocities kept): the reduced space leaves element volume errors of ≈ 1e-2 (the
+    /// full model's are ≈ 1e-5), and neither a Houbolt step nor a static solve takes them
+    /// out directly (a static solve stalls, |R| ≈ 5e4 N on the shipped `fast` model).
+    /// Quasi-static steps go on from the projected state directly, not from a static
+    /// equilibrium at fv = 1, whose jump the next step's backward-difference fibre rate
+    /// would see. If the projection fails, a quasi-static take-over equilibrates the
+    /// lifted state at the same tendon end, activation and memories: statically;
+    /// failing that, after 10 ms of Houbolt relaxation at rest (1 ms steps: the inertia
+    /// regularises the first iterations); failing that, the full model restarts from its
+    /// passive equilibrium at that length with the lifted memories, and the next step
+    /// takes the activation on as an activation step. If the passive equilibrium fails
+    /// too, the take-over fails with `NotConverged` and nothing changes.
     ///
     /// The work of the take-over (iterations of the projection, factorisations and
     /// residual evaluations of all of it) is counted in the next step's report, so that
@@ -730,9 +741,18 @@ impl Muscle {
         }
         if self.cfg.time.integrator == crate::params::IntegratorKind::QuasiStatic {
             let lifted = self.sim.state();
+            // The projected state (or a lifted one within the volume tolerance) is a state
+            // the quasi-static steps go on from directly: a static solve there (fv = 1)
+            // would drop the fibres' motion, and the next step's backward-difference rate
+            // would see that jump (measured: 1.8 % off a full instance at the hand-over,
+            // decaying over 50 ms, against 0.11 % without it).
             let projected = match self.project_lifted(time, bc_mm)? {
-                Some(_) => self.equilibrate(time, bc_mm),
-                None => Err(ModelError::NotConverged("projection failed".into())),
+                Projection::NotNeeded => Ok(()),
+                Projection::Projected(rep) => {
+                    iterations = rep.iterations;
+                    Ok(())
+                }
+                Projection::Failed => Err(ModelError::NotConverged("projection failed".into())),
             };
             let from_lifted = projected
                 .or_else(|_| {
@@ -759,7 +779,7 @@ impl Muscle {
                     "the full model's equilibrium at the reduced state: {e}"
                 )));
             }
-        } else if let Some(rep) = self.project_lifted(time, bc_mm)? {
+        } else if let Projection::Projected(rep) = self.project_lifted(time, bc_mm)? {
             iterations = rep.iterations;
         }
         self.time = time;
@@ -808,7 +828,7 @@ impl Muscle {
     /// next step's tendon force dips 1.6 % below a full instance's. A static solve from
     /// it fails at the first multiplier update (|R| 11 N → 4e-6 N at the lifted
     /// multipliers, then 2.9e5 N).
-    fn project_lifted(&mut self, time: f64, bc_mm: f64) -> Result<Option<StepReport>, ModelError> {
+    fn project_lifted(&mut self, time: f64, bc_mm: f64) -> Result<Projection, ModelError> {
         let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("take-over: {e}"));
         let volume_error = self
             .sim
@@ -817,7 +837,7 @@ impl Muscle {
             .iter()
             .fold(0.0f64, |m, s| m.max((s.theta - 1.0).abs()));
         if volume_error <= self.sim.volume_tol {
-            return Ok(None);
+            return Ok(Projection::NotNeeded);
         }
         let lifted = self.sim.state();
         self.sim.settle();
@@ -850,11 +870,11 @@ impl Muscle {
                 s.activation.clone_from(&lifted.activation);
                 s.next_step = lifted.next_step;
                 self.sim.set_state(&s).map_err(|e| bad(&e))?;
-                Ok(Some(rep))
+                Ok(Projection::Projected(rep))
             }
             Err(_) => {
                 self.sim.set_state(&lifted).map_err(|e| bad(&e))?;
-                Ok(None)
+                Ok(Projection::Failed)
             }
         }
     }

@@ -244,10 +244,11 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     full instance's after the hand-over (measured 0.049 %; 1.58 % without the projection)
     and 0.1 % from the third step after it on (measured 0.022 %), with at most 200
     factorisations in the hand-over step (measured 60; 1053 without). On `fast`
-    (quasi-static) the projected state is then equilibrated statically; the force of the
-    hand-over step must be within 3 % of the full instance's (measured 1.8 %, a gap that
-    decays over the next steps), within 0.5 % from 50 ms after it (measured 0.14 %), with
-    at most 200 factorisations (measured 33; 797 without the projection)."""
+    (quasi-static) the steps go on from the projected state directly: within 0.5 % after
+    the hand-over (measured 0.11 %; 1.8 %, decaying over 50 ms, when the projected state
+    was first solved statically at fv = 1) and 0.1 % from the third step on (measured
+    0.007 %), with at most 200 factorisations (measured 30; 797 through the static
+    solves without the projection)."""
     folder = unzip(tmp_path)
     red, full = instance(md, folder, "reduced"), instance(md, folder, "full")
     start = {"mtu.length": 0.300}  # no length gap to blend out in the first step
@@ -271,12 +272,8 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     handed = 15  # the first step starting below 292.6 mm
     assert np.max(gap[:handed]) < 0.01, gap
     assert 0 < facts[handed] < 200, facts
-    if fidelity == "default":
-        assert np.max(gap[handed:]) < 0.005, gap
-        assert np.max(gap[handed + 3:]) < 0.001, gap
-    else:
-        assert np.max(gap[handed:]) < 0.03, gap
-        assert np.max(gap[handed + 5:]) < 0.005, gap
+    assert np.max(gap[handed:]) < 0.005, gap
+    assert np.max(gap[handed + 3:]) < 0.001, gap
     for x in (red, full):
         x.terminate()
         x.freeInstance()
