@@ -385,11 +385,12 @@ impl Muscle {
         self.start_moving(u.mtu_length.to_bits(), u.mtu_velocity * 1e3);
     }
 
-    /// ∂u/∂L (mm/mm) at the present (converged, passive) state: the response of the body to
-    /// a unit tendon-end displacement, K_ff ∂u_f = −K_fp e, 1 on the tendon end's x dofs
-    /// and 0 on the other fixed ones; `None` if the tangent cannot be factorised. The
-    /// state's own evaluation (what outputs read) is kept.
-    fn length_rate(&mut self) -> Option<Vec<f64>> {
+    /// ∂u/∂L (mm/mm) at the present state under the static load: the response of the
+    /// body to a unit tendon-end displacement, K_ff ∂u_f = −K_fp e, 1 on the tendon end's
+    /// x dofs and 0 on the other fixed ones. At the reference state it is the reduced
+    /// model's affine lifting (`rom::train::linear_lifting`). The state's own evaluation
+    /// (what outputs read) is kept.
+    pub(crate) fn length_rate(&mut self) -> Result<Vec<f64>, ModelError> {
         let sim = &mut self.sim;
         let u0 = sim.u.clone();
         let mut du = vec![0.0; u0.len()];
@@ -402,21 +403,20 @@ impl Muscle {
         let solved = sim
             .sys
             .evaluate(&u0, &load, &mut r, true, Some(&du))
-            .is_ok()
-            && sim.chol.factorize(&sim.sys.values).is_ok();
+            .map_err(|e| ModelError::NotConverged(e.to_string()))
+            .and_then(|_| {
+                sim.chol
+                    .factorize(&sim.sys.values)
+                    .map_err(|e| ModelError::NotConverged(e.to_string()))
+            });
         (sim.sys.f_int, sim.sys.elem_state) = (f_int, elem_state);
-        if !solved {
-            return None;
-        }
+        solved?;
         let mut df: Vec<f64> = sim.sys.kfp_du.iter().map(|v| -v).collect();
         sim.chol.solve(&mut df);
-        if !df.iter().all(|v| v.is_finite()) {
-            return None;
-        }
         for (i, &g) in sim.sys.dofs.free_dofs.iter().enumerate() {
             du[g] = df[i];
         }
-        Some(du)
+        Ok(du)
     }
 
     /// A Houbolt start consistent with the MTU velocity `v` (mm/s) of the initial inputs:
@@ -433,29 +433,24 @@ impl Muscle {
         if v == 0.0 || self.cfg.time.integrator != crate::params::IntegratorKind::Houbolt {
             return;
         }
-        let cached = self
+        let entry = self
             .init_cache
             .iter()
-            .find(|c| c.length_bits == length_bits)
-            .and_then(|c| c.rate.clone());
-        let du = match cached {
+            .position(|c| c.length_bits == length_bits);
+        let du = match entry.and_then(|i| self.init_cache[i].rate.clone()) {
             // Kept with the initial equilibrium: a restored one needs no evaluation.
             Some(du) => du,
             None => match self.length_rate() {
-                Some(du) => {
+                Ok(du) if du.iter().all(|v| v.is_finite()) => {
                     // The initialisation's report counts the tangent and its factorisation.
                     self.last.factorizations += 1;
                     self.last.residual_evaluations += 1;
-                    if let Some(c) = self
-                        .init_cache
-                        .iter_mut()
-                        .find(|c| c.length_bits == length_bits)
-                    {
-                        c.rate = Some(du.clone());
+                    if let Some(i) = entry {
+                        self.init_cache[i].rate = Some(du.clone());
                     }
                     du
                 }
-                None => return,
+                _ => return,
             },
         };
         let rate: Vec<f64> = du.iter().map(|b| v * b).collect();
@@ -830,13 +825,7 @@ impl Muscle {
     /// multipliers, then 2.9e5 N).
     fn project_lifted(&mut self, time: f64, bc_mm: f64) -> Result<Projection, ModelError> {
         let bad = |e: &dyn std::fmt::Display| ModelError::BadState(format!("take-over: {e}"));
-        let volume_error = self
-            .sim
-            .sys
-            .elem_state
-            .iter()
-            .fold(0.0f64, |m, s| m.max((s.theta - 1.0).abs()));
-        if volume_error <= self.sim.volume_tol {
+        if self.sim.max_volume_error() <= self.sim.volume_tol {
             return Ok(Projection::NotNeeded);
         }
         let lifted = self.sim.state();

@@ -385,34 +385,7 @@ pub fn passive_snapshots(cfg: &ModelConfig, lengths: &[f64]) -> Result<Vec<Snaps
 /// The affine lifting: 1 mm along x on the tendon end, the linear static response
 /// K_ff⁻¹(−K_fp e) of the free dofs at the reference state, 0 on the fixed dofs.
 pub fn linear_lifting(cfg: &ModelConfig) -> Result<Vec<f64>, ModelError> {
-    let mut m = Muscle::new(cfg)?;
-    let sim = m.simulation_mut();
-    let nd = sim.u.len();
-    let ends = sim
-        .sys
-        .mesh
-        .node_set("tendon_end")
-        .ok_or_else(|| ModelError::InvalidParameter("mesh lacks node set tendon_end".into()))?
-        .to_vec();
-    let mut dp = vec![0.0; nd];
-    for &n in &ends {
-        dp[3 * n] = 1.0;
-    }
-    let load = sim.static_load();
-    let mut r = vec![0.0; sim.sys.n_free()];
-    let u0 = vec![0.0; nd];
-    sim.sys
-        .evaluate(&u0, &load, &mut r, true, Some(&dp))
-        .map_err(|e| ModelError::NotConverged(e.to_string()))?;
-    sim.chol
-        .factorize(&sim.sys.values)
-        .map_err(|e| ModelError::NotConverged(e.to_string()))?;
-    let mut df: Vec<f64> = sim.sys.kfp_du.iter().map(|v| -v).collect();
-    sim.chol.solve(&mut df);
-    for (i, &g) in sim.sys.dofs.free_dofs.iter().enumerate() {
-        dp[g] = df[i];
-    }
-    Ok(dp)
+    Muscle::new(cfg)?.length_rate()
 }
 
 /// POD basis of `k` modes from the snapshots (the lifting removed first).
