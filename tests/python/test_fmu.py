@@ -8,6 +8,7 @@ muscle's numbers, which are tested with the model itself.
 import json
 import math
 import shutil
+import statistics
 import subprocess
 import sys
 import threading
@@ -465,11 +466,14 @@ def test_the_library_unloads_after_every_simulate_fmu(tmp_path):
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["mapped"] == [0] * 30, out["mapped"]
-    # RSS sampled between runs jitters by a few MiB (the interpreter's own allocations);
-    # the floor of the last ten runs against that of runs 2-11. The old behaviour kept
-    # ~2.2 MiB per run (64 MiB over 29 runs).
+    # RSS sampled between runs jitters by a few MiB both ways: the interpreter's own
+    # allocations raise single samples, and the kernel's page reclaim (DAMON on these
+    # machines) lowers single ones (one sample of 37 MiB among 45-46 MiB ones, run 2 or
+    # 3, reproducibly). So the median of the last ten runs against that of runs 2-11,
+    # which neither kind of single sample moves. The old behaviour kept ~2.2 MiB per run
+    # (64 MiB over 29 runs); the present one grows by about 0.65 MiB over them.
     rss = out["rss_kb"]
-    grown_kb = min(rss[-10:]) - min(rss[1:11])
+    grown_kb = statistics.median(rss[-10:]) - statistics.median(rss[1:11])
     assert grown_kb < 4 * 1024, out["rss_kb"]
 
 
