@@ -467,11 +467,12 @@ def test_the_library_unloads_after_every_simulate_fmu(tmp_path):
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["mapped"] == [0] * 30, out["mapped"]
     # RSS sampled between runs jitters by a few MiB both ways: the interpreter's own
-    # allocations raise single samples, and the kernel's page reclaim (DAMON on these
-    # machines) lowers single ones (one sample of 37 MiB among 45-46 MiB ones, run 2 or
-    # 3, reproducibly). So the median of the last ten runs against that of runs 2-11,
-    # which neither kind of single sample moves. The old behaviour kept ~2.2 MiB per run
-    # (64 MiB over 29 runs); the present one grows by about 0.65 MiB over them.
+    # allocations raise single samples, and single ones drop (one sample of 37 MiB among
+    # 45-46 MiB ones, at run 2 or 3, reproducibly; most likely the kernel reclaiming
+    # pages: kdamond runs on these machines). So the median of the last ten runs against
+    # that of runs 2-11, which neither kind of single sample moves. The old behaviour kept
+    # ~2.2 MiB per run (64 MiB over 29 runs); the present one grows by about 0.65 MiB
+    # over them.
     rss = out["rss_kb"]
     grown_kb = statistics.median(rss[-10:]) - statistics.median(rss[1:11])
     assert grown_kb < 4 * 1024, out["rss_kb"]
