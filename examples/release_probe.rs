@@ -11,7 +11,9 @@
 //! passive fibre damping β (`materials.fibre_damping`); `--confinement C`
 //! what holds the belly besides its origins (`geometry.confinement`: none, fascia,
 //! compartment); `--residual-ls` Newton's line search on ‖R‖ instead of the step's
-//! potential (the earlier method).
+//! potential (the earlier method); `--consistent-tangent` the tangent's initial-stress
+//! term at each trial point's own pressure (the method before
+//! `Simulation::frozen_geometric_pressure`).
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
@@ -70,6 +72,9 @@ fn main() {
     }
     if args.iter().any(|a| a == "--residual-ls") {
         m.set_energy_line_search(false);
+    }
+    if args.iter().any(|a| a == "--consistent-tangent") {
+        m.set_frozen_geometric_pressure(false);
     }
     if args.iter().any(|a| a == "--no-passive-start") {
         m.set_passive_starts(false);

@@ -8,7 +8,9 @@
 
 use rayon::prelude::*;
 
-use crate::element::hex8::{hex8, Formulation, Hex8Ref, KernelError, Mat24, Vec24};
+use crate::element::hex8::{
+    hex8_with_geometric_pressure, Formulation, Hex8Ref, KernelError, Mat24, Vec24,
+};
 use crate::element::line::LineGeom;
 use crate::material::active::{force_velocity, ActiveLaw};
 use crate::material::mooney_rivlin::{MooneyRivlin, Volumetric};
@@ -265,6 +267,15 @@ pub struct FeSystem {
     local: Vec<(Vec24, Mat24)>,
     /// Evaluations so far (with or without tangent), for work accounting.
     pub evaluations: u64,
+    /// Per-element pressure of the tangent's initial-stress term `p ∂²v`
+    /// ([`hex8_with_geometric_pressure`]); `None`: each element's current pressure (the
+    /// consistent tangent). Set by [`FeSystem::freeze_geometric_pressure`] for the
+    /// iterations of one nonlinear solve: on a trial point far from the start the
+    /// element pressure κ(Θ − 1) carries the second-order volume error of the step
+    /// (κ = 2·10⁴ μ, 3·10⁵ MPa in the superficial aponeurosis: 10⁻⁴ of it is 30 MPa), and
+    /// its indefinite initial-stress term then sends Newton's next direction millimetres
+    /// along soft modes (`Simulation::solve_from`).
+    pub geometric_pressure: Option<Vec<f64>>,
 }
 
 impl FeSystem {
@@ -356,6 +367,7 @@ impl FeSystem {
             // One buffer; the parallel path grows it to one per element on first use.
             local: vec![(Vec24::zeros(), Mat24::zeros()); 1],
             evaluations: 0,
+            geometric_pressure: None,
             mesh,
         })
     }
@@ -381,6 +393,26 @@ impl FeSystem {
             let X = self.mesh.nodes[n];
             [X[0] + u[3 * n], X[1] + u[3 * n + 1], X[2] + u[3 * n + 2]]
         })
+    }
+
+    /// Freezes the pressure of the tangent's initial-stress term at its value in the
+    /// displacement `u` (all dofs), `p_e = λ_e + κ_e (Θ_e(u) − 1)`, for the evaluations
+    /// until [`FeSystem::release_geometric_pressure`]. At `u` itself the tangent is the
+    /// consistent one; residuals and energies never change. An element inverted at `u`
+    /// keeps its own pressure (its evaluation fails anyway).
+    pub fn freeze_geometric_pressure(&mut self, u: &[f64]) {
+        let p = (0..self.mesh.hexes.len())
+            .map(|e| {
+                let theta = self.refs[e].volume_ratio(&self.element_x(e, u));
+                self.vol[e].pressure(theta, self.lambda[e])
+            })
+            .collect();
+        self.geometric_pressure = Some(p);
+    }
+
+    /// Back to the consistent tangent (each element's current pressure).
+    pub fn release_geometric_pressure(&mut self) {
+        self.geometric_pressure = None;
     }
 
     /// Current length of line element i.
@@ -446,13 +478,14 @@ impl FeSystem {
     ) -> Result<(f64, ElemState), KernelError> {
         let x = self.element_x(e, u);
         let mut k = k;
-        let out = hex8(
+        let out = hex8_with_geometric_pressure(
             &self.refs[e],
             &x,
             &self.mr[e],
             &self.vol[e],
             self.lambda[e],
             self.formulation,
+            self.geometric_pressure.as_ref().map(|p| p[e]),
             f,
             k.as_deref_mut(),
         )?;

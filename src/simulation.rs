@@ -182,6 +182,10 @@ pub struct Simulation {
     /// in λ: the first pseudo-inertia is c₀ M with c₀ = β · mean diag K / mean nodal
     /// mass. 0: off.
     pub pseudo_transient: f64,
+    /// Whether Newton's tangent takes the initial-stress pressure of the state each solve
+    /// starts from until an iterate is as well balanced (see [`Simulation::solve_from`];
+    /// `true` unless switched off to measure the consistent tangent, the method before).
+    pub frozen_geometric_pressure: bool,
     /// Passive equilibria of recent steps without inertia (all activations exactly 0),
     /// one per tendon-end position ([`PASSIVE_STARTS`] at most): the start a release
     /// tries when its direct solve fails ([`Simulation::solve_with_load`]). A solver aid,
@@ -247,6 +251,14 @@ const CONTINUATION_TOL: f64 = 10.0;
 /// Iterations after which a solve that has not reduced ‖R‖ tenfold is abandoned (when
 /// a remedy can take over; a [`Remedies::Shorter`] attempt asks only for net progress).
 const DIVERGED_AFTER: usize = 4;
+/// [`DIVERGED_AFTER`] of a [`Remedies::Shorter`] attempt of the full model with the
+/// geometric pressure frozen ([`Simulation::solve_from`]): its iteration through an
+/// activation jump climbs to ‖R‖ 10³× its start and comes back down in 4–5 iterations
+/// (the dearest `default` release, 1 → 0 at 318 mm isometric, 10 ms: |R| 38, 4·10⁴,
+/// 4.7·10⁴, 4.1·10⁴, 2.7·10², converged at the 6th), which the rule of 4 gave up, cut
+/// back and relaxed: 57 factorisations against 16 with 5 or 6 (`release_probe default 1
+/// 0 0 0.01 0.318`). The reduced model keeps 4 (its tangent has no such term).
+const FROZEN_SHORTER_AFTER: usize = 6;
 /// The gain in ‖R‖ a [`Remedies::Shorter`] attempt must show after [`DIVERGED_AFTER`]
 /// iterations (see there).
 const SHORTER_GAIN: f64 = 1.0;
@@ -293,6 +305,12 @@ struct StepProblem<'a> {
     directions: Option<Vec<f64>>,
     /// Continuation: the residual solved for is R(u) − s·R₀ (see [`Simulation::continuation`]).
     offset: Option<(f64, &'a [f64])>,
+    /// ‖R‖ of the state the solve started from (the first one observed): an iterate with
+    /// ‖R‖ at most this is balanced enough for the consistent tangent (with the
+    /// geometric pressure frozen, see [`Simulation::solve_from`]).
+    balanced: Option<f64>,
+    /// The last observed iterate was that balanced: the next tangent takes its pressure.
+    refreeze: bool,
 }
 
 impl StepProblem<'_> {
@@ -336,6 +354,9 @@ impl Problem for StepProblem<'_> {
     fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
         self.last.clone_from_slice(u);
         self.scatter(u);
+        if self.refreeze && self.sys.geometric_pressure.is_some() {
+            self.sys.freeze_geometric_pressure(&self.full);
+        }
         self.sys
             .evaluate(&self.full, self.load, r, true, None)
             .map_err(eval_err)?;
@@ -351,6 +372,8 @@ impl Problem for StepProblem<'_> {
         }
     }
     fn observe(&mut self, residual: f64) {
+        let balanced = *self.balanced.get_or_insert(residual);
+        self.refreeze = residual <= balanced;
         if let Some(o) = self.observed.as_mut() {
             o.push(residual);
         }
@@ -376,6 +399,7 @@ impl Simulation {
             trace: None,
             continuation_stages: 12,
             pseudo_transient: PTC_BETA,
+            frozen_geometric_pressure: true,
             passive: Vec::new(),
             passive_starts: true,
             step_tol: 0.0,
@@ -618,6 +642,9 @@ impl Simulation {
             settings.diverged_after = settings.diverged_after.min(DIVERGED_AFTER);
         } else if remedies == Remedies::Shorter {
             retried_shorter(&mut settings);
+            if self.frozen_geometric_pressure {
+                settings.diverged_after = self.settings.diverged_after.min(FROZEN_SHORTER_AFTER);
+            }
         }
         let lambda_backup = self.sys.lambda.clone();
         // `None`: the direct solve was skipped.
@@ -1133,7 +1160,42 @@ impl Simulation {
     /// Predictor and nonlinear solve from the displacement `start` (all dofs) to the
     /// prescribed values of `target` under `load` (the residual shifted by `offset`);
     /// with `volume`, augmented-Lagrangian updates until the volume tolerance holds.
+    ///
+    /// With [`Simulation::frozen_geometric_pressure`] the tangent's initial-stress term
+    /// `p ∂²v` takes each element's pressure at `start` instead of the trial point's
+    /// ([`FeSystem::freeze_geometric_pressure`]), until an iterate is at least as well
+    /// balanced as `start` (‖R‖ no larger than there); from then on each tangent is the
+    /// consistent one at its iterate, so the iteration ends quadratically. Each
+    /// augmented-Lagrangian round starts frozen again. The equations, and so the
+    /// converged state, are the same.
+    ///
+    /// Why: an activation jump moves the central aponeurosis a millimetre or more within
+    /// one 3.3 ms step, and the full Newton step that gets there linearises the volume of
+    /// the thin superficial aponeurosis (κ = 3·10⁵ MPa). At the trial point its
+    /// second-order volume error of ~10⁻⁴ is a pressure of tens of MPa and ‖R‖ is
+    /// 10³–10⁴ N at its nodes; with that pressure in the tangent the next directions were
+    /// 5–130 mm long along soft modes (the static part's curvature dᵀKd ≈ −the mass
+    /// term's; `release_probe default 0 1 0 0.01 0.318 --consistent-tangent`), every such
+    /// step failed and was cut back, and its halves were relaxed (`Simulation::relax`).
     fn solve_from(
+        &mut self,
+        start: &[f64],
+        target: &[f64],
+        load: &Load,
+        settings: &Settings,
+        volume: bool,
+        offset: Option<(f64, &[f64])>,
+    ) -> Result<(Vec<f64>, StepReport), StepError> {
+        if self.frozen_geometric_pressure {
+            self.sys.freeze_geometric_pressure(start);
+        }
+        let res = self.solve_from_frozen(start, target, load, settings, volume, offset);
+        self.sys.release_geometric_pressure();
+        res
+    }
+
+    /// [`Simulation::solve_from`] with the geometric pressure frozen or not.
+    fn solve_from_frozen(
         &mut self,
         start: &[f64],
         target: &[f64],
@@ -1159,6 +1221,8 @@ impl Simulation {
         // starts from the start state directly, and returns at once when that is
         // still in equilibrium (no factorisation at all).
         let mut factorized = false;
+        // ‖R‖ at the start state (when the predictor evaluates it).
+        let mut balanced = None;
         if du_p.iter().any(|&v| v != 0.0) {
             let mut r = vec![0.0; nf];
             self.sys
@@ -1173,14 +1237,14 @@ impl Simulation {
                 .factorize(&self.sys.values)
                 .map_err(StepError::Linear)?;
             factorized = true;
+            balanced = Some(r.iter().map(|v| v * v).sum::<f64>().sqrt());
             let mut d: Vec<f64> = r
                 .iter()
                 .zip(&self.sys.kfp_du)
                 .map(|(a, b)| -(a + b))
                 .collect();
-            if let Some(tr) = self.trace.as_mut() {
+            if let (Some(tr), Some(r_old)) = (self.trace.as_mut(), balanced) {
                 let r_lin = d.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let r_old = r.iter().map(|v| v * v).sum::<f64>().sqrt();
                 tr.push(format!(
                     "  predictor: |R(start)| = {r_old:.2e}, linearised after the prescribed increment {r_lin:.2e}"
                 ));
@@ -1202,6 +1266,8 @@ impl Simulation {
             observed: self.trace.as_ref().map(|_| Vec::new()),
             directions: self.trace.as_ref().map(|_| Vec::new()),
             offset,
+            balanced,
+            refreeze: false,
         };
         for round in 0..=max_updates {
             let stats = match solver {
@@ -1249,6 +1315,14 @@ impl Simulation {
                 prob.sys.lambda[e] += prob.sys.vol[e].kappa * (s.theta - 1.0);
             }
             rep.volume_updates += 1;
+            // The next round starts here, with the new multipliers, frozen again.
+            if prob.sys.geometric_pressure.is_some() {
+                prob.scatter(&u_free);
+                let full = prob.full.clone();
+                prob.sys.freeze_geometric_pressure(&full);
+                prob.balanced = None;
+                prob.refreeze = false;
+            }
         }
         prob.scatter(&u_free);
         // f_int and the element states must be those of the converged point (outputs and

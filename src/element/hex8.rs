@@ -203,6 +203,27 @@ pub fn hex8(
     lambda: f64,
     form: Formulation,
     f: &mut Vec24,
+    k: Option<&mut Mat24>,
+) -> Result<Hex8Out, KernelError> {
+    hex8_with_geometric_pressure(r, x, mat, vol, lambda, form, None, f, k)
+}
+
+/// [`hex8`] with the pressure of the tangent's initial-stress term `p ∂²v` given
+/// (`p_geo`; `None`: the element's own p = λ + κ(Θ − 1), the consistent tangent). The
+/// force, the energy and every other tangent term are those of [`hex8`]; only the mixed
+/// formulation has the term. A Newton iteration that takes `p_geo` from the state it
+/// started at keeps the pressure of a trial point's second-order volume error out of its
+/// tangent (see `FeSystem::geometric_pressure`).
+#[allow(clippy::too_many_arguments)]
+pub fn hex8_with_geometric_pressure(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    vol: &Volumetric,
+    lambda: f64,
+    form: Formulation,
+    p_geo: Option<f64>,
+    f: &mut Vec24,
     mut k: Option<&mut Mat24>,
 ) -> Result<Hex8Out, KernelError> {
     if k.is_none() && form == Formulation::Mixed {
@@ -295,7 +316,8 @@ pub fn hex8(
     }
     if let Some(k) = k {
         let kv = vol.stiffness() / r.volume;
-        let pj: [f64; 8] = std::array::from_fn(|q| p * jw[q]);
+        let pg = p_geo.unwrap_or(p);
+        let pj: [f64; 8] = std::array::from_fn(|q| pg * jw[q]);
         for a in 0..8 {
             for bn in a..8 {
                 // p ∂²v_ab = Σ_q p J w (b_a ⊗ b_b − b_b ⊗ b_a) is antisymmetric in (i, k).

@@ -224,6 +224,17 @@ impl Muscle {
         self.sim.pseudo_transient = beta;
     }
 
+    /// Whether Newton's tangent takes the initial-stress pressure of the state each solve
+    /// starts from (see `Simulation::frozen_geometric_pressure`; on unless switched off,
+    /// which the envelope tool and `release_probe` compare against). Converged states
+    /// are the same either way; the path to them, and so the internal steps a hard step
+    /// takes, are not. The cached initial equilibria are dropped.
+    pub fn set_frozen_geometric_pressure(&mut self, on: bool) {
+        self.init_cache.clear();
+        self.cache = None;
+        self.sim.frozen_geometric_pressure = on;
+    }
+
     /// Whether a release whose direct solve failed (a step without inertia) is solved
     /// again from the nearest kept passive equilibrium before the relaxation (see
     /// `Simulation::passive_starts`; on unless switched off, which the stress and
