@@ -5,7 +5,8 @@ mod common;
 use common::{mask, Rng};
 use myofem::assembly::{FeSystem, Load};
 use myofem::element::hex8::{
-    hex8, hex8_force_at_pressure, Formulation, Hex8Out, Hex8Ref, Mat24, Vec24, NODE_XI,
+    hex8, hex8_force_at_pressure, hex8_with_geometric_pressure, Formulation, Hex8Out, Hex8Ref,
+    Mat24, Vec24, NODE_XI,
 };
 use myofem::element::line::LineGeom;
 use myofem::material::mooney_rivlin::{MooneyRivlin, Volumetric};
@@ -135,6 +136,76 @@ fn mixed_hex8_matches_finite_differences_near_isochoric() {
         assert!((J - 1.0).abs() <= 0.05, "Gauss point {q}: J = {J}");
     }
     check_kernel(&r, &x, &mat, &vol, 0.1, Formulation::Mixed);
+}
+
+/// The kernel with a given geometric pressure: at the element's own pressure it is the
+/// consistent kernel (which the finite differences above check); at another pressure
+/// p_g the force, energy, Θ and pressure are unchanged and the tangent differs from the
+/// consistent one by exactly (p_g − p) ∂²v, where ∂²v is the tangent's change per unit
+/// multiplier with no penalty (κ = 0: K(λ = 1) − K(λ = 0)).
+#[test]
+fn geometric_pressure_changes_only_the_initial_stress_term_of_the_tangent() {
+    let mut rng = Rng(5);
+    let X = distorted_hex(&mut rng);
+    let r = Hex8Ref::new(&X).unwrap();
+    let mat = MooneyRivlin::from_mu(1.0, 0.4);
+    let vol = Volumetric { kappa: 50.0 };
+    let lambda = 0.3;
+    let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+        [
+            X[a][0] * 1.05 + 0.1 * rng.symmetric(),
+            X[a][1] * 0.97 + 0.1 * rng.symmetric(),
+            X[a][2] + 0.1 * rng.symmetric(),
+        ]
+    });
+    let m = Formulation::Mixed;
+    let (mut f, mut k) = (Vec24::zeros(), Mat24::zeros());
+    let own = hex8(&r, &x, &mat, &vol, lambda, m, &mut f, Some(&mut k)).unwrap();
+    assert!(
+        own.pressure.abs() > 0.1,
+        "a pressure to change: {}",
+        own.pressure
+    );
+    // ∂²v from the multiplier alone.
+    let free = Volumetric { kappa: 0.0 };
+    let (mut f1, mut k1, mut k0) = (Vec24::zeros(), Mat24::zeros(), Mat24::zeros());
+    hex8(&r, &x, &mat, &free, 1.0, m, &mut f1, Some(&mut k1)).unwrap();
+    hex8(&r, &x, &mat, &free, 0.0, m, &mut f1, Some(&mut k0)).unwrap();
+    let d2v = k1 - k0;
+    assert!(d2v.amax() > 0.1, "∂²v is not zero: {}", d2v.amax());
+    for p_g in [own.pressure, 0.0, -2.0, 7.5] {
+        let (mut fg, mut kg) = (Vec24::zeros(), Mat24::zeros());
+        let out = hex8_with_geometric_pressure(
+            &r,
+            &x,
+            &mat,
+            &vol,
+            lambda,
+            m,
+            Some(p_g),
+            &mut fg,
+            Some(&mut kg),
+        )
+        .unwrap();
+        assert_eq!(fg, f, "p_g {p_g}: the force");
+        assert_eq!(out.energy, own.energy);
+        assert_eq!(out.theta, own.theta);
+        assert_eq!(out.pressure, own.pressure);
+        let expected = k + (p_g - own.pressure) * d2v;
+        let gap = (kg - expected).amax();
+        assert!(
+            gap < 1e-12 * (1.0 + k.amax()),
+            "p_g {p_g}: tangent off by {gap:e}"
+        );
+        if p_g != own.pressure {
+            assert!(
+                (kg - k).amax() > 1e-3 * d2v.amax(),
+                "p_g {p_g} changed nothing"
+            );
+        }
+        // The term is symmetric, so the tangent stays symmetric.
+        assert!((kg - kg.transpose()).amax() < 1e-9 * kg.amax());
+    }
 }
 
 /// The reduced model's kernel at a given pressure is the mixed kernel's force with κ = 0

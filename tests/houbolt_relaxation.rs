@@ -4,7 +4,10 @@
 //! without the relaxation; the cut-back attempts are then relaxed before any
 //! continuation in λ, at a fraction of the continuation's cost. The muscle takes 5 ms
 //! internal steps, the `default` preset's step when the map was made (it is 1/300 s now;
-//! the figures below are those of 5 ms).
+//! the figures below are those of 5 ms), and Newton's tangent is the consistent one, the
+//! method of that map: with the initial-stress pressure of the solve's start (the
+//! default now, `Muscle::set_frozen_geometric_pressure`) the release converges at the
+//! nominal step and never reaches the relaxation (tests/geometric_pressure.rs).
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::params::Fidelity;
@@ -14,6 +17,7 @@ fn activated(beta: f64) -> (Muscle, f64) {
     let mut cfg = ModelConfig::preset(Fidelity::Default);
     cfg.time.max_step = 0.005;
     let mut m = Muscle::new(&cfg).unwrap();
+    m.set_frozen_geometric_pressure(false);
     m.set_pseudo_transient(beta);
     let drives = vec![1.0; m.compartment_names().len()];
     m.initialize(&Inputs::held(318.0, 0.0, &drives)).unwrap();
