@@ -3,7 +3,10 @@
 //! isometric, one 10 ms step), whose continuation stages below the stages' tolerance
 //! are accepted without an iteration, traced. The pseudo-transient relaxation, which
 //! solves that release before any continuation (`tests/houbolt_relaxation.rs`), is
-//! switched off here so that the continuation is what runs.
+//! switched off here so that the continuation is what runs, and Newton's tangent is the
+//! consistent one: with the initial-stress pressure of the solve's start (the default)
+//! the release converges at the nominal step and needs no remedy at all
+//! (`tests/geometric_pressure.rs`).
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::params::Fidelity;
@@ -11,6 +14,7 @@ use myofem::params::Fidelity;
 #[test]
 fn a_failed_continuation_attempt_is_not_repeated_from_the_same_state() {
     let mut m = Muscle::new(&ModelConfig::preset(Fidelity::Default)).unwrap();
+    m.set_frozen_geometric_pressure(false);
     let drives = vec![1.0; m.compartment_names().len()];
     let inputs = |a: f64| Inputs::held(318.0, a, &drives);
     m.initialize(&inputs(0.0)).unwrap();

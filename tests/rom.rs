@@ -523,7 +523,7 @@ fn planned_substeps_reproduce_the_step_and_converge_in_time() {
 }
 
 /// The full model's accepted sub-steps as read from its trace: on a full model whose
-/// Newton is limited to 5 iterations (it cuts back at an activation jump), every step's
+/// Newton is limited to 4 iterations (it cuts back at an activation jump), every step's
 /// sub-steps sum to the step and are the nominal 5 ms over powers of 2, and the jump's
 /// step has more than two. The reduced model follows such a plan: on it, a mixed reduced
 /// model differs from its own run only from the cut-back step on.
@@ -531,7 +531,9 @@ fn planned_substeps_reproduce_the_step_and_converge_in_time() {
 fn full_model_substeps_are_read_and_followed() {
     let cfg = tiny();
     let mut hard = tiny();
-    hard.solver.max_iterations = 5;
+    // 4: with the initial-stress pressure of the solve's start in Newton's tangent the
+    // jump converges in 5 (it did not before).
+    hard.solver.max_iterations = 4;
     // Isometric at 310 mm, the activation jumping 0 → 1 at the third step.
     let nd = Muscle::new(&cfg).unwrap().compartment_names().len();
     let tr = Trajectory {
