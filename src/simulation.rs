@@ -642,7 +642,7 @@ impl Simulation {
             settings.diverged_after = settings.diverged_after.min(DIVERGED_AFTER);
         } else if remedies == Remedies::Shorter {
             retried_shorter(&mut settings);
-            if self.frozen_geometric_pressure && load.inertia.is_some() {
+            if self.frozen_geometric_pressure && load.rate.is_some() {
                 settings.diverged_after = self.settings.diverged_after.min(FROZEN_SHORTER_AFTER);
             }
         }
@@ -1167,11 +1167,15 @@ impl Simulation {
     /// balanced as `start` (‖R‖ no larger than there); from then on each tangent is the
     /// consistent one at its iterate, so the iteration ends quadratically. Each
     /// augmented-Lagrangian round starts frozen again. The equations, and so the
-    /// converged state, are the same. Only on steps with inertia (Houbolt), where the
-    /// start is the last converged state a few ms back: a static load step from rest
-    /// would freeze a zero pressure and lose the initial-stress term altogether (the
-    /// block of `tests/solid.rs` under a large load then no longer converged in 8
-    /// iterations); quasi-static and static steps keep the consistent tangent.
+    /// converged state, are the same. Only on time steps (Houbolt and quasi-static, the
+    /// loads with a fibre rate), whose start is the last converged state a few ms back:
+    /// a static load step from rest would freeze a zero pressure and lose the
+    /// initial-stress term altogether (the block of `tests/solid.rs` under a large load
+    /// then no longer converged in 8 iterations), so static solves (initial equilibria,
+    /// the passive starts) keep the consistent tangent. On quasi-static `fast` steps at
+    /// 285–318 mm (`release_probe fast …`): 0 → 1 at −1 m/s in 20 ms 850 → 16
+    /// factorisations, 0 → 0.5 at +1 m/s in 1 ms 209 → 7, 0.9 → 0.1 at +0.3 m/s 45 → 5, a
+    /// held step at 0.3 m/s 6 → 3.
     ///
     /// Why: an activation jump moves the central aponeurosis a millimetre or more within
     /// one 3.3 ms step, and the full Newton step that gets there linearises the volume of
@@ -1190,7 +1194,7 @@ impl Simulation {
         volume: bool,
         offset: Option<(f64, &[f64])>,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
-        if self.frozen_geometric_pressure && load.inertia.is_some() {
+        if self.frozen_geometric_pressure && load.rate.is_some() {
             self.sys.freeze_geometric_pressure(start);
         }
         let res = self.solve_from_frozen(start, target, load, settings, volume, offset);

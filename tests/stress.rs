@@ -736,21 +736,53 @@ fn fast_preset_releases_while_lengthening_in_one_10ms_step_onto_the_passive_forc
     release_onto_the_passive_force(|_| {});
 }
 
+/// With the initial-stress pressure of the solve's start in Newton's tangent (the
+/// default, `Muscle::set_frozen_geometric_pressure`) the reported release needs none of
+/// the remedies: no relaxation, no continuation in λ, no passive start, no cut-back,
+/// onto the same passive force. The tests below switch it off to show each remedy on
+/// the consistent tangent, the method they were built for.
+#[test]
+fn the_starts_geometric_pressure_solves_the_reported_release_without_a_remedy() {
+    let rep = release_in_one_step(
+        &fast_unconfined(),
+        |m| {
+            m.set_continuation_stages(0);
+            m.set_pseudo_transient(0.0);
+            m.set_passive_starts(false);
+        },
+        0.9,
+        0.317,
+        0.04,
+    );
+    assert_eq!(
+        (
+            rep.pseudo_transient,
+            rep.continuation_stages,
+            rep.passive_start
+        ),
+        (0, 0, 0),
+        "{rep:?}"
+    );
+}
+
 /// The pseudo-transient relaxation alone (no continuation in λ, no passive start) gets
-/// through the reported release, onto the same passive force.
+/// through the reported release on the consistent tangent, onto the same passive force.
 #[test]
 fn the_pseudo_transient_relaxation_alone_solves_the_reported_release() {
     release_onto_the_passive_force(|m| {
+        m.set_frozen_geometric_pressure(false);
         m.set_continuation_stages(0);
         m.set_passive_starts(false);
     });
 }
 
 /// The start from the kept passive equilibrium alone (no relaxation, no continuation)
-/// gets through the reported release, onto the same passive force.
+/// gets through the reported release on the consistent tangent, onto the same passive
+/// force.
 #[test]
 fn the_passive_start_alone_solves_the_reported_release() {
     release_onto_the_passive_force(|m| {
+        m.set_frozen_geometric_pressure(false);
         m.set_continuation_stages(0);
         m.set_pseudo_transient(0.0);
     });
@@ -774,15 +806,18 @@ fn fast_unconfined() -> ModelConfig {
 
 /// Full activation released at the short end of the range (285 mm, slack: the passive
 /// muscle there pushes on its tendon) while the MTU stands still or moves at ±0.05 m/s,
-/// on the unconfined model: without the passive start every method fails at every step
-/// size a halving master tries (the measured dead ends of the envelope map); with it the
-/// step converges within the step onto the passive force of the new length.
+/// on the unconfined model, with the consistent tangent: without the passive start every
+/// method fails at every step size a halving master tries (the measured dead ends of the
+/// envelope map); with it the step converges within the step onto the passive force of
+/// the new length. With the start's geometric pressure in the tangent (the default) the
+/// same releases converge within the step as well.
 #[test]
 fn a_release_on_the_slack_tendon_is_solved_from_the_kept_passive_equilibrium() {
     let cfg = fast_unconfined();
     let (l, h) = (0.285, 0.01);
     // The dead end, once (isometric: the cheapest of the three).
     let mut m = muscle(&cfg);
+    m.set_frozen_geometric_pressure(false);
     m.set_passive_starts(false);
     let t = cli::envelope::lead_in(&mut m, l, 0.0, 1.0).expect("active start state");
     let before = m.save_state();
@@ -796,8 +831,9 @@ fn a_release_on_the_slack_tendon_is_solved_from_the_kept_passive_equilibrium() {
         assert!(m.save_state() == before, "state changed by a discard");
     }
     for v in [-0.05, 0.0, 0.05] {
-        let rep = release_in_one_step(&cfg, |_| {}, 1.0, l, v);
+        let rep = release_in_one_step(&cfg, |m| m.set_frozen_geometric_pressure(false), 1.0, l, v);
         assert!(rep.passive_start >= 1, "{rep:?}");
+        release_in_one_step(&cfg, |_| {}, 1.0, l, v);
     }
 }
 
@@ -845,14 +881,16 @@ fn release_in_one_step(
     rep
 }
 
-/// The same without the pseudo-transient relaxation and the passive start fails at every step size the
-/// importer tries (down to 1/64 of the step), with or without the continuation in λ:
-/// the measured dead end (unconfined model), kept as a test so that the remedy is shown
-/// to be the relaxation and not a change of the case.
+/// The same without the pseudo-transient relaxation and the passive start, on the
+/// consistent tangent, fails at every step size the importer tries (down to 1/64 of the
+/// step), with or without the continuation in λ: the measured dead end (unconfined
+/// model), kept as a test so that the remedy is shown to be the relaxation and not a
+/// change of the case.
 #[test]
 fn without_relaxation_the_reported_release_is_a_dead_end() {
     for stages in [0, 12] {
         let mut m = muscle(&fast_unconfined());
+        m.set_frozen_geometric_pressure(false);
         m.set_continuation_stages(stages);
         m.set_pseudo_transient(0.0);
         m.set_passive_starts(false);
