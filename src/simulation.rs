@@ -186,6 +186,10 @@ pub struct Simulation {
     /// starts from until an iterate is as well balanced (see [`Simulation::solve_from`];
     /// `true` unless switched off to measure the consistent tangent, the method before).
     pub frozen_geometric_pressure: bool,
+    /// Whether an interval whose activation jumps (by more than [`ACTIVATION_JUMP`] on
+    /// some line) takes fixed Houbolt steps of half the nominal one (`true` unless
+    /// switched off to measure without).
+    pub halve_at_jumps: bool,
     /// Passive equilibria of recent steps without inertia (all activations exactly 0),
     /// one per tendon-end position ([`PASSIVE_STARTS`] at most): the start a release
     /// tries when its direct solve fails ([`Simulation::solve_with_load`]). A solver aid,
@@ -270,6 +274,17 @@ pub(crate) fn retried_shorter(s: &mut Settings) {
     s.diverged_after = s.diverged_after.min(DIVERGED_AFTER);
     s.diverged_gain = SHORTER_GAIN;
 }
+/// A change of some line's activation by more than this within one interval halves the
+/// interval's fixed Houbolt steps ([`Simulation::halve_at_jumps`]). The fibres' force
+/// rises or falls within a few ms of a jump, and the preset's 3.3 ms step through it is
+/// far from the time-converged answer: on the bench's activation-step scene (0 → 1 at
+/// +10°, `default`) the first output after the jump is 213.1 N on 3.3 ms steps, 222.5 N
+/// on the halves, 223.8 N on 1 ms steps and 228.6 N on 0.25 ms steps. The halves were what
+/// the cut-back of a failed first attempt used to give, before the tangent's geometric
+/// pressure was frozen (`Simulation::solve_from`) and those attempts stopped failing. 0.2
+/// lies above the gait cycle's largest change per 10 ms (0.13, its first step from the
+/// passive start), so the bench's gait steps are untouched.
+const ACTIVATION_JUMP: f64 = 0.2;
 /// Default shift scale β of [`Simulation::pseudo_transient`].
 const PTC_BETA: f64 = 1e-5;
 /// Most stages of [`Simulation::relax`], and the shift ratio c/c₀ at which it ends.
@@ -400,6 +415,7 @@ impl Simulation {
             continuation_stages: 12,
             pseudo_transient: PTC_BETA,
             frozen_geometric_pressure: true,
+            halve_at_jumps: true,
             passive: Vec::new(),
             passive_starts: true,
             step_tol: 0.0,
@@ -1407,7 +1423,15 @@ impl Simulation {
         let mut target = vec![0.0; self.u.len()];
         let mut t = t0;
         let mut level = 0usize;
-        let mut h = dt;
+        let houbolt = matches!(mode, Mode::Houbolt { .. });
+        // An activation jump halves the interval's Houbolt steps (see ACTIVATION_JUMP).
+        let jump = houbolt
+            && self.halve_at_jumps
+            && act
+                .iter()
+                .zip(&self.activation)
+                .any(|(a, b)| (a - b).abs() > ACTIVATION_JUMP);
+        let mut h = if jump { 0.5 * dt } else { dt };
         // The last sub-step that converged was relaxed after its direct solve had failed.
         let mut relaxed = false;
         while t < t1 - 1e-12 * (t1 - t0).max(1e-300) {
@@ -1437,7 +1461,6 @@ impl Simulation {
             // dearest release 116 → 108 factorisations, 47.64 N either way; the maps in
             // docs/envelope/README.md.)
             let last_resort = level >= 1;
-            let houbolt = matches!(mode, Mode::Houbolt { .. });
             let remedies = if houbolt && last_resort && relaxed {
                 Remedies::Relaxed
             } else if !houbolt || last_resort {

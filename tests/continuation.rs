@@ -15,6 +15,7 @@ use myofem::params::Fidelity;
 fn a_failed_continuation_attempt_is_not_repeated_from_the_same_state() {
     let mut m = Muscle::new(&ModelConfig::preset(Fidelity::Default)).unwrap();
     m.set_frozen_geometric_pressure(false);
+    m.set_halve_at_jumps(false);
     let drives = vec![1.0; m.compartment_names().len()];
     let inputs = |a: f64| Inputs::held(318.0, a, &drives);
     m.initialize(&inputs(0.0)).unwrap();

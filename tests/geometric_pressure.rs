@@ -25,11 +25,14 @@ fn inputs(m: &Muscle, l_m: f64, v: f64, a: f64) -> Inputs {
 }
 
 /// The muscle activated to 1 at 312 mm (a ramp over 50 ms), then lengthened at 0.3 m/s
-/// for 20 ms to 318 mm; the time and length reached.
+/// for 20 ms to 318 mm; the time and length reached. The halved steps of an interval
+/// whose activation jumps are switched off (`Muscle::set_halve_at_jumps`), so that the
+/// release runs at the preset's own step.
 fn lengthening(frozen: bool) -> (Muscle, f64, f64) {
     let cfg = ModelConfig::preset(Fidelity::Default);
     let mut m = Muscle::new(&cfg).unwrap();
     m.set_frozen_geometric_pressure(frozen);
+    m.set_halve_at_jumps(false);
     let l0 = 0.312;
     m.initialize(&inputs(&m, l0, 0.0, 0.0)).unwrap();
     let mut t = 0.0;
@@ -94,4 +97,34 @@ fn a_release_while_lengthening_converges_at_the_presets_step_with_the_starts_pre
         c.factorizations,
         r.factorizations
     );
+
+    // With the halved steps of a jump (the default) the release takes twice the preset's
+    // sub-steps, still with no remedy, and ends where the consistent tangent's cut-back
+    // ended (the same sub-steps, the same equations).
+    frozen.set_halve_at_jumps(true);
+    frozen.load_state(&saved).unwrap();
+    frozen.step(t, 0.01, &inputs(&frozen, l, V, 0.0)).unwrap();
+    let h = frozen.last_report().clone();
+    assert_eq!(
+        (
+            h.substeps,
+            h.cutbacks,
+            h.pseudo_transient,
+            h.continuation_stages
+        ),
+        (2 * r.substeps, 0, 0, 0),
+        "{h:?}"
+    );
+    assert!(
+        h.factorizations <= 4 * ordinary,
+        "the halved release cost {} factorisations against an ordinary step's {ordinary}",
+        h.factorizations
+    );
+    if c.substeps == h.substeps {
+        let (fh, fc) = (frozen.tendon_force(), consistent.tendon_force());
+        assert!(
+            (fh - fc).abs() <= 1e-3 * fc.abs() + 0.01,
+            "{fh} against {fc} N"
+        );
+    }
 }

@@ -7,7 +7,8 @@
 //! the figures below are those of 5 ms), and Newton's tangent is the consistent one, the
 //! method of that map: with the initial-stress pressure of the solve's start (the
 //! default now, `Muscle::set_frozen_geometric_pressure`) the release converges at the
-//! nominal step and never reaches the relaxation (tests/geometric_pressure.rs).
+//! nominal step and never reaches the relaxation (tests/geometric_pressure.rs). The
+//! halved steps of an interval whose activation jumps are off too, as then.
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::params::Fidelity;
@@ -18,6 +19,7 @@ fn activated(beta: f64) -> (Muscle, f64) {
     cfg.time.max_step = 0.005;
     let mut m = Muscle::new(&cfg).unwrap();
     m.set_frozen_geometric_pressure(false);
+    m.set_halve_at_jumps(false);
     m.set_pseudo_transient(beta);
     let drives = vec![1.0; m.compartment_names().len()];
     m.initialize(&Inputs::held(318.0, 0.0, &drives)).unwrap();

@@ -235,6 +235,15 @@ impl Muscle {
         self.sim.frozen_geometric_pressure = on;
     }
 
+    /// Whether a communication step whose activation jumps takes fixed Houbolt steps of
+    /// half the nominal one (see `Simulation::halve_at_jumps`; on unless switched off, to
+    /// measure without). The cached initial equilibria are dropped.
+    pub fn set_halve_at_jumps(&mut self, on: bool) {
+        self.init_cache.clear();
+        self.cache = None;
+        self.sim.halve_at_jumps = on;
+    }
+
     /// Whether a release whose direct solve failed (a step without inertia) is solved
     /// again from the nearest kept passive equilibrium before the relaxation (see
     /// `Simulation::passive_starts`; on unless switched off, which the stress and
