@@ -22,7 +22,13 @@ import gait_lib as gl  # noqa: E402
 import ssp_run  # noqa: E402
 
 T_END, H = 0.25, 0.005
-DISCARD_PARAMS = {"solver.max_iterations": 8, "solver.max_cutbacks": 0, "time.max_step": 0.02}
+# A starved solver that discards one 50 ms step at the heel-strike burst and converges on
+# 2.5 ms ones: 4 Newton iterations to 1e-5 N, no cut-backs. (Since Newton's tangent takes
+# the geometric pressure of the step's start, 8 iterations at 1e-3 N, the earlier setting,
+# converge every step up to 100 ms, and 3 iterations discard the 2.5 ms steps too.)
+DISCARD_PARAMS = {"solver.max_iterations": 4, "solver.abs_tol": 1e-5, "solver.max_cutbacks": 0,
+                  "time.max_step": 0.05}
+DISCARD_H = 0.05
 
 
 @pytest.fixture(scope="module")
@@ -160,15 +166,15 @@ def test_ssp_equals_the_jacobi_master(out):
 
 
 def test_discard_restores_every_fmu(out):
-    """A real fmi2Discard from MyoFEM (8 Newton iterations, no cut-backs, 20 ms step at a
-    heel-strike burst): after fmi2SetFMUstate all three FMUs are back where they were,
-    and the halved step goes through."""
+    """A real fmi2Discard from MyoFEM (the starved solver of DISCARD_PARAMS, one 50 ms step
+    at a heel-strike burst): after fmi2SetFMUstate all three FMUs are back where they were,
+    and a shorter step goes through."""
     c = cosim.make_scene(level=0, muscle_params=DISCARD_PARAMS, out=out)
     try:
         names = {"muscle": cosim.MUSCLE_OUT, "foot": cosim.FOOT_OUT, "pattern": ("activation", "phase")}
         before = {k: [c[k].get(n) for n in names[k]] for k in c}
         states = {k: comp.fmu.getFMUstate() for k, comp in c.items()}
-        status = cosim._attempt(c["muscle"], c["foot"], c["pattern"], 0.0, 0.02, "gauss-seidel", True)
+        status = cosim._attempt(c["muscle"], c["foot"], c["pattern"], 0.0, DISCARD_H, "gauss-seidel", True)
         assert status == cosim.DISCARD
         assert [c["foot"].get(n) for n in names["foot"]] != before["foot"]  # the foot had moved
         for k, comp in c.items():
@@ -185,14 +191,14 @@ def test_discard_restores_every_fmu(out):
 
 
 def test_master_rolls_back_and_retries_with_halved_steps(out):
-    res = cosim.run(0.1, 0.02, level=0, muscle_params=DISCARD_PARAMS, out=out)
+    res = cosim.run(0.1, DISCARD_H, level=0, muscle_params=DISCARD_PARAMS, out=out)
     assert res.rollbacks, "no discard was provoked"
-    assert res.rollbacks[0] == (0.0, 0.02)
+    assert res.rollbacks[0] == (0.0, DISCARD_H)
     hs = [h for _, h in res.rollbacks]
-    assert all(h2 == h1 / 2 or h2 == 0.02 for h1, h2 in zip(hs, hs[1:]))  # halving, or a new macro step
+    assert all(h2 == h1 / 2 or h2 == DISCARD_H for h1, h2 in zip(hs, hs[1:]))  # halving, or a new macro step
     t = np.array(res.column("t"))
     assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.1, abs=1e-12)
-    assert np.min(np.diff(t)) < 0.02 / 2  # reduced steps were taken
+    assert np.min(np.diff(t)) <= DISCARD_H / 2 + 1e-12  # reduced steps were taken
     # the retried steps continue from the restored state: ω changes by the moments' impulse
     a = arrays(res)
     m_end = a["M_ta"] + a["M_grav"] + a["M_joint"] + a["M_ext"]
@@ -200,7 +206,11 @@ def test_master_rolls_back_and_retries_with_halved_steps(out):
                         for i in range(len(t))])
     lhs = gl.FOOT_INERTIA * np.diff(a["omega"])
     rhs = 0.5 * (m_start[:-1] + m_end[1:]) * np.diff(t)
-    assert np.max(np.abs(lhs - rhs)) < 0.1 * np.max(np.abs(m_end)) * 0.02
+    # on the retried (shorter) steps, where the trapezoidal impulse is accurate enough
+    dt = np.diff(t)
+    retried = dt < DISCARD_H - 1e-12
+    assert retried.any()
+    assert np.all(np.abs(lhs - rhs)[retried] < 0.1 * np.max(np.abs(m_end)) * dt[retried])
 
 
 def test_stiffness_coupling_keeps_the_loop_bounded_at_a_large_step(out):
