@@ -187,7 +187,7 @@ pub struct Simulation {
     /// `true` unless switched off to measure the consistent tangent, the method before).
     pub frozen_geometric_pressure: bool,
     /// Whether an interval whose activation jumps (by more than [`ACTIVATION_JUMP`] on
-    /// some line) takes fixed Houbolt steps of half the nominal one (`true` unless
+    /// some line) takes its first fixed Houbolt step as two halves (`true` unless
     /// switched off to measure without).
     pub halve_at_jumps: bool,
     /// Passive equilibria of recent steps without inertia (all activations exactly 0),
@@ -274,17 +274,21 @@ pub(crate) fn retried_shorter(s: &mut Settings) {
     s.diverged_after = s.diverged_after.min(DIVERGED_AFTER);
     s.diverged_gain = SHORTER_GAIN;
 }
-/// A change of some line's activation by more than this within one interval halves the
-/// interval's fixed Houbolt steps ([`Simulation::halve_at_jumps`]). The fibres' force
-/// rises or falls within a few ms of a jump, and the preset's 3.3 ms step through it is
-/// far from the time-converged answer: on the bench's activation-step scene (0 → 1 at
-/// +10°, `default`) the first output after the jump is 213.1 N on 3.3 ms steps, 222.5 N
-/// on the halves, 223.8 N on 1 ms steps and 228.6 N on 0.25 ms steps. The halves were what
-/// the cut-back of a failed first attempt used to give, before the tangent's geometric
-/// pressure was frozen (`Simulation::solve_from`) and those attempts stopped failing. 0.2
-/// lies above the gait cycle's largest change per 10 ms (0.13, its first step from the
-/// passive start), so the bench's gait steps are untouched.
-const ACTIVATION_JUMP: f64 = 0.2;
+/// A change of some line's activation by more than this within one interval takes the
+/// interval's first fixed Houbolt step as two halves ([`Simulation::halve_at_jumps`]);
+/// the rest of the interval runs at the nominal step. The fibres' force rises or falls
+/// within a few ms of a jump, and the preset's 3.3 ms step through it is far from the
+/// time-converged answer. On the bench's activation-step scene (0 → 1 at +10°,
+/// `default`), against the same scene on 0.25 ms steps with the same rule: the largest
+/// force error 5.3 % on plain 3.3 ms steps (the first output after the jump 213.1 N
+/// against 228.6 N), 2.4 % with the whole interval on halves (222.5 N, the sub-steps the
+/// cut-back of a failed first attempt used to give before the tangent's geometric
+/// pressure was frozen, `Simulation::solve_from`), 0.89 % with the first step halved
+/// (232.1 N), and 0.84 % on 1 ms steps. Cost, one 10 ms step at 318 mm: 1 → 0 isometric
+/// 16 / 29 / 22 factorisations, 0 → 1 15 / 31 / 20. 0.2 lies above the gait cycle's
+/// largest change per 10 ms (0.13, its first step from the passive start), so the
+/// bench's gait steps are untouched.
+pub(crate) const ACTIVATION_JUMP: f64 = 0.2;
 /// Default shift scale β of [`Simulation::pseudo_transient`].
 const PTC_BETA: f64 = 1e-5;
 /// Most stages of [`Simulation::relax`], and the shift ratio c/c₀ at which it ends.
@@ -1424,7 +1428,7 @@ impl Simulation {
         let mut t = t0;
         let mut level = 0usize;
         let houbolt = matches!(mode, Mode::Houbolt { .. });
-        // An activation jump halves the interval's Houbolt steps (see ACTIVATION_JUMP).
+        // An activation jump halves the interval's first Houbolt step (ACTIVATION_JUMP).
         let jump = houbolt
             && self.halve_at_jumps
             && act
@@ -1477,6 +1481,10 @@ impl Simulation {
                     rep.accumulate(r);
                     rep.substeps += 1;
                     t = te;
+                    // The halves of a jump cover the interval's first nominal step.
+                    if jump && level == 0 && t >= t0 + dt * (1.0 - 1e-9) {
+                        h = dt;
+                    }
                     // After a cut-back the rest of the interval stays at the shorter
                     // step (as on error-controlled steps). Growing back to the nominal
                     // step after each success retried what had just failed: on the

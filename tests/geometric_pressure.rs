@@ -98,9 +98,9 @@ fn a_release_while_lengthening_converges_at_the_presets_step_with_the_starts_pre
         r.factorizations
     );
 
-    // With the halved steps of a jump (the default) the release takes twice the preset's
-    // sub-steps, still with no remedy, and ends where the consistent tangent's cut-back
-    // ended (the same sub-steps, the same equations).
+    // With the halved first step of a jump (the default) the release takes one sub-step
+    // more than the preset's, still with no remedy, at no more than three times an
+    // ordinary step's cost.
     frozen.set_halve_at_jumps(true);
     frozen.load_state(&saved).unwrap();
     frozen.step(t, 0.01, &inputs(&frozen, l, V, 0.0)).unwrap();
@@ -112,19 +112,12 @@ fn a_release_while_lengthening_converges_at_the_presets_step_with_the_starts_pre
             h.pseudo_transient,
             h.continuation_stages
         ),
-        (2 * r.substeps, 0, 0, 0),
+        (r.substeps + 1, 0, 0, 0),
         "{h:?}"
     );
     assert!(
-        h.factorizations <= 4 * ordinary,
+        h.factorizations <= 3 * ordinary,
         "the halved release cost {} factorisations against an ordinary step's {ordinary}",
         h.factorizations
     );
-    if c.substeps == h.substeps {
-        let (fh, fc) = (frozen.tendon_force(), consistent.tendon_force());
-        assert!(
-            (fh - fc).abs() <= 1e-3 * fc.abs() + 0.01,
-            "{fh} against {fc} N"
-        );
-    }
 }

@@ -495,6 +495,8 @@ fn planned_substeps_reproduce_the_step_and_converge_in_time() {
     let (_, _, basis) = tiny_mixed(&cfg, 3);
     let tr = random_trajectory("t", 17, 0.2, 0.01, (0.298, 0.325), 2);
     let mut rom = Rom::new(&cfg, basis, None).unwrap();
+    // The nominal steps throughout (a jump's halved first step is not the default plan).
+    rom.halve_at_jumps = false;
     let own = run_rom(&mut rom, &tr).unwrap();
     let planned = |n: usize, rom: &mut Rom| {
         let plan = vec![vec![0.01 / n as f64; n]; tr.inputs.len()];

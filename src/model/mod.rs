@@ -235,8 +235,8 @@ impl Muscle {
         self.sim.frozen_geometric_pressure = on;
     }
 
-    /// Whether a communication step whose activation jumps takes fixed Houbolt steps of
-    /// half the nominal one (see `Simulation::halve_at_jumps`; on unless switched off, to
+    /// Whether a communication step whose activation jumps takes its first fixed Houbolt
+    /// step as two halves (see `Simulation::halve_at_jumps`; on unless switched off, to
     /// measure without). The cached initial equilibria are dropped.
     pub fn set_halve_at_jumps(&mut self, on: bool) {
         self.init_cache.clear();

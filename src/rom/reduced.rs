@@ -375,6 +375,9 @@ pub struct Rom {
     /// the gait cycle's force went to −3200 N with 8 rounds per step, and follows the
     /// full model with none (`examples/rom_study.rs`, docs/rom/).
     pub max_volume_updates: usize,
+    /// Whether an interval whose activation jumps takes its first fixed Houbolt step as
+    /// two halves, as the full model's (`Simulation::halve_at_jumps`).
+    pub halve_at_jumps: bool,
     max_cutbacks: usize,
     integrator: IntegratorKind,
     max_step: f64,
@@ -785,6 +788,7 @@ impl Rom {
             settings,
             volume_tol,
             max_volume_updates: 0,
+            halve_at_jumps: true,
             max_cutbacks,
             integrator,
             max_step,
@@ -1868,7 +1872,16 @@ impl Rom {
         }
         let n = ((h / self.max_step) * (1.0 - 1e-9)).ceil().max(1.0) as usize;
         let dt = h / n as f64;
-        let (mut tau, mut hh, mut level) = (t, dt, 0usize);
+        // An activation jump takes the first Houbolt step as two halves, as on the full
+        // model (`Simulation::halve_at_jumps`), so that both take the same sub-steps.
+        let jump = plan.is_none()
+            && self.integrator == IntegratorKind::Houbolt
+            && self.halve_at_jumps
+            && act_at((t + dt).min(t + h))
+                .iter()
+                .zip(&self.activation)
+                .any(|(a, b)| (a - b).abs() > crate::simulation::ACTIVATION_JUMP);
+        let (mut tau, mut hh, mut level) = (t, if jump { 0.5 * dt } else { dt }, 0usize);
         let t1 = t + h;
         // Planned sub-step ends (the last one is t1).
         let mut ends = plan.map(|p| {
@@ -1903,6 +1916,10 @@ impl Rom {
                             level = level.saturating_sub(1);
                         }
                         continue;
+                    }
+                    // The halves of a jump cover the first nominal step.
+                    if jump && level == 0 && tau >= t + dt * (1.0 - 1e-9) {
+                        hh = dt;
                     }
                     // After a cut-back the rest of the interval stays at the shorter
                     // step, as on the full model (`Simulation::advance_fixed`).
