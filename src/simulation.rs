@@ -658,8 +658,18 @@ impl Simulation {
         let start = self.u.clone();
         let mut settings = self.settings.clone();
         // With a continuation to fall back on, a wandering iteration is stopped early.
+        let frozen = self.frozen_geometric_pressure && load.rate.is_some();
         if continuation || relax || passive_start {
-            settings.diverged_after = settings.diverged_after.min(DIVERGED_AFTER);
+            // With the start's geometric pressure the iteration may climb before it
+            // converges (see FROZEN_SHORTER_AFTER): given up after as many iterations.
+            // (1 → 0 at 340 mm isometric, one 10 ms step: 60 → 40 factorisations, the
+            // same force; a `fast` partial drop 0.9 → 0.1 at 285 mm 37 → 7.)
+            let after = if frozen {
+                FROZEN_SHORTER_AFTER
+            } else {
+                DIVERGED_AFTER
+            };
+            settings.diverged_after = settings.diverged_after.min(after);
         } else if remedies == Remedies::Shorter {
             retried_shorter(&mut settings);
             if self.frozen_geometric_pressure && load.rate.is_some() {
