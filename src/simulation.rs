@@ -658,7 +658,7 @@ impl Simulation {
         let start = self.u.clone();
         let mut settings = self.settings.clone();
         // With a continuation to fall back on, a wandering iteration is stopped early.
-        let frozen = self.frozen_geometric_pressure && load.rate.is_some();
+        let frozen = self.freezes_geometric_pressure(load);
         if continuation || relax || passive_start {
             // With the start's geometric pressure the iteration may climb before it
             // converges (see FROZEN_SHORTER_AFTER): given up after as many iterations.
@@ -672,7 +672,7 @@ impl Simulation {
             settings.diverged_after = settings.diverged_after.min(after);
         } else if remedies == Remedies::Shorter {
             retried_shorter(&mut settings);
-            if self.frozen_geometric_pressure && load.rate.is_some() {
+            if frozen {
                 settings.diverged_after = self.settings.diverged_after.min(FROZEN_SHORTER_AFTER);
             }
         }
@@ -1224,12 +1224,18 @@ impl Simulation {
         volume: bool,
         offset: Option<(f64, &[f64])>,
     ) -> Result<(Vec<f64>, StepReport), StepError> {
-        if self.frozen_geometric_pressure && load.rate.is_some() {
+        if self.freezes_geometric_pressure(load) {
             self.sys.freeze_geometric_pressure(start);
         }
         let res = self.solve_from_frozen(start, target, load, settings, volume, offset);
         self.sys.release_geometric_pressure();
         res
+    }
+
+    /// Whether the solves of a step under `load` take the start's geometric pressure: on
+    /// time steps (a fibre rate: Houbolt, quasi-static) unless switched off.
+    fn freezes_geometric_pressure(&self, load: &Load) -> bool {
+        self.frozen_geometric_pressure && load.rate.is_some()
     }
 
     /// [`Simulation::solve_from`] with the geometric pressure frozen or not.
