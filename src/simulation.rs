@@ -254,7 +254,7 @@ const CONTINUATION_ITERATIONS: usize = 8;
 const CONTINUATION_TOL: f64 = 10.0;
 /// Iterations after which a solve that has not reduced ‖R‖ tenfold is abandoned (when
 /// a remedy can take over; a [`Remedies::Shorter`] attempt asks only for net progress).
-const DIVERGED_AFTER: usize = 4;
+pub(crate) const DIVERGED_AFTER: usize = 4;
 /// [`DIVERGED_AFTER`] of a [`Remedies::Shorter`] attempt of the full model with the
 /// geometric pressure frozen ([`Simulation::solve_from`]): its iteration through an
 /// activation jump climbs to ‖R‖ 10³× its start and comes back down in 4–5 iterations
@@ -269,10 +269,20 @@ const SHORTER_GAIN: f64 = 1.0;
 
 /// `s` for an attempt that a shorter one retries when it fails ([`Remedies::Shorter`];
 /// the reduced model's sub-steps take the same rule): given up when ‖R‖ is still above
-/// its start after [`DIVERGED_AFTER`] iterations.
-pub(crate) fn retried_shorter(s: &mut Settings) {
-    s.diverged_after = s.diverged_after.min(DIVERGED_AFTER);
+/// its start after `after` iterations ([`DIVERGED_AFTER`], or [`FROZEN_SHORTER_AFTER`]
+/// with the start's geometric pressure).
+pub(crate) fn retried_shorter(s: &mut Settings, after: usize) {
+    s.diverged_after = s.diverged_after.min(after);
     s.diverged_gain = SHORTER_GAIN;
+}
+
+/// Whether the per-line activation `new` differs from `old` by more than
+/// [`ACTIVATION_JUMP`] on some line: an interval that halves its first Houbolt step
+/// (`Simulation::halve_at_jumps`, `Rom::halve_at_jumps`).
+pub(crate) fn activation_jumps(new: &[f64], old: &[f64]) -> bool {
+    new.iter()
+        .zip(old)
+        .any(|(a, b)| (a - b).abs() > ACTIVATION_JUMP)
 }
 /// A change of some line's activation by more than this within one interval takes the
 /// interval's first fixed Houbolt step as two halves ([`Simulation::halve_at_jumps`]);
@@ -288,7 +298,7 @@ pub(crate) fn retried_shorter(s: &mut Settings) {
 /// 16 / 29 / 22 factorisations, 0 → 1 15 / 31 / 20. 0.2 lies above the gait cycle's
 /// largest change per 10 ms (0.13, its first step from the passive start), so the
 /// bench's gait steps are untouched.
-pub(crate) const ACTIVATION_JUMP: f64 = 0.2;
+const ACTIVATION_JUMP: f64 = 0.2;
 /// Default shift scale β of [`Simulation::pseudo_transient`].
 const PTC_BETA: f64 = 1e-5;
 /// Most stages of [`Simulation::relax`], and the shift ratio c/c₀ at which it ends.
@@ -658,23 +668,20 @@ impl Simulation {
         let start = self.u.clone();
         let mut settings = self.settings.clone();
         // With a continuation to fall back on, a wandering iteration is stopped early.
-        let frozen = self.freezes_geometric_pressure(load);
+        // With the start's geometric pressure the iteration may climb before it converges
+        // (see FROZEN_SHORTER_AFTER): given up after as many iterations, here as on a
+        // first attempt. (The remedies' solves: 1 → 0 at 340 mm isometric, one 10 ms
+        // step, 60 → 40 factorisations, the same force; a `fast` partial drop 0.9 → 0.1
+        // at 285 mm 37 → 7.)
+        let after = if self.freezes_geometric_pressure(load) {
+            FROZEN_SHORTER_AFTER
+        } else {
+            DIVERGED_AFTER
+        };
         if continuation || relax || passive_start {
-            // With the start's geometric pressure the iteration may climb before it
-            // converges (see FROZEN_SHORTER_AFTER): given up after as many iterations.
-            // (1 → 0 at 340 mm isometric, one 10 ms step: 60 → 40 factorisations, the
-            // same force; a `fast` partial drop 0.9 → 0.1 at 285 mm 37 → 7.)
-            let after = if frozen {
-                FROZEN_SHORTER_AFTER
-            } else {
-                DIVERGED_AFTER
-            };
             settings.diverged_after = settings.diverged_after.min(after);
         } else if remedies == Remedies::Shorter {
-            retried_shorter(&mut settings);
-            if frozen {
-                settings.diverged_after = self.settings.diverged_after.min(FROZEN_SHORTER_AFTER);
-            }
+            retried_shorter(&mut settings, after);
         }
         let lambda_backup = self.sys.lambda.clone();
         // `None`: the direct solve was skipped.
@@ -1193,10 +1200,11 @@ impl Simulation {
     ///
     /// With [`Simulation::frozen_geometric_pressure`] the tangent's initial-stress term
     /// `p ∂²v` takes each element's pressure at `start` instead of the trial point's
-    /// ([`FeSystem::freeze_geometric_pressure`]), until an iterate is at least as well
-    /// balanced as `start` (‖R‖ no larger than there); from then on each tangent is the
-    /// consistent one at its iterate, so the iteration ends quadratically. Each
-    /// augmented-Lagrangian round starts frozen again. The equations, and so the
+    /// ([`FeSystem::freeze_geometric_pressure`]). Each tangent at an iterate at least as
+    /// well balanced as `start` (‖R‖ no larger than there) takes that iterate's own
+    /// pressure, the consistent tangent, so the iteration ends quadratically; a less
+    /// balanced iterate keeps the pressure of the last balanced one. Each
+    /// augmented-Lagrangian round starts frozen again at its start. The equations, and so the
     /// converged state, are the same. Only on time steps (Houbolt and quasi-static, the
     /// loads with a fibre rate), whose start is the last converged state a few ms back:
     /// a static load step from rest would freeze a zero pressure and lose the
@@ -1362,8 +1370,7 @@ impl Simulation {
             // The next round starts here, with the new multipliers, frozen again.
             if prob.sys.geometric_pressure.is_some() {
                 prob.scatter(&u_free);
-                let full = prob.full.clone();
-                prob.sys.freeze_geometric_pressure(&full);
+                prob.sys.freeze_geometric_pressure(&prob.full);
                 prob.balanced = None;
                 prob.refreeze = false;
             }
@@ -1445,12 +1452,7 @@ impl Simulation {
         let mut level = 0usize;
         let houbolt = matches!(mode, Mode::Houbolt { .. });
         // An activation jump halves the interval's first Houbolt step (ACTIVATION_JUMP).
-        let jump = houbolt
-            && self.halve_at_jumps
-            && act
-                .iter()
-                .zip(&self.activation)
-                .any(|(a, b)| (a - b).abs() > ACTIVATION_JUMP);
+        let jump = houbolt && self.halve_at_jumps && activation_jumps(act, &self.activation);
         let mut h = if jump { 0.5 * dt } else { dt };
         // The last sub-step that converged was relaxed after its direct solve had failed.
         let mut relaxed = false;

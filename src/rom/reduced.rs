@@ -1366,7 +1366,10 @@ impl Rom {
     ) -> Result<(), String> {
         let keep = (self.settings.diverged_after, self.settings.diverged_gain);
         if retried {
-            crate::simulation::retried_shorter(&mut self.settings);
+            crate::simulation::retried_shorter(
+                &mut self.settings,
+                crate::simulation::DIVERGED_AFTER,
+            );
         }
         let r = self.step_internal(d, act, dt);
         (self.settings.diverged_after, self.settings.diverged_gain) = keep;
@@ -1877,10 +1880,7 @@ impl Rom {
         let jump = plan.is_none()
             && self.integrator == IntegratorKind::Houbolt
             && self.halve_at_jumps
-            && act_at((t + dt).min(t + h))
-                .iter()
-                .zip(&self.activation)
-                .any(|(a, b)| (a - b).abs() > crate::simulation::ACTIVATION_JUMP);
+            && crate::simulation::activation_jumps(&act_at((t + dt).min(t + h)), &self.activation);
         let (mut tau, mut hh, mut level) = (t, if jump { 0.5 * dt } else { dt }, 0usize);
         let t1 = t + h;
         // Planned sub-step ends (the last one is t1).
