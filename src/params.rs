@@ -298,6 +298,17 @@ pub struct NonlinearSolver {
     /// residual evaluations per internal step against 4.75 at 1e-3 N (the sensitivity from
     /// 1e-3 to 0.3 N: README, "Reduced-order model"; `examples/rom_gait.rs --abs-tol`).
     pub reduced_abs_tol: f64,
+    /// The reduced model's guard (N; 0 turns it off): every
+    /// [`crate::rom::RESIDUAL_CHECK_INTERVAL`] of simulated time the FMU evaluates ‖R‖₂ of the
+    /// full model's residual at the lifted reduced state (`Rom::full_residual_norm`),
+    /// and above this limit hands the muscle to the full model with a Warning. 200 N,
+    /// a documented choice (`examples/rom_indicator.rs`, README "Reduced-order model"):
+    /// the shipped models stay at or below 29 N on the gait-like cycle and four held-out
+    /// random trajectories, while the same files cut to half or a quarter of their
+    /// displacement modes reach 150–17 000 N and, on the `default` level, 0.8–14 %
+    /// force errors; at 100–500 N the guard fires on the same runs, each before its
+    /// error reaches 1 %.
+    pub reduced_residual_limit: f64,
     pub du_tol: f64,
     pub max_iterations: usize,
     /// Broyden: iterations before a fresh factorisation is forced.
@@ -316,6 +327,7 @@ impl Default for NonlinearSolver {
             rel_tol: 1e-9,
             abs_tol: p.abs_tol,
             reduced_abs_tol: 2e-2,
+            reduced_residual_limit: 200.0,
             du_tol: 1e-6,
             max_iterations: 25,
             max_broyden_updates: 12,

@@ -1336,3 +1336,101 @@ fn reduced_start_follows_the_initial_mtu_velocity_as_the_full_one() {
         assert!((a - b).abs() < 1e-4 * b, "step {k}: {a} N against {b} N");
     }
 }
+
+/// The guard's checks depend on the step alone: a step is checked when it starts at, or
+/// runs past, a multiple of `RESIDUAL_CHECK_INTERVAL` (0.1 s), whatever the step size.
+#[test]
+fn the_guard_checks_every_tenth_of_a_second_whatever_the_step() {
+    use myofem::rom::{residual_check_due, RESIDUAL_CHECK_INTERVAL};
+    assert_eq!(RESIDUAL_CHECK_INTERVAL, 0.1);
+    for h in [1e-3f64, 0.01, 0.02, 0.03] {
+        let n = (1.0 / h).round() as usize;
+        let due: Vec<usize> = (0..n)
+            .filter(|&k| residual_check_due(k as f64 * h, h))
+            .collect();
+        assert_eq!(due.len(), 10, "h = {h}: {due:?}");
+        for (j, &k) in due.iter().enumerate() {
+            // The checked step holds the grid point 0.1 j.
+            let (t0, t1) = (k as f64 * h, (k + 1) as f64 * h);
+            let g = 0.1 * j as f64;
+            assert!(t0 <= g + 1e-9 && g < t1 - 1e-9, "h = {h}: step {k} for {g}");
+        }
+    }
+    // Steps longer than the interval are all checked.
+    assert!((0..5).all(|k| residual_check_due(k as f64 * 0.25, 0.25)));
+}
+
+/// The guard on the shipped `fast` reduced model: on the gait-like cycle the full model's
+/// residual at the reduced state stays below `solver.reduced_residual_limit`, so the
+/// reduced model steps the whole cycle; the same file cut to a quarter of its modes (a
+/// model meant to be off) is handed to the full model at the first check, on its initial
+/// equilibrium (t = 0), with a notice naming the residual and the limit, and from then on
+/// its force is within 0.5 % of the peak of a full run of the whole cycle (the hand-over
+/// projection's transient included). With the limit at 0 the cut model is never checked.
+#[test]
+fn the_guard_hands_a_reduced_model_that_is_off_to_the_full_model() {
+    use myofem::model::{InputRates, OutputSet};
+    use myofem::rom::{find_trained, ReducedMuscle, TrainedRom};
+    use myofem::scenes::gait_inputs;
+    let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rom");
+    let (trained, _) = find_trained(&cfg, &dir).unwrap();
+    let cut = TrainedRom {
+        basis: trained.basis.truncated(trained.basis.k() / 4),
+        ..trained.clone()
+    };
+    let h = 0.01;
+    let inputs: Vec<_> = (0..100).map(|k| gait_inputs(k as f64 * h)).collect();
+    let none = InputRates::default();
+    let mut full = Muscle::new(&cfg).unwrap();
+    full.initialize(&inputs[0]).unwrap();
+    let reference: Vec<f64> = inputs
+        .iter()
+        .enumerate()
+        .map(|(k, u)| {
+            full.step_ramped(k as f64 * h, h, u, &none).unwrap();
+            full.tendon_force()
+        })
+        .collect();
+    let peak = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // (hand-over step and its notice, largest |ΔF| / peak after it, on the full model)
+    let run = |t: &TrainedRom, limit: f64| {
+        let mut c = cfg.clone();
+        c.solver.reduced_residual_limit = limit;
+        let mut red = ReducedMuscle::new(&c, t, "test").unwrap();
+        red.initialize(&inputs[0]).unwrap();
+        let (mut handed, mut worst) = (None, 0.0f64);
+        for (k, u) in inputs.iter().enumerate() {
+            red.step_ramped(k as f64 * h, h, u, &none).unwrap();
+            if let Some(n) = red.take_notice() {
+                assert!(handed.is_none(), "one hand-over: {n}");
+                handed = Some((k, n));
+            }
+            if handed.is_some() {
+                let f = red.outputs_selected(OutputSet::default()).tendon_force;
+                worst = worst.max((f - reference[k]).abs() / peak);
+            }
+        }
+        (handed, worst, red.on_full_model())
+    };
+    let (handed, _, on_full) = run(&trained, cfg.solver.reduced_residual_limit);
+    assert!(
+        handed.is_none() && !on_full,
+        "the shipped model: {handed:?}"
+    );
+    let (handed, worst, on_full) = run(&cut, cfg.solver.reduced_residual_limit);
+    let (k, n) = handed.expect("the cut model is handed over");
+    assert_eq!(k, 0, "at the first check, on the initial equilibrium: {n}");
+    assert!(
+        n.contains("residual at the reduced state") && n.contains("reduced_residual_limit = 200"),
+        "{n}"
+    );
+    assert!(on_full);
+    assert!(
+        worst < 5e-3,
+        "after the hand-over: {:.3} % of the peak",
+        100.0 * worst
+    );
+    let (handed, _, on_full) = run(&cut, 0.0);
+    assert!(handed.is_none() && !on_full, "limit 0: no check");
+}

@@ -120,6 +120,12 @@ impl ModelConfig {
             )));
         }
         let s = &self.solver;
+        let limit = s.reduced_residual_limit;
+        if !(limit.is_finite() && limit >= 0.0) {
+            return Err(ModelError::InvalidParameter(format!(
+                "solver.reduced_residual_limit = {limit} N must be finite and >= 0 (0: no check)"
+            )));
+        }
         let at_most_one = [
             ("solver.rel_tol", s.rel_tol),
             ("solver.volume_tol", s.volume_tol),

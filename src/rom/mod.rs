@@ -15,5 +15,5 @@ pub mod reduced;
 pub mod train;
 
 pub use file::{model_hash, Envelope, TrainOptions, TrainedRom};
-pub use muscle::{find_trained, ReducedMuscle};
+pub use muscle::{find_trained, residual_check_due, ReducedMuscle, RESIDUAL_CHECK_INTERVAL};
 pub use reduced::{Basis, Rom, Sampling};

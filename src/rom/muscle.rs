@@ -3,8 +3,10 @@
 //! outputs and the state functions are those of the full model; the outputs are
 //! evaluated on the reduced state lifted to the full mesh.
 //!
-//! **Fallback.** When an input leaves the training envelope ([`Envelope`]), or a reduced
-//! step does not converge, the full model takes over from the reduced state lifted to
+//! **Fallback.** When an input leaves the training envelope ([`Envelope`]), a reduced
+//! step does not converge, or the guard finds the full model's residual at the reduced
+//! state above `solver.reduced_residual_limit` (checked at the start of a step every
+//! [`RESIDUAL_CHECK_INTERVAL`] of simulated time), the full model takes over from the reduced state lifted to
 //! the full mesh (`Muscle::take_over`) and steps the muscle from then on, until the next
 //! initialisation; [`ReducedMuscle::take_notice`] says when and why (the FMU logs it as a
 //! Warning).
@@ -19,6 +21,20 @@ use super::file::{model_hash, Envelope, TrainedRom};
 use super::reduced::Rom;
 use crate::model::{geometry_outputs, InputRates, Inputs, ModelConfig, ModelError, Muscle};
 use crate::model::{OutputSet, Outputs};
+
+/// Simulated time between two checks of the guard (s): a step is checked when it
+/// starts at, or runs past, a multiple of this interval (counted from t = 0), so the
+/// checks depend on the step alone and a restored state replays them the same way. 0.1 s,
+/// the windows of the calibration (`examples/rom_indicator.rs`: ten 10 ms steps). One
+/// check costs one full assembly without a tangent.
+pub const RESIDUAL_CHECK_INTERVAL: f64 = 0.1;
+
+/// Whether the step from `t` over `h` is one the guard checks ([`RESIDUAL_CHECK_INTERVAL`]).
+pub fn residual_check_due(t: f64, h: f64) -> bool {
+    let eps = 1e-9 * (1.0 + t.abs());
+    let k = ((t - eps) / RESIDUAL_CHECK_INTERVAL).ceil();
+    k * RESIDUAL_CHECK_INTERVAL < t + h - eps
+}
 
 /// A reduced model stepping one muscle instance (`Send`, as [`Muscle`]).
 pub struct ReducedMuscle {
@@ -152,10 +168,34 @@ impl ReducedMuscle {
         Ok(())
     }
 
+    /// The guard's verdict on the current reduced state: why the full model should take
+    /// over (‖R‖₂ of the full model's residual at the lifted state above
+    /// `solver.reduced_residual_limit`), or None. None before the first step after an
+    /// initialisation (no step data yet) and with the limit at 0.
+    pub fn residual_check(&mut self) -> Option<String> {
+        let limit = self.cfg.solver.reduced_residual_limit;
+        if limit <= 0.0 {
+            return None;
+        }
+        match self.rom.full_residual_norm() {
+            Some(r) if r <= limit => None,
+            Some(r) => Some(format!(
+                "the full model's residual at the reduced state is {r:.3e} N, above \
+                 solver.reduced_residual_limit = {limit} N"
+            )),
+            // Evaluated after a dynamic step, the lifted state inverted an element.
+            None if self.rom.has_step_data() => {
+                Some("the reduced state lifted to the mesh inverts an element".to_string())
+            }
+            None => None,
+        }
+    }
+
     /// [`Muscle::step_ramped`] on the reduced model, or on the full model after a
-    /// fallback: an input outside the training envelope, or a reduced step that does not
-    /// converge, hands the muscle to the full model at `t`, which then takes the step.
-    /// On `Err` the state is that at `t`.
+    /// fallback: an input outside the training envelope, a reduced step that does not
+    /// converge, or the guard ([`ReducedMuscle::residual_check`], on the steps
+    /// [`residual_check_due`] picks) hands the muscle to the full model at `t`, which
+    /// then takes the step. On `Err` the state is that at `t`.
     pub fn step_ramped(
         &mut self,
         t: f64,
@@ -165,7 +205,11 @@ impl ReducedMuscle {
     ) -> Result<(), ModelError> {
         self.cache = None;
         if !self.on_full {
-            let why = match self.envelope.outside(u) {
+            let mut why = self.envelope.outside(u);
+            if why.is_none() && residual_check_due(t, h) {
+                why = self.residual_check();
+            }
+            let why = match why {
                 Some(why) => why,
                 None => match self.rom.step_ramped(t, h, u, rates) {
                     Ok(()) => return Ok(()),

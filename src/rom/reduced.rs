@@ -2427,6 +2427,12 @@ impl Rom {
         }
     }
 
+    /// Whether the model holds the data of a converged step ([`Rom::full_residual_norm`]
+    /// needs them).
+    pub fn has_step_data(&self) -> bool {
+        self.last_step.is_some()
+    }
+
     /// A-posteriori error indicator: ‖R(u)‖₂ (N) of the full model's residual on the free
     /// dofs at the lifted converged state u = ℓ d + V q, under the last internal step's
     /// load, rate and inertia data, the element pressures being the reduced ones (Φp π

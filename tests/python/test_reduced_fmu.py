@@ -277,3 +277,49 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     for x in (red, full):
         x.terminate()
         x.freeInstance()
+
+
+@pytest.mark.parametrize("fidelity", ["fast", "default"])
+def test_the_guard_hands_over_when_the_full_residual_is_above_its_limit(md, vr, tmp_path, fidelity):
+    """`solver.reduced_residual_limit` (N, default 200): every 0.1 s of simulated time the
+    FMU evaluates the full model's residual at the reduced state and, above the limit,
+    hands the muscle to the full model with a Warning naming the residual and the limit.
+    The shipped models stay far below the default (at most 29 N on the gait cycle and on
+    held-out trajectories, examples/rom_indicator.rs), so at the default nothing is
+    handed over; at 1e-6 N the first check, on the initial equilibrium, hands over, and
+    the forces then stay within 0.5 % of an instance on the full model. A negative limit
+    is refused."""
+    folder = unzip(tmp_path)
+    var = next(v for v in md.modelVariables if v.name == "solver.reduced_residual_limit")
+    assert float(var.start) == 200.0 and var.unit == "N", (var.start, var.unit)
+    probe = instance(md, folder, "probe")
+    with pytest.raises(FMICallException):
+        probe.setReal([vr["solver.reduced_residual_limit"]], [-1.0])
+    assert "solver.reduced_residual_limit" in probe.log.text(), probe.log.text()
+    probe.freeInstance()
+    start = {"mtu.length": 0.300}
+    runs = {}
+    for name, order, reals in (("default limit", REDUCED, start),
+                               ("tiny limit", REDUCED, {**start, "solver.reduced_residual_limit": 1e-6}),
+                               ("full", 1, start)):
+        f = instance(md, folder, name)
+        initialise(f, vr, order=order, fidelity=fidelity, reals=reals)
+        limit = reals.get("solver.reduced_residual_limit", 200.0)
+        assert f.getReal([vr["solver.reduced_residual_limit"]]) == [limit]
+        forces = []
+        for k in range(25):
+            t = 0.01 * k
+            f.setReal([vr["mtu.length"], vr["mtu.velocity"], vr["activation"]],
+                      [0.300 + 0.01 * np.sin(4 * t), 0.04 * np.cos(4 * t), min(0.5, 10.0 * (t + 0.01))])
+            f.doStep(t, 0.01)
+            forces.append(f.getReal([vr["tendon.force"]])[0])
+        runs[name] = (np.array(forces), [m for s, m in f.log.items if s == 1])
+        f.terminate()
+        f.freeInstance()
+    assert not runs["default limit"][1], runs["default limit"][1]
+    warnings = runs["tiny limit"][1]
+    assert len(warnings) == 1, warnings
+    assert "t = 0 s" in warnings[0] and "reduced_residual_limit = 0.000001 N" in warnings[0], warnings
+    full = runs["full"][0]
+    gap = np.max(np.abs(runs["tiny limit"][0] - full)) / np.max(np.abs(full))
+    assert gap < 0.005, gap
