@@ -11,7 +11,7 @@
 //!
 //! ```sh
 //! cargo run --release --example rom_indicator [-- default|fast [MODES,...] [SEEDS]]
-//! python3 examples/plot_rom_indicator.py results/rom_indicator/default.csv
+//! .venv/bin/python examples/plot_rom_indicator.py docs/rom/indicator.png results/rom_indicator/default.csv results/rom_indicator/fast.csv
 //! ```
 //!
 //! Writes `results/rom_indicator/PRESET.csv` (one row per window) and prints, per model,

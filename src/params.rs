@@ -302,12 +302,13 @@ pub struct NonlinearSolver {
     /// [`crate::rom::RESIDUAL_CHECK_INTERVAL`] of simulated time the FMU evaluates ‖R‖₂ of the
     /// full model's residual at the lifted reduced state (`Rom::full_residual_norm`),
     /// and above this limit hands the muscle to the full model with a Warning. 200 N,
-    /// a documented choice (`examples/rom_indicator.rs`, README "Reduced-order model"):
-    /// the shipped models stay at or below 29 N on the gait-like cycle and four held-out
-    /// random trajectories, while the same files cut to half or a quarter of their
-    /// displacement modes reach 150–17 000 N and, on the `default` level, 0.8–14 %
-    /// force errors; at 100–500 N the guard fires on the same runs, each before its
-    /// error reaches 1 %.
+    /// a documented choice (`examples/rom_indicator.rs`, `docs/rom/README.md`, "Error
+    /// indicator"): the shipped models stay at or below 29 N on the gait-like cycle and
+    /// four held-out random trajectories, while the same files cut to the first half or
+    /// quarter of their displacement basis reach 150–17 000 N (`default`: 0.8–14 % force
+    /// error). At 200 N the guard fires on all 10 cut `default` runs and 9 of the 10 cut
+    /// `fast` ones (the tenth is 0.02 % off), with at most 0.18 % error in the windows
+    /// before the check that fires; at 100 and 500 N on the same `default` runs.
     pub reduced_residual_limit: f64,
     pub du_tol: f64,
     pub max_iterations: usize,
