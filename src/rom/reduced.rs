@@ -836,13 +836,18 @@ impl Rom {
     /// All dofs u = ℓ d + V q.
     pub fn full_u(&self, q: &[f64], d: f64) -> Vec<f64> {
         let sys = self.system();
-        let mut u: Vec<f64> = self.basis.lift.iter().map(|l| l * d).collect();
-        for (j, v) in self.basis.modes.iter().enumerate() {
-            if q[j] != 0.0 {
-                for (i, &g) in sys.dofs.free_dofs.iter().enumerate() {
-                    u[g] += q[j] * v[i];
+        // V q over the free dofs in contiguous passes, then one scatter.
+        let mut vq = vec![0.0; sys.dofs.free_dofs.len()];
+        for (v, &c) in self.basis.modes.iter().zip(q) {
+            if c != 0.0 {
+                for (a, b) in vq.iter_mut().zip(v) {
+                    *a += c * b;
                 }
             }
+        }
+        let mut u: Vec<f64> = self.basis.lift.iter().map(|l| l * d).collect();
+        for (&g, a) in sys.dofs.free_dofs.iter().zip(&vq) {
+            u[g] += a;
         }
         u
     }
@@ -2327,16 +2332,17 @@ impl Rom {
         for &n in &self.output_nodes {
             x[n] = std::array::from_fn(|c| {
                 let g = 3 * n + c;
-                let mut u = self.basis.lift[g] * self.d;
+                // Summed as in [`Rom::full_u`] (V q first), so the two agree to the bit.
+                let mut vq = 0.0;
                 let fi = sys.dofs.free_index[g];
                 if fi != u32::MAX {
                     for (j, m) in self.basis.modes.iter().enumerate() {
                         if self.q[j] != 0.0 {
-                            u += self.q[j] * m[fi as usize];
+                            vq += self.q[j] * m[fi as usize];
                         }
                     }
                 }
-                sys.mesh.nodes[n][c] + u
+                sys.mesh.nodes[n][c] + (self.basis.lift[g] * self.d + vq)
             });
         }
         x
