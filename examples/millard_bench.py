@@ -37,7 +37,8 @@ below their optimum (l_s + l_opt cos 5 deg = 320.6 mm).
 MyoFEM: `MyoFEM.fmu` through fmpy's FMU2Slave, one instance per run, `fidelity` set to the
 preset (a preset with `-reduced`, e.g. `default-reduced`, also sets `model.order = reduced`:
 the reduced-order model shipped in the FMU's resources/rom/; a suffix `@MS`, e.g.
-`default-reduced@3.333`, also sets `time.max_step` to MS ms), tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
+`default-reduced@3.333`, also sets `time.max_step` to MS ms, and `/L`, e.g.
+`fast-reduced/1`, `mesh.level` to L), tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
 `tendon.force` is read.
 
 Timing: `run` is the whole run (Millard: model built, initSystem, muscle equilibrium, 100
@@ -83,18 +84,25 @@ PRESET_LEVEL = {"fast": 0, "default": 1, "reference": 2}
 REDUCED = "-reduced"  # suffix of a preset: model.order = reduced (Enumeration ModelOrder, 2)
 
 
-def split_preset(name: str) -> tuple[str, int, float | None]:
-    """('default', 1, None) for 'default', ('default', 2, None) for 'default-reduced',
-    ('default', 2, 0.0033) for 'default-reduced@3.3' (time.max_step in ms after '@')."""
+def split_preset(name: str) -> tuple[str, int, float | None, int | None]:
+    """('default', 1, None, None) for 'default', ('default', 2, None, None) for
+    'default-reduced', ('default', 2, 0.0033, None) for 'default-reduced@3.3' (time.max_step
+    in ms after '@'), ('fast', 2, None, 1) for 'fast-reduced/1' (mesh.level after '/')."""
     step = None
     if "@" in name:
         name, ms = name.split("@", 1)
         step = float(ms) * 1e-3
         if not (math.isfinite(step) and step > 0.0):
             raise ValueError(f"time.max_step {ms} ms must be finite and > 0")
+    level = None
+    if "/" in name:
+        name, lv = name.split("/", 1)
+        level = int(lv)
+        if level not in (0, 1, 2, 3):
+            raise ValueError(f"mesh.level {lv} must be 0, 1, 2 or 3")
     if name.endswith(REDUCED):
-        return name[: -len(REDUCED)], 2, step
-    return name, 1, step
+        return name[: -len(REDUCED)], 2, step, level
+    return name, 1, step, level
 
 # gait2392 tib_ant_r (OpenSim Examples/Gait2392_Simbody/gait2392_simbody.osim)
 TA_F0_N = 905.0
@@ -273,10 +281,12 @@ class MyoFemFmu:
             t_start = time.perf_counter()
             slave.instantiate()
             slave.setupExperiment(tolerance=FMU_TOLERANCE, startTime=0.0, stopTime=N_STEPS * STEP)
-            fidelity, order, max_step = split_preset(preset)
+            fidelity, order, max_step, want_level = split_preset(preset)
             slave.setInteger([self.vr["fidelity"]], [PRESETS[fidelity]])
             if order != 1:
                 slave.setInteger([self.vr["model.order"]], [order])
+            if want_level is not None:
+                slave.setInteger([self.vr["mesh.level"]], [want_level])
             if max_step is not None:
                 slave.setReal([self.vr["time.max_step"]], [max_step])
             slave.enterInitializationMode()
@@ -294,9 +304,10 @@ class MyoFemFmu:
                 forces.append(force)
             t_end = time.perf_counter()
             level = slave.getInteger([self.vr["mesh.level"]])[0]
-            if level != PRESET_LEVEL[fidelity]:
-                raise BenchFailure(f"MyoFEM {preset}: mesh.level reads {level}, the preset has "
-                                   f"{PRESET_LEVEL[fidelity]}")
+            expected = PRESET_LEVEL[fidelity] if want_level is None else want_level
+            if level != expected:
+                raise BenchFailure(f"MyoFEM {preset}: mesh.level reads {level}, expected "
+                                   f"{expected}")
             slave.terminate()
         finally:
             slave.freeInstance()
@@ -360,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--presets", default="fast,default",
                    help="comma-separated fidelity presets of the FMU (fast, default, reference; "
                         "with -reduced: its reduced-order model; with @MS: time.max_step MS ms, "
-                        "e.g. default-reduced@3.333)")
+                        "e.g. default-reduced@3.333; with /L: mesh.level L, e.g. fast-reduced/1)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = p.parse_args(argv)
     if args.runs < 3:
