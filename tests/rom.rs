@@ -1367,6 +1367,7 @@ fn the_guard_checks_every_tenth_of_a_second_whatever_the_step() {
 /// equilibrium (t = 0), with a notice naming the residual and the limit, and from then on
 /// its force is within 0.5 % of the peak of a full run of the whole cycle (the hand-over
 /// projection's transient included). With the limit at 0 the cut model is never checked.
+/// A state saved before the check and restored replays it exactly.
 #[test]
 fn the_guard_hands_a_reduced_model_that_is_off_to_the_full_model() {
     use myofem::model::{InputRates, OutputSet};
@@ -1433,4 +1434,22 @@ fn the_guard_hands_a_reduced_model_that_is_off_to_the_full_model() {
     );
     let (handed, _, on_full) = run(&cut, 0.0);
     assert!(handed.is_none() && !on_full, "limit 0: no check");
+
+    // A state restored from before the check replays it: the same hand-over, the same
+    // force after it.
+    let mut red = ReducedMuscle::new(&cfg, &cut, "test").unwrap();
+    red.initialize(&inputs[0]).unwrap();
+    let before = red.save_state();
+    let step = |red: &mut ReducedMuscle| {
+        red.step_ramped(0.0, h, &inputs[0], &none).unwrap();
+        let n = red.take_notice();
+        (n, red.outputs_selected(OutputSet::default()).tendon_force)
+    };
+    let (n1, f1) = step(&mut red);
+    assert!(red.on_full_model() && n1.is_some());
+    red.load_state(&before).unwrap();
+    assert!(!red.on_full_model(), "back on the reduced model");
+    let (n2, f2) = step(&mut red);
+    assert!(red.on_full_model());
+    assert_eq!((n1, f1), (n2, f2));
 }

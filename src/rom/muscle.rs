@@ -3,13 +3,13 @@
 //! outputs and the state functions are those of the full model; the outputs are
 //! evaluated on the reduced state lifted to the full mesh.
 //!
-//! **Fallback.** When an input leaves the training envelope ([`Envelope`]), a reduced
-//! step does not converge, or the guard finds the full model's residual at the reduced
-//! state above `solver.reduced_residual_limit` (checked at the start of a step every
-//! [`RESIDUAL_CHECK_INTERVAL`] of simulated time), the full model takes over from the reduced state lifted to
-//! the full mesh (`Muscle::take_over`) and steps the muscle from then on, until the next
-//! initialisation; [`ReducedMuscle::take_notice`] says when and why (the FMU logs it as a
-//! Warning).
+//! **Fallback.** The full model takes over from the reduced state lifted to the full mesh
+//! (`Muscle::take_over`) when an input leaves the training envelope ([`Envelope`]), when a
+//! reduced step does not converge, or when the guard finds the full model's residual at
+//! the reduced state above `solver.reduced_residual_limit` (checked at the start of a
+//! step every [`RESIDUAL_CHECK_INTERVAL`] of simulated time). It then steps the muscle
+//! until the next initialisation. [`ReducedMuscle::take_notice`] says when and why (the
+//! FMU logs it as a Warning).
 //!
 //! A trained model is found among the `.rom` files of a folder (the FMU's
 //! `resources/rom/`) by the hash of the configuration ([`model_hash`]); none matching is
@@ -169,33 +169,32 @@ impl ReducedMuscle {
     }
 
     /// The guard's verdict on the current reduced state: why the full model should take
-    /// over (‖R‖₂ of the full model's residual at the lifted state above
-    /// `solver.reduced_residual_limit`), or None. None before the first step after an
-    /// initialisation (no step data yet) and with the limit at 0.
+    /// over (‖R‖₂ of the full model's residual at the lifted state, under the last
+    /// converged step's load, above `solver.reduced_residual_limit`), or None. No verdict
+    /// (None) with the limit at 0, or where the residual cannot be evaluated: no step has
+    /// converged since the model was built, or the lifted state inverts an element (then
+    /// the full model could not take over from it either).
     pub fn residual_check(&mut self) -> Option<String> {
         let limit = self.cfg.solver.reduced_residual_limit;
         if limit <= 0.0 {
             return None;
         }
-        match self.rom.full_residual_norm() {
-            Some(r) if r <= limit => None,
-            Some(r) => Some(format!(
+        let r = self.rom.full_residual_norm()?;
+        (r > limit).then(|| {
+            format!(
                 "the full model's residual at the reduced state is {r:.3e} N, above \
                  solver.reduced_residual_limit = {limit} N"
-            )),
-            // Evaluated after a dynamic step, the lifted state inverted an element.
-            None if self.rom.has_step_data() => {
-                Some("the reduced state lifted to the mesh inverts an element".to_string())
-            }
-            None => None,
-        }
+            )
+        })
     }
 
     /// [`Muscle::step_ramped`] on the reduced model, or on the full model after a
     /// fallback: an input outside the training envelope, a reduced step that does not
     /// converge, or the guard ([`ReducedMuscle::residual_check`], on the steps
     /// [`residual_check_due`] picks) hands the muscle to the full model at `t`, which
-    /// then takes the step. On `Err` the state is that at `t`.
+    /// then takes the step. When the guard fires but the full model cannot take over,
+    /// the reduced model takes the step, and the notice says so. On `Err` the state is
+    /// that at `t`.
     pub fn step_ramped(
         &mut self,
         t: f64,
@@ -205,9 +204,19 @@ impl ReducedMuscle {
     ) -> Result<(), ModelError> {
         self.cache = None;
         if !self.on_full {
-            let mut why = self.envelope.outside(u);
+            let why = self.envelope.outside(u);
             if why.is_none() && residual_check_due(t, h) {
-                why = self.residual_check();
+                if let Some(guard) = self.residual_check() {
+                    match self.fall_back(t, u, &guard) {
+                        Ok(()) => return self.full_model()?.step_ramped(t, h, u, rates),
+                        Err(e) => {
+                            self.notice = Some(format!(
+                                "at t = {t} s {guard}, but the full model could not take \
+                                 over ({e}): the reduced model goes on"
+                            ))
+                        }
+                    }
+                }
             }
             let why = match why {
                 Some(why) => why,

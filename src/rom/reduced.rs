@@ -2045,8 +2045,9 @@ impl Rom {
     /// The dynamic state as bytes in the crate's state format (`crate::codec`, content
     /// `RomState`), bit-exact: coordinates, Houbolt history, fibre memories, multipliers,
     /// the converged outputs, and the kept factorisation, so that a restored model takes
-    /// exactly the path the saved one would. Not saved: the data of the last internal
-    /// step that [`Rom::full_residual_norm`] evaluates (None until the next step).
+    /// exactly the path the saved one would. The last internal step's data are part of
+    /// it too (the next predictor starts from them, and [`Rom::full_residual_norm`]
+    /// evaluates under them), so the guard's checks after a restore see what they saw.
     pub fn save_state(&self) -> Vec<u8> {
         let st = self.snapshot();
         let mut w = Writer::new();
@@ -2443,8 +2444,9 @@ impl Rom {
     /// dofs at the lifted converged state u = ℓ d + V q, under the last internal step's
     /// load, rate and inertia data, the element pressures being the reduced ones (Φp π
     /// with κ = 0 in the mixed form; the penalty with the reduced multipliers otherwise).
-    /// One full assembly without tangent. None before the first dynamic step, or if the
-    /// lifted state inverts an element.
+    /// One full assembly without tangent. None when no step has converged since the model
+    /// was built (the initialisation's static load steps count), or if the lifted state
+    /// inverts an element.
     pub fn full_residual_norm(&mut self) -> Option<f64> {
         let sd = self.last_step.clone()?;
         let u = self.full_u(&self.q, self.d);
