@@ -2,7 +2,7 @@
 preset, each point a window of ten 10 ms communication steps, the full model's residual
 at the reduced state at the window's end (x) against the largest force difference from
 the full model within the window (y, of the full model's peak over the run), coloured by
-the number of displacement modes (the shipped file, and the same file cut down). The
+the number of displacement basis vectors (the shipped file, and the same file cut down). The
 dashed line is the guard's default limit, `solver.reduced_residual_limit` = 200 N.
 
     .venv/bin/python examples/plot_rom_indicator.py docs/rom/indicator.png \
@@ -36,7 +36,7 @@ def main() -> int:
                    for r in rows if int(r["modes"]) == m]
             x = [max(p[0], 1e-3) for p in pts]
             y = [max(p[1], 1e-4) for p in pts]
-            label = f"{m} modes" + (" (shipped)" if i == 0 else "")
+            label = f"{m} vectors" + (" (shipped)" if i == 0 else "")
             ax.scatter(x, y, s=10, alpha=0.7, label=label)
         ax.axvline(LIMIT_N, color="k", ls="--", lw=1, label=f"limit {LIMIT_N:.0f} N")
         ax.axhline(1.0, color="grey", ls=":", lw=1, label="1 % of the peak")

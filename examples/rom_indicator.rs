@@ -2,8 +2,9 @@
 //! at the lifted reduced state ([`Rom::full_residual_norm`]), tells a reduced model that
 //! is off from one that is not.
 //!
-//! For the shipped reduced model of a preset and for the same file cut down to fewer
-//! displacement modes (the same sampling and weights: models that are meant to be worse),
+//! For the shipped reduced model of a preset and for the same file cut down to the first
+//! half and quarter of its displacement basis (POD modes, then supremizers; the same
+//! sampling and weights: models that are meant to be worse),
 //! on the gait-like cycle and on held-out random trajectories (seeds 2000–2003, 1 s, not
 //! the training seeds), against the full model on the same steps: per window of
 //! [`INDICATOR_EVERY`] communication steps, the indicator at the window's end and the
@@ -63,7 +64,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "modes,trajectory,window_end_s,indicator_n,window_force_err"
     )?;
     println!(
-        "{} ({} + {} modes, {} sampled elements); windows of {} steps of {} s",
+        "{} ({} displacement vectors, POD modes and supremizers, + {} pressure modes; {} \
+         sampled elements); windows of {} steps of {} s",
         path,
         k,
         trained.basis.kp(),
@@ -71,11 +73,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         INDICATOR_EVERY,
         h
     );
-    println!("modes  trajectory    max_indicator_N  max_window_err_%  run_err_%");
+    println!("vectors  trajectory    max_indicator_N  max_window_err_%  run_err_%");
     for (name, traj) in &trajs {
         let full = run_full(&cfg, traj, None)?;
         if let Some(f) = &full.failure {
-            println!("       {name:12}  full model failed: {f}");
+            println!("         {name:12}  full model failed: {f}");
             continue;
         }
         let peak = full.force.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -108,7 +110,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .as_ref()
                 .map_or(String::new(), |f| format!("  (failed at step {n}: {f})"));
             println!(
-                "{m:5}  {name:12}  {max_ind:15.3e}  {:16.2}  {:9.2}{failed}",
+                "{m:7}  {name:12}  {max_ind:15.3e}  {:16.2}  {:9.2}{failed}",
                 100.0 * max_win,
                 100.0 * run
             );
