@@ -75,7 +75,8 @@ commands:
                        --fibre-damping with materials.fibre_damping = B on the presets,
                        --step-tol with time.tolerance = MM (error-controlled steps)
   train-rom [MODEL OPTIONS] [--trajectories N (4)] [--duration S (1.5)] [--seed S]
-            [--modes K (30)] [--pressure-modes KP (10)] [--ecsw-tol T (1e-2)] [--out FILE]
+            [--modes K (30)] [--pressure-modes KP (10)] [--ecsw-tol T (1e-2)]
+            [--frequencies LO,HI (0.2,1.5: Hz of the MTU length sinusoids)] [--out FILE]
                        train a reduced-order model of the configuration (the model options
                        of `paper`: --config, --fidelity, --level, …) on random trajectories
                        of the full model; prints each stage and its cost, then the reduced
@@ -684,6 +685,17 @@ fn train_rom(args: &[String]) -> CliResult<()> {
             "--modes" => opts.modes = v.parse().map_err(|e| bad(&e))?,
             "--pressure-modes" => opts.pressure_modes = v.parse().map_err(|e| bad(&e))?,
             "--ecsw-tol" => opts.ecsw_tol = v.parse().map_err(|e| bad(&e))?,
+            "--frequencies" => {
+                let (lo, hi) = v.split_once(',').ok_or_else(|| bad(&"give LO,HI in Hz"))?;
+                let (lo, hi): (f64, f64) = (
+                    lo.trim().parse().map_err(|e| bad(&e))?,
+                    hi.trim().parse().map_err(|e| bad(&e))?,
+                );
+                if !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo <= hi) {
+                    return Err(bad(&format!("need 0 < LO <= HI, got {lo}, {hi}")).into());
+                }
+                opts.frequencies = (lo, hi);
+            }
             "--out" => out = PathBuf::from(v),
             o => return Err(format!("train-rom: unknown option '{o}'\n{USAGE}").into()),
         }

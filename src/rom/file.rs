@@ -16,8 +16,8 @@ use crate::codec::{self, fnv1a64, CodecError, Content, Writer};
 use crate::model::{Inputs, ModelConfig, ModelError, Muscle};
 use crate::rom::reduced::{Basis, Rom, Sampling};
 use crate::rom::train::{
-    build_basis, linear_lifting, mixed_basis, passive_snapshots, pressure_basis, random_trajectory,
-    run_full, train_ecsw, Snapshot,
+    build_basis, linear_lifting, mixed_basis, passive_snapshots, pressure_basis,
+    random_trajectory_in, run_full, train_ecsw, Snapshot,
 };
 
 /// Layout version of the reduced-model file (content `Rom`).
@@ -59,6 +59,9 @@ pub struct TrainOptions {
     pub h: f64,
     /// MTU length range of the trajectories (m).
     pub length_range: (f64, f64),
+    /// Frequency band of the trajectories' MTU length sinusoids (Hz): with the length
+    /// range it sets their MTU velocities, and so the speed of the training envelope.
+    pub frequencies: (f64, f64),
     /// Compartment drives varied by the trajectories.
     pub drives: usize,
     pub seed: u64,
@@ -81,6 +84,7 @@ impl Default for TrainOptions {
             duration: 1.5,
             h: 0.01,
             length_range: (0.296, 0.330),
+            frequencies: super::train::DEFAULT_FREQUENCIES,
             drives: 2,
             seed: 1000,
             passive_lengths: vec![0.2926, 0.300, 0.310, 0.320, 0.330, 0.335],
@@ -343,13 +347,14 @@ pub fn train(
     let mut seen: Vec<Inputs> = Vec::new();
     for s in 0..opts.trajectories {
         let t = Instant::now();
-        let tr = random_trajectory(
+        let tr = random_trajectory_in(
             &format!("train {s}"),
             opts.seed + s as u64,
             opts.duration,
             opts.h,
             opts.length_range,
             opts.drives,
+            opts.frequencies,
         );
         let r = run_full(&cfg, &tr, Some(&mut snaps))?;
         steps += r.force.len();

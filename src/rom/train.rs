@@ -52,12 +52,40 @@ pub fn random_trajectory(
     length_range: (f64, f64),
     n_drives: usize,
 ) -> Trajectory {
+    random_trajectory_in(
+        name,
+        seed,
+        duration,
+        h,
+        length_range,
+        n_drives,
+        DEFAULT_FREQUENCIES,
+    )
+}
+
+/// The frequency band (Hz) of [`random_trajectory`]'s MTU length sinusoids.
+pub const DEFAULT_FREQUENCIES: (f64, f64) = (0.2, 1.5);
+
+/// [`random_trajectory`] with the length sinusoids' frequencies drawn from `frequencies`
+/// (Hz, lowest and highest): a wider band gives faster MTU velocities over the same
+/// length range. The default band's trajectories are those of `random_trajectory`, draw
+/// for draw.
+#[allow(clippy::too_many_arguments)]
+pub fn random_trajectory_in(
+    name: &str,
+    seed: u64,
+    duration: f64,
+    h: f64,
+    length_range: (f64, f64),
+    n_drives: usize,
+    frequencies: (f64, f64),
+) -> Trajectory {
     let mut rng = Rng::new(seed);
     let (lo, hi) = length_range;
     let freqs: Vec<(f64, f64, f64)> = (0..4)
         .map(|_| {
             (
-                rng.range(0.2, 1.5),
+                rng.range(frequencies.0, frequencies.1),
                 rng.range(0.0, std::f64::consts::TAU),
                 rng.range(0.3, 1.0),
             )
