@@ -45,7 +45,7 @@ from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -95,12 +95,37 @@ class Component:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=name)
-        self.fmu.instantiate()
+        # fmpy's default callbacks, with a logger that also keeps the Warnings (e.g.
+        # MyoFEM's reduced model handing over to the full one).
+        self._warnings = []
+
+        def log(env, instance, status, category, message):
+            if status == 1:  # fmi2Warning
+                self._warnings.append(message.decode("utf-8", errors="replace"))
+            if status > 0:
+                defaultCallbacks.logger(env, instance, status, category, message)
+
+        self._logger = fmi2CallbackLoggerTYPE(log)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        self._callbacks.stepFinished = defaultCallbacks.stepFinished
+        # Warnings only where the FMU has that category (MyoFEM): every other message
+        # stays as it was (Discard and worse, through fmpy's logger).
+        warn = "logStatusWarning" in {c.name for c in self.md.logCategories}
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=warn)
+        if warn:
+            self.fmu.setDebugLogging(True, ["logStatusWarning"])
         self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
         for k, v in (params or {}).items():
             self.set(k, v)
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
+
+    def warnings(self):
+        """The fmi2Warning messages the FMU has logged so far."""
+        return list(self._warnings)
 
     def set(self, name, value):
         v = self.vars[name]
