@@ -303,12 +303,12 @@ pub struct NonlinearSolver {
     /// full model's residual at the lifted reduced state (`Rom::full_residual_norm`),
     /// and above this limit hands the muscle to the full model with a Warning. 200 N,
     /// a documented choice (`examples/rom_indicator.rs`, `docs/rom/README.md`, "Error
-    /// indicator"): the shipped models stay at or below 28 N on the gait-like cycle and
+    /// indicator"): the shipped models stay at or below 30 N on the gait-like cycle and
     /// four held-out random trajectories, while the same files cut to the first half or
-    /// quarter of their displacement basis reach 205–23 000 N. At 200 N the guard fires
-    /// on all 20 cut runs, with at most 0.33 % force error in the windows before the
-    /// check that fires; at 100 and 500 N on the same `default` runs. (Chosen on the files
-    /// trained before on 0.2–1.5 Hz: 29 N shipped, 150–17 000 N cut.)
+    /// quarter of their displacement basis reach 205–23 800 N. At 200 N the guard fires
+    /// on all 20 cut runs, with at most 0.35 % force error in the windows before the
+    /// check that fires; at 100 N on the same runs, at 500 N on 15 of them. (Chosen on
+    /// the files trained before on 0.2–1.5 Hz: 29 N shipped, 150–17 000 N cut.)
     pub reduced_residual_limit: f64,
     pub du_tol: f64,
     pub max_iterations: usize,
