@@ -835,9 +835,9 @@ impl Muscle {
     /// or if the lifted state meets the volume tolerance already (then the steps would
     /// only move it: they start at rest, where the force–velocity factor is 1).
     ///
-    /// Why: the reduced state leaves element volume errors of up to ≈ 3e-2 (20 + 5 mode
-    /// `default-3.3ms.rom`, 596 of 824 elements above the 1e-3 tolerance at the hand-over
-    /// of `tests/python/test_reduced_fmu.py`). A Houbolt step straight from it must make
+    /// Why: the reduced state leaves element volume errors of up to ≈ 3e-2 (the 20 + 5
+    /// mode `default-3.3ms.rom` trained on 0.2–1.5 Hz, 596 of 824 elements above the 1e-3
+    /// tolerance at the hand-over of `tests/python/test_reduced_fmu.py`). A Houbolt step straight from it must make
     /// that correction inside one step: 6 cut-backs, 192 sub-steps and 1053
     /// factorisations, and the correction is left in the history as a velocity, so the
     /// next step's tendon force dips 1.6 % below a full instance's. A static solve from
