@@ -837,10 +837,10 @@ impl Muscle {
     ///
     /// Why: the reduced state leaves element volume errors of up to ≈ 3e-2 (the 20 + 5
     /// mode `default-3.3ms.rom` trained on 0.2–1.5 Hz, 596 of 824 elements above the 1e-3
-    /// tolerance at the hand-over of `tests/python/test_reduced_fmu.py`). A Houbolt step straight from it must make
-    /// that correction inside one step: 6 cut-backs, 192 sub-steps and 1053
-    /// factorisations, and the correction is left in the history as a velocity, so the
-    /// next step's tendon force dips 1.6 % below a full instance's. A static solve from
+    /// tolerance at the hand-over of `tests/python/test_reduced_fmu.py`). A Houbolt step
+    /// straight from it must make that correction inside one step: 6 cut-backs, 192
+    /// sub-steps and 1053 factorisations, and the correction is left in the history as a
+    /// velocity, so the next step's tendon force dips 1.6 % below a full instance's. A static solve from
     /// it fails at the first multiplier update (|R| 11 N → 4e-6 N at the lifted
     /// multipliers, then 2.9e5 N).
     fn project_lifted(&mut self, time: f64, bc_mm: f64) -> Result<Projection, ModelError> {

@@ -1885,7 +1885,7 @@ impl Rom {
         let jump = plan.is_none()
             && self.integrator == IntegratorKind::Houbolt
             && self.halve_at_jumps
-            && crate::simulation::activation_jumps(&act_at((t + dt).min(t + h)), &self.activation);
+            && crate::simulation::activation_jumps(&act_at(t + dt), &self.activation);
         let (mut tau, mut hh, mut level) = (t, if jump { 0.5 * dt } else { dt }, 0usize);
         let t1 = t + h;
         // Planned sub-step ends (the last one is t1).

@@ -284,7 +284,7 @@ def test_the_guard_hands_over_when_the_full_residual_is_above_its_limit(md, vr, 
     """`solver.reduced_residual_limit` (N, default 200): every 0.1 s of simulated time the
     FMU evaluates the full model's residual at the reduced state and, above the limit,
     hands the muscle to the full model with a Warning naming the residual and the limit.
-    The shipped models stay far below the default (at most 29 N on the gait cycle and on
+    The shipped models stay far below the default (at most 30 N on the gait cycle and on
     held-out trajectories, examples/rom_indicator.rs), so at the default nothing is
     handed over; at 1e-6 N the first check, on the initial equilibrium, hands over, and
     the forces then stay within 0.5 % of an instance on the full model. A negative limit
