@@ -55,6 +55,10 @@ fn run(
             counts[1] += r.rejected;
             counts[2] += r.cutbacks;
         }
+        if let Body::Reduced(red) = &m {
+            let w = &red.rom().work;
+            counts = [w.steps, w.rejected, w.cutbacks];
+        }
         let o = m.outputs_selected(OutputSet::default());
         facts += o.factorizations;
         f.push(o.tendon_force);
@@ -62,7 +66,7 @@ fn run(
     if std::env::var_os("COMM_STEP_COUNTS").is_some() {
         eprintln!(
             "  h = {h} s: {} internal steps, {} rejected, {} cut-backs, {facts} factorisations \
-             (the counts: full model only)",
+             (the reduced model's: since its initialisation)",
             counts[0], counts[1], counts[2]
         );
     }
@@ -153,6 +157,23 @@ fn main() {
                 / peak
         };
         let d = |g: &[f64]| d_from(g, 0);
+        if std::env::var_os("COMM_STEP_COUNTS").is_some() {
+            let (mut worst, mut at) = (0.0, 0);
+            for k in 0..100 {
+                let e = (f10[k] - f1s[10 * k + 9]).abs();
+                if e > worst {
+                    (worst, at) = (e, k);
+                }
+            }
+            eprintln!(
+                "  largest same-signal difference at t = {:.2} s: {:.3} N ({:.2} N on 10 ms, \
+                 {:.2} N on 1 ms)",
+                0.01 * (at + 1) as f64,
+                worst,
+                f10[at],
+                f1s[10 * at + 9]
+            );
+        }
         println!(
             "{:>12.3} {:>9.0e} {:>10.2} {:>10.2} {:>8} {:>15.3}% {:>11.3}% {:>15.3}% {:>10.2}",
             ms * 1e3,

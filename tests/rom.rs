@@ -606,6 +606,69 @@ fn reused_tangent_solves_the_same_steps_with_fewer_tangents() {
     assert!(2 * tk < tf, "{tk} tangents kept against {tf} fresh");
 }
 
+/// Error-controlled Houbolt steps change length at almost every step: a kept tangent
+/// taken to the new length with its inertia term updated exactly (`Rom::update_inertia`,
+/// a dense k × k factorisation) solves the same steps as fresh tangents at each change,
+/// with fewer tangents. On an ECSW-sampled mixed model along a random trajectory with
+/// activation changes.
+#[test]
+fn a_kept_tangent_taken_to_another_step_length_solves_the_same_steps() {
+    let mut cfg = tiny();
+    cfg.time.tolerance = 0.01;
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
+    let tr = random_trajectory("t", 23, 0.3, 0.01, (0.298, 0.325), 2);
+    let mut fresh = Rom::new(&cfg, basis.clone(), Some(&sampling)).unwrap();
+    fresh.update_inertia = false;
+    let a = run_rom(&mut fresh, &tr).unwrap();
+    let mut updated = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
+    assert!(updated.update_inertia, "the default updates the inertia term");
+    let b = run_rom(&mut updated, &tr).unwrap();
+    assert!(a.failure.is_none() && b.failure.is_none());
+    let err = max_rel_err(&b.force, &a.force);
+    let (wf, wu) = (&fresh.work, &updated.work);
+    println!(
+        "updated against fresh tangents: force {err:.2e}; tangents {} + {} updated against \
+         {}; {} / {} internal steps",
+        wu.tangents, wu.updated_tangents, wf.tangents, wu.steps, wf.steps
+    );
+    assert_eq!(wf.updated_tangents, 0);
+    assert!(wu.updated_tangents > 0, "the step length must change");
+    assert!(err < 1e-4, "the same equations: {err:.2e}");
+    assert!(
+        wu.tangents < wf.tangents,
+        "{} tangents with updates against {} without",
+        wu.tangents,
+        wf.tangents
+    );
+}
+
+/// The error control's root mean square over the free displacements, taken from the
+/// Gram matrix of the basis in O(k²), is the direct O(n k) sum to rounding.
+#[test]
+fn the_step_error_from_the_gram_matrix_is_the_direct_sum() {
+    let cfg = tiny();
+    let (basis, sampling) = tiny_mixed_ecsw(&cfg);
+    let k = basis.k();
+    let tr = random_trajectory("t", 5, 0.05, 0.01, (0.298, 0.325), 2);
+    let mut rom = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
+    let _ = run_rom(&mut rom, &tr).unwrap();
+    let mut rng = myofem::rng::Rng::new(7);
+    let (q, d) = rom.state();
+    for trial in 0..20 {
+        // Differences of every size, from the mode scale down to rounding's.
+        let s = 10f64.powi(-(trial % 10));
+        let mut z: Vec<f64> = q.iter().map(|v| v + s * rng.symmetric()).collect();
+        z.push(d + s * rng.symmetric());
+        assert_eq!(z.len(), k + 1);
+        let (g, direct) = (rom.step_error_gram(&z), rom.step_error_direct(&z));
+        assert!(direct > 0.0);
+        assert!(
+            (g - direct).abs() <= 1e-9 * direct,
+            "Gram {g:e} against direct {direct:e} (scale {s:e})"
+        );
+    }
+}
+
 /// The predictor's residual taken from the converged one by a pass over the lines (no
 /// element kernel) is the evaluated residual to rounding: on an ECSW-sampled mixed model
 /// along a dynamic random trajectory with activation changes, the same forces as with

@@ -48,7 +48,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
 /// Layout version of the reduced model's state (`crate::codec`, content `RomState`).
-const ROM_STATE_VERSION: u32 = 4;
+const ROM_STATE_VERSION: u32 = 5;
 
 /// Lifting and modes of a reduced model.
 #[derive(Clone, Debug)]
@@ -144,6 +144,10 @@ pub struct RomWork {
     pub cutbacks: usize,
     /// Internal steps repeated shorter by the error control.
     pub rejected: usize,
+    /// Kept tangents taken to another Houbolt step length with their inertia term
+    /// updated ([`Rom::update_inertia`]): a dense k × k factorisation each, not counted
+    /// in `tangents`.
+    pub updated_tangents: usize,
 }
 
 /// One sampled element: its weight and its rows of ℓ and V.
@@ -408,6 +412,12 @@ pub struct Rom {
     /// and the inertia depend on the step's data) instead of a full evaluation. The same
     /// residual to rounding; with hyper-reduction and a kept factorisation only.
     pub incremental_predictor: bool,
+    /// With `reuse_tangent`: a Houbolt step of another length (the error control's, or
+    /// a planned sub-step) takes the kept tangent with its inertia term c_acc M_q updated
+    /// exactly and its rate terms left at the step it was evaluated for, while that step
+    /// is within `UPDATE_DT_RATIO` (2) of it, instead of a fresh tangent. The equations
+    /// and tolerances are the same; only the path to them differs.
+    pub update_inertia: bool,
     /// The kept factorisation (with `reuse_tangent`): a cache, not part of the state.
     factor: Option<Factor>,
     /// The residual of the last successful evaluation.
@@ -435,6 +445,10 @@ pub struct Rom {
     /// ∂(q, π)/∂d at that equilibrium, once [`Rom::start_moving`] has solved for it.
     initial_rate: Option<Vec<f64>>,
     pub work: RomWork,
+    /// The Gram matrix Zᵀ Z of Z = [V | ℓ_f] over the free displacements, (k + 1)²
+    /// row-major, for [`Rom::step_error`] in O(k²) rather than O(n k): built on the first
+    /// error-controlled step. A cache, not part of the state.
+    error_gram: std::cell::OnceCell<Vec<f64>>,
 }
 
 /// A factorised reduced tangent, the internal step it was built for (its inertia and
@@ -445,6 +459,59 @@ struct Factor {
     piv: Vec<usize>,
     g: Vec<f64>,
     dt: Option<f64>,
+    /// The matrix before its factorisation and the inertia coefficient c_acc in it (0
+    /// without inertia), so that another step length can take it with its inertia term
+    /// c_acc M_q exact ([`Factor::for_step`]).
+    k: Vec<f64>,
+    c: f64,
+    /// The step the tangent itself was evaluated for: its rate terms (the fibres'
+    /// force–velocity factor, ∝ 1/dt) are that step's.
+    built_dt: Option<f64>,
+}
+
+impl Factor {
+    /// Factorises the reduced tangent `k` (n × n) of a step `dt` with inertia coefficient
+    /// `c` and coupling `g`; None if it is singular.
+    fn new(k: Vec<f64>, g: Vec<f64>, dt: Option<f64>, c: f64) -> Option<Factor> {
+        let n = g.len();
+        let mut lu = k.clone();
+        let mut piv = vec![0; n];
+        lu_factor(&mut lu, n, &mut piv).then_some(Factor {
+            lu,
+            piv,
+            g,
+            dt,
+            k,
+            c,
+            built_dt: dt,
+        })
+    }
+
+    /// This factorisation for a Houbolt step `dt` with inertia coefficient `c`: the
+    /// inertia term changed exactly, K + (c − c₀) M_q and g + (c − c₀) m_g on the
+    /// displacement rows (`mq` k × k, `mg` k), the rate terms left at the step the tangent
+    /// was evaluated for. One dense k × k factorisation, no element kernel; None if the
+    /// step is more than `UPDATE_DT_RATIO` from that step, or the matrix is singular.
+    fn for_step(&self, dt: f64, c: f64, mq: &[f64], mg: &[f64]) -> Option<Factor> {
+        let b = self.built_dt?;
+        if dt.max(b) > UPDATE_DT_RATIO * dt.min(b) * (1.0 + 1e-9) {
+            return None;
+        }
+        let n = self.g.len();
+        let k = mg.len();
+        let dc = c - self.c;
+        let mut kmat = self.k.clone();
+        let mut g = self.g.clone();
+        for i in 0..k {
+            for j in 0..k {
+                kmat[i * n + j] += dc * mq[i * k + j];
+            }
+            g[i] += dc * mg[i];
+        }
+        let mut f = Factor::new(kmat, g, Some(dt), c)?;
+        f.built_dt = self.built_dt;
+        Some(f)
+    }
 }
 
 /// What the initial equilibrium of [`Rom::initialize`] depends on besides the model:
@@ -556,6 +623,12 @@ const STIFFNESS_STEP_MM: f64 = 1e-4;
 /// 84 at 1.5, 131 / 66 at 2.5, the iterations rising 1173 → 2391 and the force the same
 /// to 1e-5; wall time best at 1.25 within the machine's noise).
 const REUSE_DT_RATIO: f64 = 1.25;
+
+/// The largest ratio between a Houbolt step and the step a kept tangent was evaluated
+/// for, over which the tangent is taken with its inertia term updated
+/// ([`Factor::for_step`]) instead of evaluated afresh (a documented choice, measured on
+/// the gait cycle with error-controlled steps: `docs/rom/README.md`).
+const UPDATE_DT_RATIO: f64 = 2.0;
 
 /// Entries of [`Rom::line_lengths_cached`]: the converged state and the three Houbolt
 /// history levels.
@@ -785,6 +858,7 @@ impl Rom {
             mq,
             mg,
             mll,
+            error_gram: std::cell::OnceCell::new(),
             settings,
             volume_tol,
             max_volume_updates: 0,
@@ -805,6 +879,7 @@ impl Rom {
             last_step: None,
             bc_mm: 0.0,
             reuse_tangent: true,
+            update_inertia: true,
             incremental_predictor: true,
             factor: None,
             last_r: Vec::new(),
@@ -1467,8 +1542,17 @@ impl Rom {
             (None, None) => true,
             _ => false,
         };
-        if self.factor.as_ref().is_some_and(|f| !same(f.dt, dt)) {
-            self.factor = None;
+        if let Some(f) = self.factor.as_ref().filter(|f| !same(f.dt, dt)) {
+            // A Houbolt step of another length takes the kept tangent with its inertia
+            // term updated (no element kernel), while the step stays within
+            // `UPDATE_DT_RATIO` of the one it was evaluated for; else a fresh tangent.
+            self.factor = match (dt, &inertia) {
+                (Some(dt), Some((c, _, _))) if self.reuse_tangent && self.update_inertia => {
+                    f.for_step(dt, *c, &self.mq, &self.mg)
+                }
+                _ => None,
+            };
+            self.work.updated_tangents += usize::from(self.factor.is_some());
         }
         if d != d0 {
             // With `reuse_tangent` and a kept factorisation for this step length, the
@@ -1507,9 +1591,10 @@ impl Rom {
                 let f = match kept {
                     Some(f) => Some(f),
                     None => {
-                        let (mut lu, g) = (kmat.unwrap_or_default(), gvec.unwrap_or_default());
-                        let mut piv = vec![0; n];
-                        lu_factor(&mut lu, n, &mut piv).then_some(Factor { lu, piv, g, dt })
+                        let c = inertia.as_ref().map_or(0.0, |x| x.0);
+                        let (kmat, g) = (kmat.unwrap_or_default(), gvec.unwrap_or_default());
+                        debug_assert_eq!(kmat.len(), n * n);
+                        Factor::new(kmat, g, dt, c)
                     }
                 };
                 if let Some(f) = f {
@@ -2012,7 +2097,57 @@ impl Rom {
     /// reduced coordinates z = (q, d) (the quadratic through the history): the root mean
     /// square over the free displacements of the difference, V Δq + ℓ_f Δd, in mm, the
     /// full model's estimate (`Simulation::step_error`) on the reduced state.
+    ///
+    /// The sum of squares is Δzᵀ G Δz with the Gram matrix G of [V | ℓ_f]
+    /// ([`Rom::error_gram`]), the same number to rounding as the sum over the free
+    /// displacements (tested against it).
     fn step_error(&self, predicted: &[f64]) -> f64 {
+        let k = self.basis.k();
+        let mut dz: Vec<f64> = self.q.iter().zip(predicted).map(|(a, b)| a - b).collect();
+        dz.push(self.d - predicted[k]);
+        let g = self.error_gram();
+        let m = k + 1;
+        let mut sq = 0.0;
+        for i in 0..m {
+            let row: f64 = (0..m).map(|j| g[i * m + j] * dz[j]).sum();
+            sq += dz[i] * row;
+        }
+        let nf = self.system().dofs.free_dofs.len().max(1);
+        (sq.max(0.0) / nf as f64).sqrt()
+    }
+
+    /// The Gram matrix Zᵀ Z of Z = [V | ℓ_f] over the free displacements ((k + 1)²,
+    /// row-major; the modes are columns 0..k, the lift on the free displacements column
+    /// k), built on first use.
+    fn error_gram(&self) -> &[f64] {
+        self.error_gram.get_or_init(|| {
+            let k = self.basis.k();
+            let m = k + 1;
+            let free = &self.system().dofs.free_dofs;
+            let lift_f: Vec<f64> = free.iter().map(|&g| self.basis.lift[g]).collect();
+            let col = |j: usize| -> &[f64] {
+                if j < k {
+                    &self.basis.modes[j]
+                } else {
+                    &lift_f
+                }
+            };
+            let mut g = vec![0.0; m * m];
+            for i in 0..m {
+                for j in 0..=i {
+                    let v: f64 = col(i).iter().zip(col(j)).map(|(a, b)| a * b).sum();
+                    g[i * m + j] = v;
+                    g[j * m + i] = v;
+                }
+            }
+            g
+        })
+    }
+
+    /// [`Rom::step_error`]'s root mean square as the sum over the free displacements
+    /// (O(n k)), for the test of the Gram form.
+    #[doc(hidden)]
+    pub fn step_error_direct(&self, predicted: &[f64]) -> f64 {
         let k = self.basis.k();
         let dq: Vec<f64> = self.q.iter().zip(predicted).map(|(a, b)| a - b).collect();
         let dd = self.d - predicted[k];
@@ -2026,6 +2161,12 @@ impl Rom {
             sq += x * x;
         }
         (sq / free.len().max(1) as f64).sqrt()
+    }
+
+    /// [`Rom::step_error`] against `predicted`, for the test of the Gram form.
+    #[doc(hidden)]
+    pub fn step_error_gram(&self, predicted: &[f64]) -> f64 {
+        self.step_error(predicted)
     }
 
     /// Iterations and tangents since the work counters read `work0`.
@@ -2078,6 +2219,10 @@ impl Rom {
             w.vec(&f.g);
             w.flag(f.dt.is_some());
             w.f64(f.dt.unwrap_or(0.0));
+            w.vec(&f.k);
+            w.f64(f.c);
+            w.flag(f.built_dt.is_some());
+            w.f64(f.built_dt.unwrap_or(0.0));
         }
         w.u64(st.step_counts[0]);
         w.u64(st.step_counts[1]);
@@ -2170,11 +2315,18 @@ impl Rom {
                 let g = r.vec()?;
                 let some = r.flag()?;
                 let dt = r.f64()?;
+                let k = r.vec()?;
+                let c = r.f64()?;
+                let built = r.flag()?;
+                let built_dt = r.f64()?;
                 Some(Factor {
                     lu,
                     piv,
                     g,
                     dt: some.then_some(dt),
+                    k,
+                    c,
+                    built_dt: built.then_some(built_dt),
                 })
             } else {
                 None
@@ -2230,6 +2382,7 @@ impl Rom {
                     && f.piv.len() == n
                     && f.piv.iter().all(|&p| p < n)
                     && f.g.len() == n
+                    && f.k.len() == n * n
             })
             && st.last_step.as_ref().is_none_or(|sd| {
                 let nl = self.memory.len();
@@ -2525,15 +2678,11 @@ impl Problem for RedProblem<'_> {
         let e = self.rom.evaluate(u, self.sd, true)?;
         r.copy_from_slice(&e.r);
         let k = r.len();
-        let mut lu = e.k.unwrap_or_default();
-        let mut piv = vec![0; k];
-        if lu_factor(&mut lu, k, &mut piv) {
-            self.rom.factor = Some(Factor {
-                lu,
-                piv,
-                g: e.g.unwrap_or_default(),
-                dt: self.sd.dt,
-            });
+        let c = self.sd.inertia.as_ref().map_or(0.0, |x| x.0);
+        let kmat = e.k.unwrap_or_default();
+        debug_assert_eq!(kmat.len(), k * k);
+        if let Some(f) = Factor::new(kmat, e.g.unwrap_or_default(), self.sd.dt, c) {
+            self.rom.factor = Some(f);
             Ok(())
         } else {
             self.rom.factor = None;
