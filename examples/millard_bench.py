@@ -38,7 +38,8 @@ MyoFEM: `MyoFEM.fmu` through fmpy's FMU2Slave, one instance per run, `fidelity` 
 preset (a preset with `-reduced`, e.g. `default-reduced`, also sets `model.order = reduced`:
 the reduced-order model shipped in the FMU's resources/rom/; a suffix `@MS`, e.g.
 `default-reduced@3.333`, also sets `time.max_step` to MS ms, and `/L`, e.g.
-`fast-reduced/1`, `mesh.level` to L), tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
+`fast-reduced/1`, `mesh.level` to L, and `:MM`, e.g. `default-reduced:0.07`, `time.tolerance`
+to MM mm, error-controlled internal steps), fmi2SetupExperiment tolerance 1e-4 (the DefaultExperiment one, which leaves the preset unchanged); only
 `tendon.force` is read.
 
 Timing: `run` is the whole run (Millard: model built, initSystem, muscle equilibrium, 100
@@ -84,10 +85,18 @@ PRESET_LEVEL = {"fast": 0, "default": 1, "reference": 2}
 REDUCED = "-reduced"  # suffix of a preset: model.order = reduced (Enumeration ModelOrder, 2)
 
 
-def split_preset(name: str) -> tuple[str, int, float | None, int | None]:
-    """('default', 1, None, None) for 'default', ('default', 2, None, None) for
-    'default-reduced', ('default', 2, 0.0033, None) for 'default-reduced@3.3' (time.max_step
-    in ms after '@'), ('fast', 2, None, 1) for 'fast-reduced/1' (mesh.level after '/')."""
+def split_preset(name: str) -> tuple[str, int, float | None, int | None, float | None]:
+    """('default', 1, None, None, None) for 'default', ('default', 2, None, None, None) for
+    'default-reduced', ('default', 2, 0.0033, None, None) for 'default-reduced@3.3'
+    (time.max_step in ms after '@'), ('fast', 2, None, 1, None) for 'fast-reduced/1'
+    (mesh.level after '/'), ('default', 2, None, None, 0.07) for 'default-reduced:0.07'
+    (time.tolerance in mm after ':', error-controlled internal steps)."""
+    tol = None
+    if ":" in name:
+        name, mm = name.split(":", 1)
+        tol = float(mm)
+        if not (math.isfinite(tol) and tol >= 0.0):
+            raise ValueError(f"time.tolerance {mm} mm must be finite and >= 0")
     step = None
     if "@" in name:
         name, ms = name.split("@", 1)
@@ -101,8 +110,8 @@ def split_preset(name: str) -> tuple[str, int, float | None, int | None]:
         if level not in (0, 1, 2, 3):
             raise ValueError(f"mesh.level {lv} must be 0, 1, 2 or 3")
     if name.endswith(REDUCED):
-        return name[: -len(REDUCED)], 2, step, level
-    return name, 1, step, level
+        return name[: -len(REDUCED)], 2, step, level, tol
+    return name, 1, step, level, tol
 
 # gait2392 tib_ant_r (OpenSim Examples/Gait2392_Simbody/gait2392_simbody.osim)
 TA_F0_N = 905.0
@@ -281,7 +290,7 @@ class MyoFemFmu:
             t_start = time.perf_counter()
             slave.instantiate()
             slave.setupExperiment(tolerance=FMU_TOLERANCE, startTime=0.0, stopTime=N_STEPS * STEP)
-            fidelity, order, max_step, want_level = split_preset(preset)
+            fidelity, order, max_step, want_level, tol = split_preset(preset)
             slave.setInteger([self.vr["fidelity"]], [PRESETS[fidelity]])
             if order != 1:
                 slave.setInteger([self.vr["model.order"]], [order])
@@ -289,6 +298,8 @@ class MyoFemFmu:
                 slave.setInteger([self.vr["mesh.level"]], [want_level])
             if max_step is not None:
                 slave.setReal([self.vr["time.max_step"]], [max_step])
+            if tol is not None:
+                slave.setReal([self.vr["time.tolerance"]], [tol])
             slave.enterInitializationMode()
             slave.setReal(self.inputs, list(rows[0][1:4]))
             slave.exitInitializationMode()

@@ -5,8 +5,8 @@ mod common;
 use common::{mask, Rng};
 use myofem::assembly::{FeSystem, Load};
 use myofem::element::hex8::{
-    hex8, hex8_force_at_pressure, hex8_with_geometric_pressure, Formulation, Hex8Out, Hex8Ref,
-    Mat24, Vec24, NODE_XI,
+    hex8, hex8_force_at_pressure, hex8_force_at_pressure_baseline, hex8_with_geometric_pressure,
+    Formulation, Hex8Out, Hex8Ref, Mat24, Vec24, NODE_XI,
 };
 use myofem::element::line::LineGeom;
 use myofem::material::mooney_rivlin::{MooneyRivlin, Volumetric};
@@ -268,6 +268,57 @@ fn hex8_force_at_pressure_is_the_mixed_kernels_force() {
     let mut f = Vec24::zeros();
     assert!(hex8(&r, &x, &mat, &free, 0.0, Formulation::Mixed, &mut f, None).is_err());
     assert!(hex8_force_at_pressure(&r, &x, &mat, 0.0, &mut f).is_err());
+}
+
+/// The force kernel's AVX2 + FMA path (taken on a CPU that has them) and its baseline
+/// path give the same force and Θ to the bit: the same operations in the same order, in
+/// wider registers. On distorted and near-isochoric elements (both J^{-2/3} branches),
+/// pressures of both signs, and an inverted element refused by both. On a CPU without
+/// AVX2 or FMA both calls take the baseline path, and the test says so.
+#[test]
+fn the_force_kernel_is_the_same_to_the_bit_with_and_without_avx2() {
+    #[cfg(target_arch = "x86_64")]
+    let wide =
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let wide = false;
+    if !wide {
+        println!("no AVX2 + FMA on this CPU: both calls take the baseline path");
+    }
+    let mut rng = Rng(31);
+    let mat = MooneyRivlin::from_mu(1.0, 0.4);
+    let mut compared = 0;
+    for case in 0..200 {
+        let X = distorted_hex(&mut rng);
+        let r = Hex8Ref::new(&X).unwrap();
+        let amp = [0.002, 0.01, 0.15][case % 3];
+        let x: [[f64; 3]; 8] = std::array::from_fn(|a| {
+            std::array::from_fn(|c| X[a][c] * (1.0 + 0.1 * rng.symmetric()) + amp * rng.symmetric())
+        });
+        let p = 0.3 * rng.symmetric();
+        let (mut fa, mut fb) = (Vec24::zeros(), Vec24::zeros());
+        let ta = hex8_force_at_pressure(&r, &x, &mat, p, &mut fa);
+        let tb = hex8_force_at_pressure_baseline(&r, &x, &mat, p, &mut fb);
+        match (ta, tb) {
+            (Ok(ta), Ok(tb)) => {
+                assert_eq!(ta.to_bits(), tb.to_bits(), "case {case}: theta");
+                for m in 0..24 {
+                    assert_eq!(fa[m].to_bits(), fb[m].to_bits(), "case {case}: f[{m}]");
+                }
+                compared += 1;
+            }
+            (Err(_), Err(_)) => {}
+            (a, b) => panic!("case {case}: {a:?} against {b:?}"),
+        }
+    }
+    assert!(compared >= 150, "{compared} of 200 elements evaluated");
+    let X = distorted_hex(&mut rng);
+    let r = Hex8Ref::new(&X).unwrap();
+    let mut x = X;
+    x[0] = [3.0, 3.0, 3.0];
+    let mut f = Vec24::zeros();
+    assert!(hex8_force_at_pressure(&r, &x, &mat, 0.0, &mut f).is_err());
+    assert!(hex8_force_at_pressure_baseline(&r, &x, &mat, 0.0, &mut f).is_err());
 }
 
 #[test]

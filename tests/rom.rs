@@ -621,7 +621,10 @@ fn a_kept_tangent_taken_to_another_step_length_solves_the_same_steps() {
     fresh.update_inertia = false;
     let a = run_rom(&mut fresh, &tr).unwrap();
     let mut updated = Rom::new(&cfg, basis, Some(&sampling)).unwrap();
-    assert!(updated.update_inertia, "the default updates the inertia term");
+    assert!(
+        updated.update_inertia,
+        "the default updates the inertia term"
+    );
     let b = run_rom(&mut updated, &tr).unwrap();
     assert!(a.failure.is_none() && b.failure.is_none());
     let err = max_rel_err(&b.force, &a.force);

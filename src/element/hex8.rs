@@ -418,7 +418,68 @@ fn hex8_residual_mixed(
 /// that the compiler runs the points in vector lanes), then summed over the nodes in one
 /// pass. The same formulas as the general kernel in another order of the sums: equal to
 /// rounding (`tests/elements.rs`, `hex8_force_at_pressure_is_the_mixed_kernels_force`).
+///
+/// On x86-64 CPUs with AVX2 and FMA (checked at run time, once) the same code runs
+/// compiled for them: the eight Gauss points in two 4-lane registers instead of four
+/// 2-lane ones. The operations and their order are the same (Rust does not contract
+/// `a * b + c` into a fused multiply–add), so the result is the same to the bit on
+/// either path (`tests/elements.rs`,
+/// `the_force_kernel_is_the_same_to_the_bit_with_and_without_avx2`).
 pub fn hex8_force_at_pressure(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    p: f64,
+    f: &mut Vec24,
+) -> Result<f64, KernelError> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2_fma() {
+            // SAFETY: the CPU has AVX2 and FMA, the features the function is compiled for.
+            return unsafe { hex8_force_at_pressure_avx2(r, x, mat, p, f) };
+        }
+    }
+    hex8_force_at_pressure_body(r, x, mat, p, f)
+}
+
+/// Whether the CPU has AVX2 and FMA (std caches the detection).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn has_avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// [`hex8_force_at_pressure`] compiled for AVX2 and FMA.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn hex8_force_at_pressure_avx2(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    p: f64,
+    f: &mut Vec24,
+) -> Result<f64, KernelError> {
+    hex8_force_at_pressure_body(r, x, mat, p, f)
+}
+
+/// [`hex8_force_at_pressure`] compiled for the baseline x86-64 (SSE2) whatever the CPU,
+/// for the test that both paths agree to the bit.
+#[doc(hidden)]
+pub fn hex8_force_at_pressure_baseline(
+    r: &Hex8Ref,
+    x: &[[f64; 3]; 8],
+    mat: &MooneyRivlin,
+    p: f64,
+    f: &mut Vec24,
+) -> Result<f64, KernelError> {
+    hex8_force_at_pressure_body(r, x, mat, p, f)
+}
+
+#[inline(always)]
+fn hex8_force_at_pressure_body(
     r: &Hex8Ref,
     x: &[[f64; 3]; 8],
     mat: &MooneyRivlin,
