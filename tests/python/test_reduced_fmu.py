@@ -237,13 +237,14 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     reduced model hands the muscle to the full model with a Warning naming the length,
     and no step is discarded. The forces stay within 1 % of an instance on the full model
     up to the hand-over. The lifted state carries the reduced model's element volume
-    errors (up to 3e-2 on `default`); the full model first moves it onto its volume
+    errors (up to 4.6e-2 on `default`); the full model first moves it onto its volume
     constraints (`Muscle::project_lifted`: ten held Houbolt steps of 50 us), and the
     work of that is counted in the hand-over step's `solver.factorizations`. On `default`
     (Houbolt) the velocities are kept through it, and the forces stay within 0.5 % of the
-    full instance's after the hand-over (measured 0.049 %; 1.58 % without the projection)
-    and 0.1 % from the third step after it on (measured 0.022 %), with at most 200
-    factorisations in the hand-over step (measured 60; 1053 without). On `fast`
+    full instance's after the hand-over (measured 0.030 % on the shipped file, 0.049 % on
+    the file before; 1.58 % without the projection) and 0.1 % from the third step after it
+    on (measured 0.008 %), with at most 200 factorisations in the hand-over step (measured
+    153 on the shipped file, 60 on the file before; 1053 without). On `fast`
     (quasi-static) the steps go on from the projected state directly: within 0.5 % after
     the hand-over (measured 0.11 %; 1.8 %, decaying over 50 ms, when the projected state
     was first solved statically at fv = 1) and 0.1 % from the third step on (measured
@@ -270,6 +271,11 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     f = np.array(forces)
     gap = np.abs(f[:, 0] - f[:, 1]) / np.max(np.abs(f[:, 1]))
     handed = 15  # the first step starting below 292.6 mm
+    # The figures the docs quote (`pytest ... -k leaving -s` prints them).
+    print(f"\n{fidelity}: before the hand-over {100 * np.max(gap[:handed]):.3f} %, from it "
+          f"{100 * np.max(gap[handed:]):.3f} %, from the third step after it "
+          f"{100 * np.max(gap[handed + 3:]):.3f} % (of the full run's peak); "
+          f"{facts[handed]} factorisations in the hand-over step")
     assert np.max(gap[:handed]) < 0.01, gap
     assert 0 < facts[handed] < 200, facts
     assert np.max(gap[handed:]) < 0.005, gap
