@@ -246,10 +246,10 @@ def test_leaving_the_training_envelope_hands_over_to_the_full_model(md, vr, tmp_
     on (measured 0.008 %), with at most 200 factorisations in the hand-over step (measured
     153 on the shipped file, 60 on the file before; 1053 without). On `fast`
     (quasi-static) the steps go on from the projected state directly: within 0.5 % after
-    the hand-over (measured 0.11 %; 1.8 %, decaying over 50 ms, when the projected state
+    the hand-over (measured 0.100 %; 1.8 %, decaying over 50 ms, when the projected state
     was first solved statically at fv = 1) and 0.1 % from the third step on (measured
-    0.007 %), with at most 200 factorisations (measured 30; 797 through the static
-    solves without the projection)."""
+    0.035 %; 0.007 % on the 30 + 10 mode file before), with at most 200 factorisations
+    (measured 41, 30 before; 797 through the static solves without the projection)."""
     folder = unzip(tmp_path)
     red, full = instance(md, folder, "reduced"), instance(md, folder, "full")
     start = {"mtu.length": 0.300}  # no length gap to blend out in the first step
