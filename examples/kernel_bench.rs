@@ -1,7 +1,10 @@
 //! Cost of the element kernels: the mixed hex8 (residual alone, residual and tangent, the
 //! reduced model's κ = 0 call) and the Mooney–Rivlin point evaluation, in ns per call on
 //! a distorted, stretched element (median of 7 batches). For kernel work: the reduced
-//! model spends most of its time in the residual-only call.
+//! model spends most of its time in the residual-only call. The row after a dense
+//! product runs a faer product first, as the reduced model's evaluation loop does, and
+//! subtracts the product's own time: with the upper register state left dirty by it, the
+//! SSE kernel costs about 4× (`element::clear_upper_state`).
 //!
 //! ```sh
 //! cargo run --release --example kernel_bench
@@ -10,6 +13,9 @@
 #![allow(non_snake_case)]
 
 use std::hint::black_box;
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Par};
 use std::time::Instant;
 
 use myofem::element::hex8::{
@@ -64,6 +70,23 @@ fn main() {
         );
         black_box(out.ok());
     };
+    let ke = faer::Mat::<f64>::from_fn(24, 24, |i, j| 1.0 / (1 + i + j) as f64);
+    let ve = faer::Mat::<f64>::from_fn(24, 26, |i, j| ((i * 7 + j) % 5) as f64 - 2.0);
+    let mut kv = faer::Mat::<f64>::zeros(24, 26);
+    let product_ns = median_ns(
+        || {
+            matmul(
+                kv.as_mut(),
+                Accum::Replace,
+                ke.as_ref(),
+                ve.as_ref(),
+                1.0,
+                Par::Seq,
+            );
+            black_box(&kv);
+        },
+        n,
+    );
     let rows = [
         ("hex8 residual", median_ns(|| element(&vol, false), n)),
         (
@@ -84,6 +107,25 @@ fn main() {
         (
             "hex8 residual + tangent",
             median_ns(|| element(&vol, true), n / 4),
+        ),
+        (
+            "hex8 + tangent after a dense product",
+            median_ns(
+                || {
+                    // As in the reduced model's loop: a faer product (AVX-512 or AVX2
+                    // code) before the SSE kernel; `clear_upper_state` keeps its cost.
+                    matmul(
+                        kv.as_mut(),
+                        Accum::Replace,
+                        ke.as_ref(),
+                        ve.as_ref(),
+                        1.0,
+                        Par::Seq,
+                    );
+                    element(&vol, true);
+                },
+                n / 4,
+            ) - product_ns,
         ),
         (
             "Mooney-Rivlin stress at a point",

@@ -226,6 +226,7 @@ pub fn hex8_with_geometric_pressure(
     f: &mut Vec24,
     mut k: Option<&mut Mat24>,
 ) -> Result<Hex8Out, KernelError> {
+    super::clear_upper_state();
     if k.is_none() && form == Formulation::Mixed {
         return hex8_residual_mixed(r, x, mat, vol, lambda, f);
     }
