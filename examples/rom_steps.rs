@@ -3,8 +3,12 @@
 //! force / fascicle-length error for each `MAX_STEP_MS[:TOL_MM]`.
 //!
 //! ```sh
-//! cargo run --release --example rom_steps -- rom/default.rom 5 2.5 10:0.03 10:0.1 [--runs 3] [--ref-step-ms 1]
+//! cargo run --release --example rom_steps -- rom/default.rom 5 2.5 10:0.03 10:0.1 [--runs 3] [--ref-step-ms 1] [--csv FILE]
 //! ```
+//!
+//! `--csv FILE` appends one row per case to FILE (its header first if the file is new) in
+//! the columns of `myofem bench`'s `bench.csv` that `examples/plot_bench.py` reads, so
+//! that the cases of several files can be drawn against the goals in one Pareto plot.
 //!
 //! `--ref-step-ms` runs the reference on other internal steps than its preset's 2.5 ms
 //! (its own time error: the reference against itself on shorter steps).
@@ -68,6 +72,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut runs = 3usize;
     if let Some(i) = args.iter().position(|a| a == "--runs") {
         runs = args.get(i + 1).ok_or("--runs needs a count")?.parse()?;
+        args.drain(i..i + 2);
+    }
+    let mut csv: Option<std::path::PathBuf> = None;
+    if let Some(i) = args.iter().position(|a| a == "--csv") {
+        csv = Some(args.get(i + 1).ok_or("--csv needs a file")?.into());
         args.drain(i..i + 2);
     }
     let mut ref_step = None;
@@ -160,6 +169,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             1e3 * h * (worst_at(&tr.force, &r.force) + 1) as f64,
             100.0 * max_rel_err_from(&tr.force, &r.force, SETTLE),
         );
+        if let Some(file) = &csv {
+            use std::io::Write;
+            let new = !file.exists();
+            let mut w = std::fs::OpenOptions::new().create(true).append(true).open(file)?;
+            if new {
+                writeln!(
+                    w,
+                    "scene,setting,mesh_level,solver,integrator,max_step_s,abs_tol_n,wall_median_s,runs,realtime_factor,iterations,factorizations,force_error,fascicle_error"
+                )?;
+            }
+            let name = std::path::Path::new(&path)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let setting = if tol > 0.0 {
+                format!("{name} {:.3} ms tol {tol} mm", ms * 1e3)
+            } else {
+                format!("{name} {:.3} ms", ms * 1e3)
+            };
+            writeln!(
+                w,
+                "gait cycle 1 s,{setting},{},rom,{},{ms},{},{wall},{runs},{},,,{},{}",
+                cfg.mesh_level,
+                cfg.time.integrator,
+                cfg.solver.reduced_abs_tol,
+                1.0 / wall,
+                max_rel_err(&tr.force, &r.force),
+                max_rel_err(&tr.fascicle, &r.fascicle),
+            )?;
+        }
     }
     Ok(())
 }
