@@ -73,20 +73,19 @@ fn main() {
     let ke = faer::Mat::<f64>::from_fn(24, 24, |i, j| 1.0 / (1 + i + j) as f64);
     let ve = faer::Mat::<f64>::from_fn(24, 26, |i, j| ((i * 7 + j) % 5) as f64 - 2.0);
     let mut kv = faer::Mat::<f64>::zeros(24, 26);
-    let product_ns = median_ns(
-        || {
-            matmul(
-                kv.as_mut(),
-                Accum::Replace,
-                ke.as_ref(),
-                ve.as_ref(),
-                1.0,
-                Par::Seq,
-            );
-            black_box(&kv);
-        },
-        n,
-    );
+    // As in the reduced model's loop: a faer product (AVX-512 or AVX2 code).
+    let mut product = || {
+        matmul(
+            kv.as_mut(),
+            Accum::Replace,
+            ke.as_ref(),
+            ve.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        black_box(&kv);
+    };
+    let product_ns = median_ns(&mut product, n);
     let rows = [
         ("hex8 residual", median_ns(|| element(&vol, false), n)),
         (
@@ -112,16 +111,8 @@ fn main() {
             "hex8 + tangent after a dense product",
             median_ns(
                 || {
-                    // As in the reduced model's loop: a faer product (AVX-512 or AVX2
-                    // code) before the SSE kernel; `clear_upper_state` keeps its cost.
-                    matmul(
-                        kv.as_mut(),
-                        Accum::Replace,
-                        ke.as_ref(),
-                        ve.as_ref(),
-                        1.0,
-                        Par::Seq,
-                    );
+                    // The product before the SSE kernel; `clear_upper_state` keeps its cost.
+                    product();
                     element(&vol, true);
                 },
                 n / 4,

@@ -172,7 +172,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(file) = &csv {
             use std::io::Write;
             let new = !file.exists();
-            let mut w = std::fs::OpenOptions::new().create(true).append(true).open(file)?;
+            let mut w = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(file)?;
             if new {
                 writeln!(
                     w,
