@@ -14,8 +14,11 @@ pub mod line;
 /// upper half; measured on this project's AMD EPYC build machine, the hex8 kernel with its
 /// tangent took 12.4 µs per element inside the reduced model's evaluation loop against
 /// 2.9 µs with the state cleared first (the same inputs, the same compiled function).
-/// Called at the entry of the element kernels; costs a cycle or two, and is a no-op
-/// elsewhere.
+/// Called at the entry of the hex8 kernel with its tangent and residual
+/// (`hex8::hex8_with_geometric_pressure`, the path of every full-model element call and
+/// of the reduced model's tangents); the reduced model's residual kernel runs compiled for
+/// AVX2 (VEX-encoded, not affected). Costs a cycle or two; nothing on other architectures.
+/// `examples/kernel_bench.rs` has a row that measures the kernel after a faer product.
 #[inline(always)]
 pub fn clear_upper_state() {
     #[cfg(target_arch = "x86_64")]
