@@ -3,8 +3,13 @@
 //! force / fascicle-length error for each `MAX_STEP_MS[:TOL_MM]`.
 //!
 //! ```sh
-//! cargo run --release --example rom_steps -- rom/default.rom 5 2.5 10:0.03 10:0.1 [--runs 3] [--ref-step-ms 1] [--csv FILE]
+//! cargo run --release --example rom_steps -- rom/default.rom 5 2.5 10:0.03 10:0.1 [--runs 3] [--ref-step-ms 1] [--full] [--csv FILE]
 //! ```
+//!
+//! `--full` also runs the full model of the file's configuration on the same steps and
+//! prints its errors against the reference (`full_force_%`, `full_fasc_%`): the reduced
+//! model's error split into its full model's and the reduction's (a level-1 full run
+//! takes 5–15 s).
 //!
 //! `--csv FILE` appends one row per case to FILE (its header first if the file is new) in
 //! the columns of `myofem bench`'s `bench.csv` that `examples/plot_bench.py` reads, so
@@ -79,6 +84,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         csv = Some(args.get(i + 1).ok_or("--csv needs a file")?.into());
         args.drain(i..i + 2);
     }
+    let full = if let Some(i) = args.iter().position(|a| a == "--full") {
+        args.remove(i);
+        true
+    } else {
+        false
+    };
     let mut ref_step = None;
     if let Some(i) = args.iter().position(|a| a == "--ref-step-ms") {
         let ms: f64 = args
@@ -113,7 +124,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         base.time.integrator,
         ref_step.unwrap_or(Fidelity::Reference.preset().max_step) * 1e3
     );
-    println!(
+    print!(
         "{:>12} {:>7} {:>10} {:>9} {:>8} {:>10} {:>9} {:>9} {:>9} {:>9} {:>12}",
         "max_step_ms",
         "tol_mm",
@@ -127,6 +138,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "worst_ms",
         "force_%_30ms"
     );
+    if full {
+        print!(" {:>13} {:>12}", "full_force_%", "full_fasc_%");
+    }
+    println!();
     let h = 0.01;
     for (ms, tol) in cases {
         let mut cfg = base.clone();
@@ -155,7 +170,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let wall = times[times.len() / 2];
         let setup = setups[setups.len() / 2];
         let (tr, steps, evals) = last.expect("at least one run");
-        println!(
+        print!(
             "{:>12.2} {:>7} {:>10.4} {:>9.4} {:>8.2} {:>10} {:>9} {:>9.3} {:>9.3} {:>9.0} {:>12.3}",
             ms * 1e3,
             tol,
@@ -169,6 +184,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             1e3 * h * (worst_at(&tr.force, &r.force) + 1) as f64,
             100.0 * max_rel_err_from(&tr.force, &r.force, SETTLE),
         );
+        if full {
+            let tf = Scene::Gait.run(&cfg)?;
+            print!(
+                " {:>13.3} {:>12.3}",
+                100.0 * max_rel_err(&tf.force, &r.force),
+                100.0 * max_rel_err(&tf.fascicle, &r.fascicle)
+            );
+        }
+        println!();
         if let Some(file) = &csv {
             use std::io::Write;
             let new = !file.exists();
