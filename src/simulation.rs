@@ -219,6 +219,14 @@ struct PassiveStart {
 const PASSIVE_STARTS: usize = 16;
 const PASSIVE_SPACING: f64 = 0.5;
 
+/// A stage of the walk from a kept passive equilibrium solved in at most this many
+/// Newton iterations doubles the next stage. On the `fast` map (`myofem envelope
+/// --presets fast`) the walk's five cases went from 69 / 69 / 69 / 126 / 139 to
+/// 51 / 51 / 51 / 59 / 69 factorisations (the dearest release inside the ranges 23× →
+/// 17× an ordinary step), no other case changed; at 4, 5 or 6 the dearest took 48, 48
+/// and 46 (`examples/release_probe.rs -- fast 1 0 -1 0.001 0.285`).
+const WALK_GROW_ITERATIONS: usize = 3;
+
 /// What a step attempt may try when its direct solve fails, before it counts as failed
 /// (and its caller cuts the step back).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -1125,29 +1133,42 @@ impl Simulation {
         let mut start = self.passive[i].u.clone();
         let lambda_backup = std::mem::replace(&mut self.sys.lambda, self.passive[i].lambda.clone());
         // Directly, then (when that fails) from the kept prescribed values to the step's
-        // in increments of at most PASSIVE_SPACING: a slack muscle shortened further is
+        // in stages that start at PASSIVE_SPACING: a slack muscle shortened further is
         // soft, and one passive increment of 1.5 mm can fail where three of 0.5 mm do
-        // not. The last solve is the step's own.
+        // not. A stage solved in at most WALK_GROW_ITERATIONS iterations doubles the
+        // next one, a failed one is retried at half its length (down to an eighth of the
+        // first). The last solve is the step's own.
         let kept = start.clone();
         let mut res = self.solve_from(&start, target, load, settings, true, None);
         let stages = (dist / PASSIVE_SPACING).ceil() as usize;
         if res.is_err() && stages > 1 {
             self.sys.lambda.clone_from(&self.passive[i].lambda);
             let mut iterations = 0;
-            for k in 1..=stages {
-                let w = k as f64 / stages as f64;
+            let (mut w, mut dw) = (0.0f64, 1.0 / stages as f64);
+            let least = dw / 8.0;
+            while w < 1.0 {
+                let next = (w + dw).min(1.0);
                 let mut stage_target = start.clone();
                 for d in self.sys.dofs.prescribed_dofs() {
-                    stage_target[d] = kept[d] + w * (target[d] - kept[d]);
+                    stage_target[d] = kept[d] + next * (target[d] - kept[d]);
                 }
                 res = self.solve_from(&start, &stage_target, load, settings, true, None);
                 match res.as_mut() {
                     Ok((u, r)) => {
+                        if r.iterations <= WALK_GROW_ITERATIONS {
+                            dw *= 2.0;
+                        }
                         iterations += r.iterations;
                         r.iterations = iterations;
                         start.clone_from(u);
+                        w = next;
                     }
-                    Err(_) => break,
+                    Err(_) => {
+                        dw /= 2.0;
+                        if dw < least {
+                            break;
+                        }
+                    }
                 }
             }
         }

@@ -837,6 +837,35 @@ fn a_release_on_the_slack_tendon_is_solved_from_the_kept_passive_equilibrium() {
     }
 }
 
+/// The dearest release of the `fast` map inside the declared ranges (1 → 0 at 285 mm
+/// while the MTU shortens at 1 m/s, one 1 ms step; `myofem envelope --presets fast`): the
+/// nearest kept passive equilibrium is 6 mm away (the lead-in's start), its direct solve
+/// fails, and the walk from it doubles a stage after one solved in few iterations
+/// (`WALK_GROW_ITERATIONS`, `src/simulation.rs`): within the step, onto the passive force
+/// of the new length (the slack muscle pushes on its tendon), in at most 60
+/// factorisations (51 measured; 69 in fixed stages of 0.5 mm).
+#[test]
+fn the_walk_from_a_distant_passive_equilibrium_grows_its_stages() {
+    let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+    let (l, v, h) = (0.285, -1.0, 0.001);
+    let mut m = muscle(&cfg);
+    let t = cli::envelope::lead_in(&mut m, l, v, 1.0).expect("moving active state");
+    let r = m.step(t, h, &inputs(&m, l, v, 0.0));
+    assert!(r.is_ok(), "{r:?}");
+    let rep = m.last_report().clone();
+    println!("{rep:?}");
+    assert_eq!(rep.cutbacks, 0, "{rep:?}");
+    assert!(rep.passive_start >= 1, "{rep:?}");
+    assert!(rep.factorizations <= 60, "{rep:?}");
+    let mut p = muscle(&cfg);
+    p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
+    let (released, passive) = (m.tendon_force(), p.tendon_force());
+    assert!(
+        (released - passive).abs() <= 1e-3 * passive.abs() + 0.05,
+        "released {released} N against passive {passive} N"
+    );
+}
+
 /// The reported release in one step of `fast` (on the unconfined model, where it needs a
 /// remedy), with `setup` applied to the instance.
 fn release_onto_the_passive_force(setup: impl Fn(&mut Muscle)) {
