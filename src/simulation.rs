@@ -1152,6 +1152,9 @@ impl Simulation {
                 for d in self.sys.dofs.prescribed_dofs() {
                     stage_target[d] = kept[d] + next * (target[d] - kept[d]);
                 }
+                // A failed stage is retried from the multipliers it started with (its
+                // volume rounds may have updated them).
+                let stage_lambda = self.sys.lambda.clone();
                 res = self.solve_from(&start, &stage_target, load, settings, true, None);
                 match res.as_mut() {
                     Ok((u, r)) => {
@@ -1164,6 +1167,7 @@ impl Simulation {
                         w = next;
                     }
                     Err(_) => {
+                        self.sys.lambda = stage_lambda;
                         dw /= 2.0;
                         if dw < least {
                             break;
