@@ -13,10 +13,10 @@
 #![allow(non_snake_case)]
 
 use std::hint::black_box;
+use std::time::Instant;
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Par};
-use std::time::Instant;
 
 use myofem::element::hex8::{
     hex8, hex8_force_at_pressure, Formulation, Hex8Ref, Mat24, Vec24, NODE_XI,
