@@ -1418,9 +1418,10 @@ impl Simulation {
     /// `bc(t, out)` and per-line activation `act`; a failed sub-step is retried as two
     /// halves, up to `max_cutbacks` times. On error the state is that at `t0`.
     ///
-    /// With a local error tolerance (`step_tol` > 0) Houbolt steps are chosen by the error
-    /// control instead ([`Simulation::advance_controlled`]); if that fails, the interval
-    /// is repeated from its start on fixed steps (`StepReport::fixed_fallback`).
+    /// With a local error tolerance (`step_tol` > 0) Houbolt and quasi-static steps are
+    /// chosen by the error control instead ([`Simulation::advance_controlled`]); if that
+    /// fails, the interval is repeated from its start on fixed steps
+    /// (`StepReport::fixed_fallback`).
     pub fn advance(
         &mut self,
         t0: f64,
@@ -1430,7 +1431,7 @@ impl Simulation {
         mode: Mode,
         max_dt: f64,
     ) -> Result<StepReport, StepError> {
-        if self.step_tol > 0.0 && matches!(mode, Mode::Houbolt { .. }) {
+        if self.step_tol > 0.0 && !matches!(mode, Mode::Static) {
             let work = self.work();
             match self.advance_controlled(t0, t1, bc, act, mode, max_dt) {
                 Ok(rep) => return Ok(rep),
@@ -1588,9 +1589,9 @@ impl Simulation {
         (sq / free.len().max(1) as f64).sqrt()
     }
 
-    /// [`Simulation::advance`] with error-controlled Houbolt steps. The predictor is the
-    /// quadratic through the three history levels; its difference from the converged
-    /// step, the root mean square over the n free displacements,
+    /// [`Simulation::advance`] with error-controlled Houbolt or quasi-static steps. The
+    /// predictor is the quadratic through the three history levels; its difference from
+    /// the converged step, the root mean square over the n free displacements,
     ///
     /// ```text
     /// e = ( Σ_i (u₊,i − u_pred,i)² / n )^½ ≈ h³ |d³u/dt³|_rms,
@@ -1608,6 +1609,16 @@ impl Simulation {
     /// converge is halved as in the fixed-step scheme, with the within-step continuation
     /// after its first failure, and the rest of the interval then stays below it. On
     /// error the state is that at `t0`.
+    ///
+    /// Quasi-static steps use the same estimate and rule. There it is not the local error
+    /// of their backward-difference fibre rates (first order, ∝ h² ü) but a detector of
+    /// where the displacement departs from its smooth continuation: an activation jump or
+    /// release, a burst's fast rise and fall. The first-order estimate, the difference
+    /// from the line through the last two levels with the factor (tol/e)^½, was tried
+    /// and chose worse steps: on the gait-like cycle at 0.3 and 0.2 mm the full `fast`
+    /// model stayed 5.2 / 5.3 % off the reference (the fixed 10 ms steps' error), against
+    /// 3.5 / 3.2 % with this one. The tolerance of `fast` was chosen on held-out random
+    /// trajectories (`examples/qs_tolerance.rs`, [`crate::params::Fidelity`]).
     pub fn advance_controlled(
         &mut self,
         t0: f64,
@@ -1630,6 +1641,7 @@ impl Simulation {
         let mut target = vec![0.0; self.u.len()];
         let mut t = t0;
         let mut failures = 0usize;
+        let houbolt = matches!(mode, Mode::Houbolt { .. });
         // After a step fails to converge, the rest of the interval stays below it.
         let mut cap = max_dt;
         let end = 1e-12 * (t1 - t0).max(1e-300);
@@ -1640,13 +1652,20 @@ impl Simulation {
             let h = rest / n;
             let te = if n == 1.0 { t1 } else { t + h };
             bc(te, &mut target);
+            // Quasi-static steps keep the history for this predictor only (their rates
+            // are backward differences from u); it follows the step as Houbolt's does.
+            if !houbolt {
+                self.hist.resample(h);
+            }
             let predicted = self.hist.extrapolate(h);
             let before = self.state();
             self.trace_substep(t, te);
             // The first attempt of a step has no remedy: a failure shrinks the step, which
             // the error control would often have to do anyway (a relaxed first attempt
             // took the dearest `default` release 558 → 740 factorisations at 0.03 mm).
-            let remedies = if failures >= 1 {
+            // A quasi-static step has them from its first attempt, as on fixed steps
+            // (without inertia a shorter step is not an easier one after a release).
+            let remedies = if failures >= 1 || !houbolt {
                 Remedies::All
             } else if self.max_cutbacks > 0 && h > h_min * (1.0 + 1e-9) {
                 Remedies::Shorter

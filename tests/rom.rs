@@ -1288,6 +1288,21 @@ fn memories_of_unsampled_fibres_are_kept_for_a_hand_over() {
 fn error_controlled_reduced_steps_follow_the_full_models() {
     let mut cfg = tiny();
     cfg.time.tolerance = 0.01;
+    controlled_steps_follow_the_full_models(cfg);
+}
+
+/// The same on quasi-static steps (10 ms at most), whose error control uses the same
+/// predictor on the history they keep for it.
+#[test]
+fn error_controlled_quasi_static_reduced_steps_follow_the_full_models() {
+    let mut cfg = tiny();
+    cfg.time.integrator = myofem::params::IntegratorKind::QuasiStatic;
+    cfg.time.max_step = 0.01;
+    cfg.time.tolerance = 0.01;
+    controlled_steps_follow_the_full_models(cfg);
+}
+
+fn controlled_steps_follow_the_full_models(cfg: ModelConfig) {
     let tr = random_trajectory("t", 13, 0.12, 0.01, (0.298, 0.325), 2);
     let full = run_full(&cfg, &tr, None).unwrap();
     assert!(full.failure.is_none());

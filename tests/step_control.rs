@@ -131,3 +131,32 @@ fn a_bad_step_tolerance_is_rejected_with_its_name_and_range() {
         assert!(e.contains("time.tolerance") && e.contains("[0, 10]"), "{e}");
     }
 }
+
+/// Level 0 on quasi-static steps of at most `max_step`, tolerance `tol` (mm).
+fn quasi_static(max_step: f64, tol: f64) -> ModelConfig {
+    let mut c = config(tol);
+    c.time.integrator = IntegratorKind::QuasiStatic;
+    c.time.max_step = max_step;
+    c
+}
+
+/// Quasi-static steps under the error control: after each activation jump the fibres
+/// shorten against the tendon at the rate the force–velocity law allows, which one
+/// backward-difference step of 10 ms follows badly. With a tolerance the steps shrink
+/// after each jump, and the force at the communication points is far closer to that of
+/// fixed 0.5 ms steps than the fixed 10 ms steps' is.
+#[test]
+fn error_controlled_quasi_static_steps_follow_the_fibres_after_a_jump() {
+    let (fine, _) = run(&quasi_static(0.0005, 0.0), 0.01);
+    let (fixed, s_fixed) = run(&quasi_static(0.01, 0.0), 0.01);
+    let (ctrl, s_ctrl) = run(&quasi_static(0.01, 0.1), 0.01);
+    let e_fixed = max_rel_diff(&fine, &fixed);
+    let e_ctrl = max_rel_diff(&fine, &ctrl);
+    eprintln!("fixed {e_fixed:.4} {s_fixed:?}, controlled {e_ctrl:.4} {s_ctrl:?}");
+    assert!(s_fixed.iter().all(|&n| n == 1), "{s_fixed:?}");
+    assert!(e_fixed > 0.01, "the fixed-step error is {e_fixed}: no test");
+    assert!(e_ctrl < 0.5 * e_fixed, "{e_ctrl} vs {e_fixed}");
+    // Shorter steps right after each jump than in the settled part before the next one.
+    assert!(s_ctrl[0] > 1 && s_ctrl[4] > 1, "{s_ctrl:?}");
+    assert!(s_ctrl[3] < s_ctrl[0] && s_ctrl[7] < s_ctrl[4], "{s_ctrl:?}");
+}

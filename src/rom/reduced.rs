@@ -1951,7 +1951,7 @@ impl Rom {
         let (l0, v) = (u.mtu_length * 1e3 - self.l_ref_mm, u.mtu_velocity * 1e3);
         let gap = self.bc_mm - l0;
         let bc = |tau: f64| l0 + v * (tau - t) + gap * (1.0 - (tau - t) / h);
-        if self.step_tol > 0.0 && self.integrator == IntegratorKind::Houbolt && plan.is_none() {
+        if self.step_tol > 0.0 && plan.is_none() {
             let r = self.advance_controlled(t, h, &bc, act_at);
             if let Err(e) = r {
                 self.restore(backup);
@@ -2032,8 +2032,9 @@ impl Rom {
         Ok(())
     }
 
-    /// The error-controlled internal steps of [`Rom::advance`] (Houbolt, a positive
-    /// `time.tolerance`), as the full model's (`Simulation::advance_controlled`): the step error is
+    /// The error-controlled internal steps of [`Rom::advance`] (Houbolt or quasi-static, a
+    /// positive `time.tolerance`), as the full model's (`Simulation::advance_controlled`,
+    /// which also says what the estimate is on quasi-static steps): the step error is
     /// [`Rom::step_error`], a step above the tolerance is repeated shorter, the next step
     /// is scaled by 0.9 (tol / e)^⅓ within [0.2, 2], at most `time.max_step`, at least
     /// `time.max_step` / 2^`max_cutbacks`; a step that does not converge is halved. The
@@ -2060,6 +2061,11 @@ impl Rom {
             let n = (rest / h_ctrl * (1.0 - 1e-9)).ceil().max(1.0);
             let hs = rest / n;
             let te = if n == 1.0 { t1 } else { tau + hs };
+            // Quasi-static steps keep the history for this predictor only; it follows
+            // the step as Houbolt's does.
+            if self.integrator == IntegratorKind::QuasiStatic {
+                self.hist.resample(hs);
+            }
             let predicted = self.hist.extrapolate(hs);
             let before = self.snapshot();
             let retried = failures < self.max_cutbacks && hs > h_min * (1.0 + 1e-9);
