@@ -30,7 +30,7 @@ commands:
       --solver S       newton | broyden (default newton)
       --integrator I   houbolt | quasistatic (default houbolt)
       --max-step S     largest internal time step in s (default: the preset's; 1/300 for default)
-      --step-tol MM    local error tolerance of the internal Houbolt steps in mm
+      --step-tol MM    local error tolerance of the internal steps in mm
                        (time.tolerance; 0: fixed steps)
       --abs-tol N      absolute residual tolerance in N (default 0.001)
       --json FILE      also write the results as JSON

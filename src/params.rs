@@ -199,6 +199,21 @@ named_enum!(
 /// (a passive muscle shortened at 1 m/s pushes on its tendon), and the shipped reduced
 /// models and the measured figures are those of the undamped model.
 ///
+/// On quasi-static steps (`fast`) the tolerance chooses the steps too. On the held-out
+/// random trajectories (seeds 2000–2003, activation jumps and releases) the `fast` model's
+/// time error, against itself on 0.5 ms steps (which are within 0.54 % of 0.25 ms), is
+/// 14.3 % at worst on the fixed 10 ms steps and 1.8 % at 0.3 mm, the largest tolerance
+/// tried that keeps it within 2.5 %, half of `fast`'s 5 % budget (`cargo run --release
+/// --example qs_tolerance`, `docs/rom/steps/qs_tolerance.txt`). On the bench's gait-like
+/// cycle that takes the reduced `fast` model from 5.22 to 3.54 % against the reference,
+/// at 0.9× OpenSim Millard's cost (`docs/bench/millard-rom-fast-qs-tol.txt`). It is not
+/// `fast`'s setting either: a release is a jump between two quasi-static equilibria that
+/// no shorter step makes smaller, so the control repeats its hard solve at ever shorter
+/// steps, and the stability map's (`myofem envelope`) hardest `fast` step goes from 51 /
+/// 59 / 69 to 445 / 436 / 528 factorisations at 1 / 10 / 20 ms, ten times the whole
+/// map's (`docs/envelope/fast-step-tol-0.3/README.md`, which also gives three variants
+/// measured and not kept). An importer that wants the accuracy sets `time.tolerance`.
+///
 /// `default`'s internal step, 1/300 s (three steps per 10 ms communication step), is set
 /// by the time error on the bench's gait-like cycle against `reference`, the one part of
 /// that error the mesh does not set: the reduced `default` model (`rom/default-3.3ms.rom`)
@@ -345,10 +360,10 @@ pub struct Time {
     pub integrator: IntegratorKind,
     /// Largest internal time step (s).
     pub max_step: f64,
-    /// Local error tolerance of the internal Houbolt steps (mm): the root mean square
-    /// over the free displacements of a step's difference from their quadratic
-    /// extrapolation from the history (≈ h³ |d³u/dt³|). 0: fixed steps of `max_step` (at
-    /// most; equal steps per communication step). Quasi-static steps ignore it.
+    /// Local error tolerance of the internal steps, Houbolt or quasi-static (mm): the root
+    /// mean square over the free displacements of a step's difference from their
+    /// quadratic extrapolation from the history (≈ h³ |d³u/dt³|). 0: fixed steps of
+    /// `max_step` (at most; equal steps per communication step).
     pub tolerance: f64,
 }
 

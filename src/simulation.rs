@@ -198,7 +198,8 @@ pub struct Simulation {
     /// Whether a release whose direct solve failed tries the kept passive equilibria
     /// (`true` unless switched off to measure the method without them).
     pub passive_starts: bool,
-    /// Local error tolerance of the internal Houbolt steps (mm; 0: fixed steps), see
+    /// Local error tolerance of the internal (Houbolt or quasi-static) steps (mm; 0: fixed
+    /// steps), see
     /// [`Simulation::advance`].
     pub step_tol: f64,
     /// The step proposed for the next internal step (s; 0: none, start at the largest).

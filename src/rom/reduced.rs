@@ -385,7 +385,7 @@ pub struct Rom {
     max_cutbacks: usize,
     integrator: IntegratorKind,
     max_step: f64,
-    /// Local error tolerance of the Houbolt steps (mm; `time.tolerance`, 0: fixed steps),
+    /// Local error tolerance of the internal steps (mm; `time.tolerance`, 0: fixed steps),
     /// as the full model's: see [`Rom::step_error`].
     step_tol: f64,
     // State.
