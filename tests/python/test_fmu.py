@@ -668,3 +668,33 @@ def test_error_controlled_internal_steps_make_the_force_independent_of_the_commu
     controlled = gap(force(0.01, 0.01), force(0.01, 0.001))
     assert fixed > 0.005, fixed
     assert controlled < 0.25 * fixed and controlled < 0.005, (controlled, fixed)
+
+
+def test_error_controlled_quasi_static_steps_follow_the_fibres_after_an_activation_step():
+    """`time.tolerance` on the `fast` preset's quasi-static steps, through fmpy: an
+    activation step 0 -> 0.6 at 320 mm, isometric, communicated every 10 ms. The fixed
+    10 ms steps' backward-difference fibre rate misses how fast the fibres shorten
+    against the tendon after the step; with the error control the steps shrink after it,
+    and the force at the 10 ms points must be within a third of the fixed steps' distance
+    from fixed 0.5 ms steps (and the fixed steps must be more than 1 % off, or the scene
+    tests nothing)."""
+    t = np.array([0.0, 0.05])
+    signal = np.array(
+        [(x, 0.32, 0.0, 0.6) for x in t],
+        dtype=[("time", float), ("mtu.length", float), ("mtu.velocity", float), ("activation", float)],
+    )
+
+    def force(**start):
+        res = simulate_fmu(
+            str(FMU), stop_time=0.05, output_interval=0.01, input=signal,
+            start_values={"fidelity": 1, **start}, output=["tendon.force"],
+        )
+        assert len(res["time"]) == 6
+        return res["tendon.force"]
+
+    fine = force(**{"time.max_step": 0.0005})
+    peak = np.max(np.abs(fine))
+    fixed = np.max(np.abs(force() - fine)) / peak
+    controlled = np.max(np.abs(force(**{"time.tolerance": 0.1}) - fine)) / peak
+    assert fixed > 0.01, fixed
+    assert controlled < fixed / 3, (controlled, fixed)
