@@ -25,6 +25,9 @@ use myofem::rom::train::{
 };
 use std::io::Write;
 
+#[path = "common/heldout_args.rs"]
+mod heldout_args;
+
 /// A run: label, internal step (s), local error tolerance (mm), reduced or full.
 struct Run {
     label: String,
@@ -35,21 +38,8 @@ struct Run {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let opt = |name: &str| {
-        args.iter().position(|a| a == name).map(|i| {
-            args.get(i + 1)
-                .unwrap_or_else(|| panic!("{name}: a value"))
-                .clone()
-        })
-    };
-    let seeds: Vec<u64> = args
-        .first()
-        .filter(|a| !a.starts_with("--"))
-        .cloned()
-        .unwrap_or_else(|| "2000,2001,2002,2003".into())
-        .split(',')
-        .map(|s| s.parse().expect("seed"))
-        .collect();
+    let opt = |name: &str| heldout_args::option(&args, name);
+    let seeds = heldout_args::seeds(&args);
     let h_ref: f64 = opt("--ref-step").map_or(5e-4, |s| s.parse().expect("--ref-step: s"));
     let h_check: Option<f64> = opt("--check-step").map(|s| s.parse().expect("--check-step: s"));
     let csv_path = opt("--csv");

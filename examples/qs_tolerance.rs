@@ -23,6 +23,9 @@ use myofem::params::Fidelity;
 use myofem::rom::find_trained;
 use myofem::rom::train::{max_rel_err, random_trajectory, Trajectory};
 
+#[path = "common/heldout_args.rs"]
+mod heldout_args;
+
 /// One run's outcome: force per communication step, internal steps, factorisations and
 /// the stepping's wall time.
 struct Outcome {
@@ -77,21 +80,8 @@ fn reduced(cfg: &ModelConfig, tr: &Trajectory) -> Result<Outcome, String> {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let opt = |name: &str| {
-        args.iter().position(|a| a == name).map(|i| {
-            args.get(i + 1)
-                .unwrap_or_else(|| panic!("{name}: a value"))
-                .clone()
-        })
-    };
-    let seeds: Vec<u64> = args
-        .first()
-        .filter(|a| !a.starts_with("--"))
-        .cloned()
-        .unwrap_or_else(|| "2000,2001,2002,2003".into())
-        .split(',')
-        .map(|s| s.parse().expect("seed"))
-        .collect();
+    let opt = |name: &str| heldout_args::option(&args, name);
+    let seeds = heldout_args::seeds(&args);
     let tols: Vec<f64> = opt("--tols")
         .unwrap_or_else(|| "0.5,0.4,0.3,0.2,0.1".into())
         .split(',')
