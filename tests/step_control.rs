@@ -1,4 +1,4 @@
-//! Error-controlled internal Houbolt steps (`time.tolerance`) on the level-0 muscle: the
+//! Error-controlled internal steps (`time.tolerance`), Houbolt and quasi-static, on the level-0
 //! internal steps follow the dynamics, not the communication step.
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
@@ -86,21 +86,34 @@ fn error_controlled_steps_make_the_force_independent_of_the_communication_step()
 /// forces bit for bit, whatever the instance did in between.
 #[test]
 fn a_restored_state_repeats_the_error_controlled_steps_exactly() {
-    let mut m = Muscle::new(&config(0.01)).unwrap();
+    restored_state_repeats(&config(0.01), 3);
+}
+
+/// The same on quasi-static steps, whose history (kept for the estimate alone) and
+/// proposed step are part of the state as well.
+#[test]
+fn a_restored_state_repeats_the_error_controlled_quasi_static_steps_exactly() {
+    restored_state_repeats(&quasi_static(0.01, 0.1), 1);
+}
+
+/// Saves the state after `lead` communication steps of 10 ms, goes on three more, and
+/// repeats them from the saved state on the same instance and on a fresh one.
+fn restored_state_repeats(cfg: &ModelConfig, lead: usize) {
+    let mut m = Muscle::new(cfg).unwrap();
     m.initialize(&scene(&m, -1.0)).unwrap();
     let h = 0.01;
-    for k in 0..3 {
+    for k in 0..lead {
         let t = k as f64 * h;
         m.step(t, h, &scene(&m, t)).unwrap();
     }
     let proposed = m.simulation().next_step;
     assert!(
-        proposed > 0.0 && proposed < 0.005,
+        proposed > 0.0 && proposed < cfg.time.max_step,
         "after the jump the control proposes a step below the largest: {proposed}"
     );
     let saved = m.save_state();
     let go_on = |m: &mut Muscle| -> Vec<(u64, usize)> {
-        (3..6)
+        (lead..lead + 3)
             .map(|k| {
                 let t = k as f64 * h;
                 m.step(t, h, &scene(m, t)).unwrap();
@@ -115,7 +128,7 @@ fn a_restored_state_repeats_the_error_controlled_steps_exactly() {
     assert_eq!(m.simulation().next_step, proposed);
     assert_eq!(go_on(&mut m), first);
     // A fresh instance restores it too.
-    let mut fresh = Muscle::new(&config(0.01)).unwrap();
+    let mut fresh = Muscle::new(cfg).unwrap();
     fresh.load_state(&saved).unwrap();
     assert_eq!(go_on(&mut fresh), first);
 }
