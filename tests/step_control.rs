@@ -1,5 +1,5 @@
-//! Error-controlled internal steps (`time.tolerance`), Houbolt and quasi-static, on the level-0
-//! internal steps follow the dynamics, not the communication step.
+//! Error-controlled internal steps (`time.tolerance`), Houbolt and quasi-static, on the
+//! level-0 muscle: the internal steps follow the dynamics, not the communication step.
 
 use myofem::model::{Inputs, ModelConfig, Muscle};
 use myofem::params::IntegratorKind;
