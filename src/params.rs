@@ -210,9 +210,10 @@ named_enum!(
 /// `fast`'s setting either: a release is a jump between two quasi-static equilibria that
 /// no shorter step makes smaller, so the control repeats its hard solve at ever shorter
 /// steps, and the stability map's (`myofem envelope`) hardest `fast` step goes from 51 /
-/// 59 / 69 to 445 / 436 / 528 factorisations at 1 / 10 / 20 ms, ten times the whole
-/// map's (`docs/envelope/fast-step-tol-0.3/README.md`, which also gives three variants
-/// measured and not kept). An importer that wants the accuracy sets `time.tolerance`.
+/// 59 / 69 to 445 / 436 / 528 factorisations at 1 / 10 / 20 ms, and the whole map takes
+/// ten times the factorisations (`docs/envelope/fast-step-tol-0.3/README.md`, which also
+/// gives the variants measured and not kept). An importer that wants the accuracy sets
+/// `time.tolerance`.
 ///
 /// `default`'s internal step, 1/300 s (three steps per 10 ms communication step), is set
 /// by the time error on the bench's gait-like cycle against `reference`, the one part of

@@ -199,8 +199,7 @@ pub struct Simulation {
     /// (`true` unless switched off to measure the method without them).
     pub passive_starts: bool,
     /// Local error tolerance of the internal (Houbolt or quasi-static) steps (mm; 0: fixed
-    /// steps), see
-    /// [`Simulation::advance`].
+    /// steps), see [`Simulation::advance`].
     pub step_tol: f64,
     /// The step proposed for the next internal step (s; 0: none, start at the largest).
     pub next_step: f64,
