@@ -550,6 +550,10 @@ impl Simulation {
         match mode {
             Mode::Static => {}
             Mode::QuasiStatic { dt } => {
+                // The rates are backward differences from u; the history is kept for the
+                // error control's predictor (`advance_controlled`) and follows the step as
+                // Houbolt's does (a no-op on fixed steps).
+                self.hist.resample(dt);
                 let hist = (0..nl)
                     .map(|i| -self.sys.line_length(i, &self.u) / dt)
                     .collect();
@@ -1652,11 +1656,6 @@ impl Simulation {
             let h = rest / n;
             let te = if n == 1.0 { t1 } else { t + h };
             bc(te, &mut target);
-            // Quasi-static steps keep the history for this predictor only (their rates
-            // are backward differences from u); it follows the step as Houbolt's does.
-            if !houbolt {
-                self.hist.resample(h);
-            }
             let predicted = self.hist.extrapolate(h);
             let before = self.state();
             self.trace_substep(t, te);

@@ -1495,6 +1495,9 @@ impl Rom {
         match (dt, self.integrator) {
             (None, _) => {}
             (Some(dt), IntegratorKind::QuasiStatic) => {
+                // The history is kept for the error control's predictor only and follows
+                // the step as Houbolt's does (a no-op on fixed steps).
+                self.hist.resample(dt);
                 let mut hist = vec![0.0; nl];
                 for &i in &self.lines {
                     hist[i] = -len0[i] / dt;
@@ -2061,11 +2064,6 @@ impl Rom {
             let n = (rest / h_ctrl * (1.0 - 1e-9)).ceil().max(1.0);
             let hs = rest / n;
             let te = if n == 1.0 { t1 } else { tau + hs };
-            // Quasi-static steps keep the history for this predictor only; it follows
-            // the step as Houbolt's does.
-            if self.integrator == IntegratorKind::QuasiStatic {
-                self.hist.resample(hs);
-            }
             let predicted = self.hist.extrapolate(hs);
             let before = self.snapshot();
             let retried = failures < self.max_cutbacks && hs > h_min * (1.0 + 1e-9);
