@@ -10,7 +10,8 @@
 //! factor ≈ 1, a diagnostic of how much the factor is behind a failure); `--damping B` the
 //! passive fibre damping β (`materials.fibre_damping`); `--confinement C`
 //! what holds the belly besides its origins (`geometry.confinement`: none, fascia,
-//! compartment); `--residual-ls` Newton's line search on ‖R‖ instead of the step's
+//! compartment); `--no-tendon-bed` the free tendon off its bed (`geometry.tendon_bed`
+//! false); `--residual-ls` Newton's line search on ‖R‖ instead of the step's
 //! potential (the earlier method); `--consistent-tangent` the tangent's initial-stress
 //! term at each trial point's own pressure (the method before
 //! `Simulation::frozen_geometric_pressure`).
@@ -59,6 +60,9 @@ fn main() {
     }
     if let Some(i) = args.iter().position(|a| a == "--step-tol") {
         cfg.time.tolerance = args[i + 1].parse().expect("--step-tol: mm");
+    }
+    if args.iter().any(|a| a == "--no-tendon-bed") {
+        cfg.geometry.tendon_bed = false;
     }
     let mut m = Muscle::new(&cfg).expect("model");
     if !continuation {

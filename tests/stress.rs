@@ -789,7 +789,8 @@ fn the_passive_start_alone_solves_the_reported_release() {
 }
 
 /// `fast` on the earlier geometry: nothing but the origins holding the belly
-/// (`geometry.confinement` none), mirror-image halves and that model's passive
+/// (`geometry.confinement` none) and the free tendon (`geometry.tendon_bed` false),
+/// mirror-image halves and that model's passive
 /// calibration: the model on which the release dead ends below were measured. On the
 /// default model (superficial face on the fascia, deep half more pennate) the reported
 /// release gets through on the continuation in λ alone, without the relaxation and the
@@ -799,6 +800,7 @@ fn fast_unconfined() -> ModelConfig {
     let mut cfg = ModelConfig::preset(Fidelity::Fast);
     let g = &mut cfg.geometry;
     g.confinement = myofem::ta::Confinement::None;
+    g.tendon_bed = false;
     g.deep_pennation_excess_deg = 0.0;
     (g.l0_mm, g.alpha0_deg, g.l_opt_mm) = (69.0136, 13.7340, 85.52);
     cfg
@@ -837,16 +839,25 @@ fn a_release_on_the_slack_tendon_is_solved_from_the_kept_passive_equilibrium() {
     }
 }
 
-/// The dearest release of the `fast` map inside the declared ranges (1 → 0 at 285 mm
-/// while the MTU shortens at 1 m/s, one 1 ms step; `myofem envelope --presets fast`): the
-/// nearest kept passive equilibrium is 6 mm away (the lead-in's start), its direct solve
-/// fails, and the walk from it doubles a stage after one solved in few iterations
-/// (`WALK_GROW_ITERATIONS`, `src/simulation.rs`): within the step, onto the passive force
-/// of the new length (the slack muscle pushes on its tendon), in at most 60
-/// factorisations (51 measured; 69 in fixed stages of 0.5 mm).
+/// `fast` with the free tendon off its bed (`geometry.tendon_bed` false): an unsupported
+/// band that buckles once the slack tendon is in compression.
+fn fast_unsupported_tendon() -> ModelConfig {
+    let mut cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+    cfg.geometry.tendon_bed = false;
+    cfg
+}
+
+/// The dearest release of the `fast` map inside the declared ranges with the free tendon
+/// off its bed (1 → 0 at 285 mm while the MTU shortens at 1 m/s, one 1 ms step; `myofem
+/// envelope --presets fast`, docs/envelope/without-tendon-bed/): the nearest kept passive
+/// equilibrium is 6 mm away (the lead-in's start), its direct solve fails, and the walk
+/// from it doubles a stage after one solved in few iterations (`WALK_GROW_ITERATIONS`,
+/// `src/simulation.rs`): within the step, onto the passive force of the new length (the
+/// slack muscle pushes on its buckled tendon), in at most 60 factorisations (51
+/// measured; 69 in fixed stages of 0.5 mm).
 #[test]
 fn the_walk_from_a_distant_passive_equilibrium_grows_its_stages() {
-    let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+    let cfg = fast_unsupported_tendon();
     let (l, v, h) = (0.285, -1.0, 0.001);
     let mut m = muscle(&cfg);
     let t = cli::envelope::lead_in(&mut m, l, v, 1.0).expect("moving active state");
@@ -860,6 +871,94 @@ fn the_walk_from_a_distant_passive_equilibrium_grows_its_stages() {
     let mut p = muscle(&cfg);
     p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
     let (released, passive) = (m.tendon_force(), p.tendon_force());
+    assert!(
+        (released - passive).abs() <= 1e-3 * passive.abs() + 0.05,
+        "released {released} N against passive {passive} N"
+    );
+}
+
+/// Largest depth (y) displacement (mm) of the central band's nodes (|y| < 1 mm: the
+/// central aponeurosis and the free tendon) in the distal fifth of the MTU, where the
+/// free tendon is.
+fn free_tendon_bow_mm(m: &Muscle) -> f64 {
+    let sim = m.simulation();
+    let (x, nodes) = (sim.positions(), &sim.sys.mesh.nodes);
+    let x_end = nodes.iter().map(|p| p[0]).fold(0.0, f64::max);
+    nodes
+        .iter()
+        .zip(&x)
+        .filter(|(p, _)| p[1].abs() < 1.0 && p[0] > 0.8 * x_end)
+        .map(|(p, q)| (q[1] - p[1]).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The cause of the dearest steps of the `fast` map: shorter than the reference length
+/// (292.6 mm) the slack tendon is in compression, and the free tendon, a band 0.96 mm
+/// thick, buckles in depth unless its bed holds it. Passive at 285 mm: off the bed it bows
+/// by more than its own thickness, on it (the default) it stays straight (Poisson's
+/// thickening alone, well under 0.05 mm) and carries the compression, a stiffer slack
+/// MTU (more negative force than the buckled band's).
+#[test]
+fn the_slack_free_tendon_buckles_off_its_bed_and_stays_straight_on_it() {
+    let l = 0.285;
+    let passive = |cfg: &ModelConfig| {
+        let mut m = muscle(cfg);
+        m.initialize(&inputs(&m, l, 0.0, 0.0))
+            .expect("passive slack state");
+        (free_tendon_bow_mm(&m), m.tendon_force())
+    };
+    let (bow_off, f_off) = passive(&fast_unsupported_tendon());
+    let (bow_on, f_on) = passive(&ModelConfig::preset(myofem::params::Fidelity::Fast));
+    println!("285 mm passive: off the bed {bow_off:.3} mm, {f_off:.2} N; on it {bow_on:.4} mm, {f_on:.2} N");
+    assert!(bow_off > 1.0, "off the bed the band bows {bow_off} mm");
+    assert!(bow_on < 0.05, "on the bed the band bows {bow_on} mm");
+    assert!(
+        f_on < f_off && f_off < 0.0,
+        "{f_on} N on the bed, {f_off} N off it"
+    );
+}
+
+/// The same dearest release (1 → 0 at 285 mm while shortening at 1 m/s, one 1 ms step)
+/// on the default model, the free tendon on its bed: the direct solve converges, without
+/// the passive start, the continuation or a cut-back, within 5× the factorisations of a
+/// held-activation step from the same moving state (the #14 cost goal; 8 against 4
+/// measured, 51 off the bed), and onto the passive equilibrium of the new length.
+#[test]
+fn a_release_on_the_slack_tendon_on_its_bed_converges_directly() {
+    let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+    let (l, v, h) = (0.285, -1.0, 0.001);
+    let step_cost = |a_to: f64| {
+        let mut m = muscle(&cfg);
+        let t = cli::envelope::lead_in(&mut m, l, v, 1.0).expect("moving active state");
+        let f0 = m.simulation().chol.factorizations;
+        m.step(t, h, &inputs(&m, l, v, a_to)).expect("step");
+        let rep = m.last_report().clone();
+        (
+            m.simulation().chol.factorizations - f0,
+            rep,
+            m.tendon_force(),
+        )
+    };
+    let (ordinary, _, _) = step_cost(1.0);
+    let (hard, rep, released) = step_cost(0.0);
+    println!("release {hard} factorisations, held {ordinary}: {rep:?}");
+    assert_eq!(
+        (
+            rep.cutbacks,
+            rep.passive_start,
+            rep.continuation_stages,
+            rep.pseudo_transient
+        ),
+        (0, 0, 0, 0),
+        "{rep:?}"
+    );
+    assert!(
+        hard <= 5 * ordinary,
+        "{hard} factorisations against {ordinary}"
+    );
+    let mut p = muscle(&cfg);
+    p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
+    let passive = p.tendon_force();
     assert!(
         (released - passive).abs() <= 1e-3 * passive.abs() + 0.05,
         "released {released} N against passive {passive} N"

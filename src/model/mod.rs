@@ -136,8 +136,12 @@ impl Muscle {
                 + ta.superficial_apo_thickness_mm,
             z_side: ta.width_mm / 2.0,
             x_end: ta.apo_end_x_mm,
+            y_bed: -ta.central_apo_thickness_mm / 2.0,
         };
         confine(&mut prescribed, &mesh, walls, cfg.geometry.confinement);
+        if cfg.geometry.tendon_bed {
+            bed(&mut prescribed, &mesh, walls);
+        }
         let compartments = mesh.compartments.clone();
         let mut sys = FeSystem::new(mesh, &cfg.materials, &prescribed)
             .map_err(|e| ModelError::InvalidParameter(e.to_string()))?;
@@ -1038,12 +1042,26 @@ fn set_tendon_end(ends: &[usize], d_mm: f64, out: &mut [f64]) {
 }
 
 /// Where the belly's faces are in the reference state (mm): the superficial face y, the
-/// sides ±z, and the end x of the central aponeurosis (the belly's distal end).
+/// sides ±z, the end x of the central aponeurosis (the belly's distal end) and the free
+/// tendon's deep face y.
 #[derive(Clone, Copy)]
 struct Walls {
     y_top: f64,
     z_side: f64,
     x_end: f64,
+    /// y of the free tendon's deep face.
+    y_bed: f64,
+}
+
+/// Marks the depth y of the free tendon's deep-face nodes (beyond the end of the central
+/// aponeurosis) as held: the tendon's bed ([`crate::ta::TaParams::tendon_bed`]).
+fn bed(prescribed: &mut [bool], mesh: &crate::mesh::Mesh, w: Walls) {
+    let eps = 1e-6;
+    for (nd, x) in mesh.nodes.iter().enumerate() {
+        if x[0] > w.x_end + eps && x[1] <= w.y_bed + eps {
+            prescribed[3 * nd + 1] = true;
+        }
+    }
 }
 
 /// Marks the displacement components the sliding walls of `c` hold (see

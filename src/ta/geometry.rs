@@ -129,6 +129,21 @@ pub struct TaParams {
     /// (none) and 301.9 N (compartment: also the sides held, which breaks F_nl < 0);
     /// docs/convergence/ has the study of the default.
     pub confinement: Confinement,
+    /// Whether the free tendon's deep face slides on its bed (a frictionless, bilateral
+    /// wall holding its depth y), a model of the tendon's course: the TA tendon runs in
+    /// its synovial sheath over the distal tibia and the ankle, held to them by the
+    /// superior and inferior extensor retinacula (Gray's Anatomy), so it cannot bow away
+    /// from the bones.
+    /// Default `true`. Without it (`false`) the free tendon, a band t_ca ≈ 0.96 mm thick,
+    /// is an unsupported strut: once the MTU is shorter than its reference length
+    /// (292.6 mm) the slack tendon is in compression and buckles in depth (passive
+    /// `fast` at 285 mm: 1.9 mm, against 0.009 mm on the bed), and the slack muscle has
+    /// more than one passive equilibrium, whose near-singular tangent made releases there
+    /// the dearest steps of the stability map (`myofem envelope`; README, "Stability
+    /// envelope"). Sensitivity (level 1, `myofem paper`): MVC at +30° 253.57 N (`false`)
+    /// against 253.56 N, F_A 166.75 against 166.65 N, every pennation within 0.05°; in
+    /// tension the band is straight either way.
+    pub tendon_bed: bool,
 }
 
 /// Sliding (frictionless, bilateral) walls around the belly, a model of the osteofascial
@@ -198,6 +213,7 @@ impl Default for TaParams {
             opt_theta_deg: 12.5,
             apo_collagen_csa_mm2: 8.16,
             confinement: Confinement::Fascia,
+            tendon_bed: true,
         }
     }
 }
