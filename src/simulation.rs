@@ -402,6 +402,18 @@ impl Problem for StepProblem<'_> {
             .factorize(&self.sys.values)
             .map_err(|_| EvalError::Singular)
     }
+    /// With the geometric pressure frozen at an earlier iterate's (`refreeze` false), the
+    /// tangent at `u` with `u`'s own pressure: the consistent one. Later tangents keep
+    /// that pressure until an iterate is as well balanced as the start, as after any
+    /// balanced iterate.
+    fn refactorize_consistent(&mut self, u: &[f64], r: &mut [f64]) -> Result<bool, EvalError> {
+        if self.sys.geometric_pressure.is_none() || self.refreeze {
+            return Ok(false);
+        }
+        self.refreeze = true;
+        self.residual_and_factorize(u, r)?;
+        Ok(true)
+    }
     fn solve(&mut self, rhs: &mut [f64]) {
         self.chol.solve(rhs);
         if let Some(d) = self.directions.as_mut() {

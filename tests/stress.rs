@@ -965,6 +965,55 @@ fn a_release_on_the_slack_tendon_on_its_bed_converges_directly() {
     );
 }
 
+/// Activation 0 → 0.5 at 304 mm while the MTU lengthens at 1 m/s, one 10 ms `fast` step:
+/// with the start's geometric pressure in the tangent the fourth Newton direction is
+/// 127 mm after 0.037 mm, a near-singular mode the non-monotone line search would take
+/// (and the relaxation then had to finish the step: 33 factorisations). Recomputed from the
+/// consistent tangent (`DIRECTION_GROWTH`, `src/solver/nonlinear.rs`) the direct solve
+/// converges: no relaxation, no continuation, within 5× a held-activation step from the
+/// same moving state (11 against 5 measured), onto the equilibrium the consistent tangent
+/// reaches throughout (with its remedies, 63 factorisations).
+#[test]
+fn a_newton_direction_grown_a_thousandfold_is_recomputed_from_the_consistent_tangent() {
+    let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+    let (l, v, h) = (0.304, 1.0, 0.01);
+    let step = |a_to: f64, consistent: bool| {
+        let mut m = muscle(&cfg);
+        m.set_frozen_geometric_pressure(!consistent);
+        let t = cli::envelope::lead_in(&mut m, l, v, 0.0).expect("moving passive state");
+        let f0 = m.simulation().chol.factorizations;
+        m.step(t, h, &inputs(&m, l, v, a_to)).expect("step");
+        let rep = m.last_report().clone();
+        (
+            m.simulation().chol.factorizations - f0,
+            rep,
+            m.tendon_force(),
+        )
+    };
+    let (ordinary, _, _) = step(0.0, false);
+    let (hard, rep, force) = step(0.5, false);
+    let (_, _, consistent) = step(0.5, true);
+    println!("rise {hard} factorisations, held {ordinary}, {force:.4} N ({consistent:.4} N consistent): {rep:?}");
+    assert_eq!(
+        (
+            rep.cutbacks,
+            rep.passive_start,
+            rep.continuation_stages,
+            rep.pseudo_transient
+        ),
+        (0, 0, 0, 0),
+        "{rep:?}"
+    );
+    assert!(
+        hard <= 5 * ordinary,
+        "{hard} factorisations against {ordinary}"
+    );
+    assert!(
+        (force - consistent).abs() < 1e-3,
+        "{force} N against {consistent} N"
+    );
+}
+
 /// The reported release in one step of `fast` (on the unconfined model, where it needs a
 /// remedy), with `setup` applied to the instance.
 fn release_onto_the_passive_force(setup: impl Fn(&mut Muscle)) {

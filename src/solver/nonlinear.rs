@@ -14,6 +14,13 @@ pub trait Problem {
     fn solve(&mut self, rhs: &mut [f64]);
     /// Called with ‖R‖ after every iteration (diagnostics; default: ignored).
     fn observe(&mut self, _residual: f64) {}
+    /// Re-factorises the consistent Jacobian at `u` (its residual into `r`) when the last
+    /// factorisation was of a modified one, and says whether it did (default: there is
+    /// no modified one). Newton calls it when a direction grows by more than
+    /// [`DIRECTION_GROWTH`].
+    fn refactorize_consistent(&mut self, _u: &[f64], _r: &mut [f64]) -> Result<bool, EvalError> {
+        Ok(false)
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -122,6 +129,27 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 fn converged(s: &Settings, rn: f64, r0: f64, du: f64) -> bool {
     rn <= s.abs_tol || (rn <= s.rel_tol * r0 && du <= s.du_tol)
 }
+
+/// Largest entry of `v`.
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+/// A Newton direction whose largest entry is more than this many times the previous
+/// direction's is recomputed from the consistent tangent when the factorised one was a
+/// modified tangent ([`Problem::refactorize_consistent`]). Near a solution successive
+/// Newton directions shrink; a thousandfold growth means the modified tangent is nearly
+/// singular along some mode. The case that showed it: a `fast` quasi-static step, 0 → 0.5
+/// at 304 mm while lengthening at 1 m/s, whose fourth direction with the start's
+/// geometric pressure was 127 mm after 0.037 mm (a bending of the belly at the
+/// aponeurosis–tendon junction); the non-monotone line search took it (‖R‖ 4.0·10² →
+/// 8.7·10⁴ N, under the largest of the last five), and the relaxation had to finish the
+/// step: 33 → 11 factorisations at 10 ms, 38 → 16 at 20 ms, the same force. Over the
+/// `fast` map (`myofem envelope --presets fast`) these two cases are the only ones that
+/// changed, and the `default` map did not change at all; at a growth of 100 two other
+/// cases got dearer by one factorisation, at 10 six (by 1–11: the trigger then fires on
+/// iterations that were converging).
+const DIRECTION_GROWTH: f64 = 1e3;
 
 /// Residual norms the non-monotone line search compares against.
 const NONMONOTONE_MEMORY: usize = 5;
@@ -303,6 +331,7 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         Err(done) => return Ok(done),
     };
     let mut rn = r0;
+    let mut last_direction = f64::INFINITY;
     while st.iterations < s.max_iterations {
         p.residual_and_factorize(u, &mut r)
             .map_err(SolveError::Eval)?;
@@ -311,6 +340,19 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
             d[i] = -r[i];
         }
         p.solve(&mut d);
+        // A direction far longer than the last one is not trusted from a modified
+        // tangent: recomputed once from the consistent one at the same iterate.
+        if max_abs(&d) > DIRECTION_GROWTH * last_direction
+            && p.refactorize_consistent(u, &mut r)
+                .map_err(SolveError::Eval)?
+        {
+            st.factorizations += 1;
+            for i in 0..d.len() {
+                d[i] = -r[i];
+            }
+            p.solve(&mut d);
+        }
+        last_direction = max_abs(&d);
         st.iterations += 1;
         let rref = if s.full_first_step && st.iterations == 1 {
             f64::INFINITY
