@@ -877,6 +877,44 @@ fn the_walk_from_a_distant_passive_equilibrium_grows_its_stages() {
     );
 }
 
+/// One `fast`-map case: the lead-in to `l` m moving at `v` m/s with activation `a.0`
+/// (`setup` applied to the instance first), then one step of `h` s to activation `a.1`.
+/// Returns the step's factorisations, its report and the tendon force at its end.
+fn one_step(
+    cfg: &ModelConfig,
+    (l, v, h): (f64, f64, f64),
+    a: (f64, f64),
+    setup: impl Fn(&mut Muscle),
+) -> (u64, StepReport, f64) {
+    let mut m = muscle(cfg);
+    setup(&mut m);
+    let t = cli::envelope::lead_in(&mut m, l, v, a.0).expect("moving start state");
+    let f0 = m.simulation().chol.factorizations;
+    m.step(t, h, &inputs(&m, l, v, a.1)).expect("step");
+    let rep = m.last_report().clone();
+    (
+        m.simulation().chol.factorizations - f0,
+        rep,
+        m.tendon_force(),
+    )
+}
+
+/// The step converged directly (no cut-back, passive start, continuation or relaxation)
+/// in at most 5× the factorisations of the ordinary step (#14's cost goal).
+fn assert_direct_within_5x(rep: &StepReport, hard: u64, ordinary: u64) {
+    let remedies = (
+        rep.cutbacks,
+        rep.passive_start,
+        rep.continuation_stages,
+        rep.pseudo_transient,
+    );
+    assert_eq!(remedies, (0, 0, 0, 0), "{rep:?}");
+    assert!(
+        hard <= 5 * ordinary,
+        "{hard} factorisations against {ordinary}"
+    );
+}
+
 /// Largest depth (y) displacement (mm) of the central band's nodes (|y| < 1 mm: the
 /// central aponeurosis and the free tendon) in the distal fifth of the MTU, where the
 /// free tendon is.
@@ -927,35 +965,10 @@ fn the_slack_free_tendon_buckles_off_its_bed_and_stays_straight_on_it() {
 fn a_release_on_the_slack_tendon_on_its_bed_converges_directly() {
     let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
     let (l, v, h) = (0.285, -1.0, 0.001);
-    let step_cost = |a_to: f64| {
-        let mut m = muscle(&cfg);
-        let t = cli::envelope::lead_in(&mut m, l, v, 1.0).expect("moving active state");
-        let f0 = m.simulation().chol.factorizations;
-        m.step(t, h, &inputs(&m, l, v, a_to)).expect("step");
-        let rep = m.last_report().clone();
-        (
-            m.simulation().chol.factorizations - f0,
-            rep,
-            m.tendon_force(),
-        )
-    };
-    let (ordinary, _, _) = step_cost(1.0);
-    let (hard, rep, released) = step_cost(0.0);
+    let (ordinary, _, _) = one_step(&cfg, (l, v, h), (1.0, 1.0), |_| {});
+    let (hard, rep, released) = one_step(&cfg, (l, v, h), (1.0, 0.0), |_| {});
     println!("release {hard} factorisations, held {ordinary}: {rep:?}");
-    assert_eq!(
-        (
-            rep.cutbacks,
-            rep.passive_start,
-            rep.continuation_stages,
-            rep.pseudo_transient
-        ),
-        (0, 0, 0, 0),
-        "{rep:?}"
-    );
-    assert!(
-        hard <= 5 * ordinary,
-        "{hard} factorisations against {ordinary}"
-    );
+    assert_direct_within_5x(&rep, hard, ordinary);
     let mut p = muscle(&cfg);
     p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
     let passive = p.tendon_force();
@@ -976,38 +989,17 @@ fn a_release_on_the_slack_tendon_on_its_bed_converges_directly() {
 #[test]
 fn a_newton_direction_grown_a_thousandfold_is_recomputed_from_the_consistent_tangent() {
     let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
-    let (l, v, h) = (0.304, 1.0, 0.01);
-    let step = |a_to: f64, consistent: bool| {
-        let mut m = muscle(&cfg);
-        m.set_frozen_geometric_pressure(!consistent);
-        let t = cli::envelope::lead_in(&mut m, l, v, 0.0).expect("moving passive state");
-        let f0 = m.simulation().chol.factorizations;
-        m.step(t, h, &inputs(&m, l, v, a_to)).expect("step");
-        let rep = m.last_report().clone();
-        (
-            m.simulation().chol.factorizations - f0,
-            rep,
-            m.tendon_force(),
-        )
-    };
-    let (ordinary, _, _) = step(0.0, false);
-    let (hard, rep, force) = step(0.5, false);
-    let (_, _, consistent) = step(0.5, true);
-    println!("rise {hard} factorisations, held {ordinary}, {force:.4} N ({consistent:.4} N consistent): {rep:?}");
-    assert_eq!(
-        (
-            rep.cutbacks,
-            rep.passive_start,
-            rep.continuation_stages,
-            rep.pseudo_transient
-        ),
-        (0, 0, 0, 0),
-        "{rep:?}"
+    let lvh = (0.304, 1.0, 0.01);
+    let (ordinary, _, _) = one_step(&cfg, lvh, (0.0, 0.0), |_| {});
+    let (hard, rep, force) = one_step(&cfg, lvh, (0.0, 0.5), |_| {});
+    let (_, _, consistent) = one_step(&cfg, lvh, (0.0, 0.5), |m| {
+        m.set_frozen_geometric_pressure(false)
+    });
+    println!(
+        "rise {hard} factorisations, held {ordinary}, {force:.4} N ({consistent:.4} N \
+         consistent): {rep:?}"
     );
-    assert!(
-        hard <= 5 * ordinary,
-        "{hard} factorisations against {ordinary}"
-    );
+    assert_direct_within_5x(&rep, hard, ordinary);
     assert!(
         (force - consistent).abs() < 1e-3,
         "{force} N against {consistent} N"
