@@ -956,6 +956,69 @@ fn the_slack_free_tendon_buckles_off_its_bed_and_stays_straight_on_it() {
     );
 }
 
+/// The bed holds the depth of the free tendon's deep face and nothing else: on levels 0–2
+/// the components it adds are y components of nodes of tendon elements only (no muscle or
+/// aponeurosis element has them), all on the band's deepest face, and at least as many as
+/// there are tendon elements.
+#[test]
+fn the_tendon_bed_holds_only_the_depth_of_the_free_tendons_deep_face() {
+    use myofem::mesh::Tissue;
+    for level in 0..=2 {
+        let held = |bed: bool| {
+            let mut cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+            cfg.mesh_level = level;
+            cfg.geometry.tendon_bed = bed;
+            let m = muscle(&cfg);
+            let sim = m.simulation();
+            let dofs: std::collections::BTreeSet<usize> = sim.sys.dofs.prescribed_dofs().collect();
+            (dofs, sim.sys.mesh.clone())
+        };
+        let (on, mesh) = held(true);
+        let (off, _) = held(false);
+        assert!(
+            off.is_subset(&on),
+            "level {level}: the bed released a component"
+        );
+        let added: Vec<usize> = on.difference(&off).copied().collect();
+        let tendon_hexes = mesh
+            .hexes
+            .iter()
+            .filter(|h| h.tissue == Tissue::Tendon)
+            .count();
+        assert!(
+            added.len() >= tendon_hexes,
+            "level {level}: {} held",
+            added.len()
+        );
+        let other_nodes: std::collections::BTreeSet<usize> = mesh
+            .hexes
+            .iter()
+            .filter(|h| h.tissue != Tissue::Tendon)
+            .flat_map(|h| h.nodes)
+            .collect();
+        let deepest = mesh
+            .hexes
+            .iter()
+            .filter(|h| h.tissue == Tissue::Tendon)
+            .flat_map(|h| h.nodes)
+            .map(|n| mesh.nodes[n][1])
+            .fold(f64::INFINITY, f64::min);
+        for d in added {
+            let n = d / 3;
+            assert_eq!(d % 3, 1, "level {level}: node {n} held in {}", d % 3);
+            assert!(
+                !other_nodes.contains(&n),
+                "level {level}: node {n} is not the free tendon's"
+            );
+            assert!(
+                (mesh.nodes[n][1] - deepest).abs() < 1e-9,
+                "level {level}: node {n} at y {} above the deep face {deepest}",
+                mesh.nodes[n][1]
+            );
+        }
+    }
+}
+
 /// The same dearest release (1 → 0 at 285 mm while shortening at 1 m/s, one 1 ms step)
 /// on the default model, the free tendon on its bed: the direct solve converges, without
 /// the passive start, the continuation or a cut-back, within 5× the factorisations of a
