@@ -130,9 +130,18 @@ fn converged(s: &Settings, rn: f64, r0: f64, du: f64) -> bool {
     rn <= s.abs_tol || (rn <= s.rel_tol * r0 && du <= s.du_tol)
 }
 
-/// Largest entry of `v`.
+/// Largest entry of `v` in magnitude.
 fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+/// The Newton direction d = −K⁻¹ R on the last factorisation; returns its largest entry.
+fn newton_direction<P: Problem>(p: &mut P, r: &[f64], d: &mut [f64]) -> f64 {
+    for (di, ri) in d.iter_mut().zip(r) {
+        *di = -ri;
+    }
+    p.solve(d);
+    max_abs(d)
 }
 
 /// A Newton direction whose largest entry is more than this many times the previous
@@ -336,23 +345,17 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         p.residual_and_factorize(u, &mut r)
             .map_err(SolveError::Eval)?;
         st.factorizations += 1;
-        for i in 0..d.len() {
-            d[i] = -r[i];
-        }
-        p.solve(&mut d);
+        let mut direction = newton_direction(p, &r, &mut d);
         // A direction far longer than the last one is not trusted from a modified
         // tangent: recomputed once from the consistent one at the same iterate.
-        if max_abs(&d) > DIRECTION_GROWTH * last_direction
+        if direction > DIRECTION_GROWTH * last_direction
             && p.refactorize_consistent(u, &mut r)
                 .map_err(SolveError::Eval)?
         {
             st.factorizations += 1;
-            for i in 0..d.len() {
-                d[i] = -r[i];
-            }
-            p.solve(&mut d);
+            direction = newton_direction(p, &r, &mut d);
         }
-        last_direction = max_abs(&d);
+        last_direction = direction;
         st.iterations += 1;
         let rref = if s.full_first_step && st.iterations == 1 {
             f64::INFINITY
@@ -374,7 +377,7 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         rn = tn;
         st.residuals.push(rn);
         p.observe(rn);
-        let du = alpha * d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let du = alpha * direction;
         if converged(s, rn, r0, du) {
             return Ok(st);
         }
@@ -474,7 +477,7 @@ pub fn broyden<P: Problem>(
                 let contraction = tn / rn;
                 rn = tn;
                 st.residuals.push(rn);
-                let du = alpha * d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let du = alpha * max_abs(&d);
                 if converged(s, rn, r0, du) {
                     return Ok(st);
                 }
