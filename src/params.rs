@@ -205,12 +205,14 @@ named_enum!(
 /// 14.3 % at worst on the fixed 10 ms steps and 1.8 % at 0.3 mm, the largest tolerance
 /// tried that keeps it within 2.5 %, half of `fast`'s 5 % budget (`cargo run --release
 /// --example qs_tolerance`, `docs/rom/steps/qs_tolerance.txt`). On the bench's gait-like
-/// cycle that takes the reduced `fast` model from 5.22 to 3.54 % against the reference,
-/// at 0.9× OpenSim Millard's cost (`docs/bench/millard-rom-fast-qs-tol.txt`). It is not
+/// cycle that takes the reduced `fast` model from 5.16 to 3.45 % against the reference,
+/// at 1.02× OpenSim Millard's cost (`docs/rom/steps/tendon_bed.txt`,
+/// `docs/bench/millard-rom-tendon-bed.txt`; 5.22 → 3.54 % at 0.9× with the file trained
+/// before the tendon's bed, `docs/bench/millard-rom-fast-qs-tol.txt`). It is not
 /// `fast`'s setting either: a release is a jump between two quasi-static equilibria that
 /// no shorter step makes smaller, so the control repeats its hard solve at ever shorter
-/// steps, and the stability map's (`myofem envelope`) hardest `fast` step goes from 51 /
-/// 59 / 69 to 445 / 436 / 528 factorisations at 1 / 10 / 20 ms, and the whole map takes
+/// steps, and the stability map's (`myofem envelope`, off the tendon's bed) hardest `fast`
+/// step goes from 51 / 59 / 69 to 445 / 436 / 528 factorisations at 1 / 10 / 20 ms, and the whole map takes
 /// ten times the factorisations (`docs/envelope/fast-step-tol-0.3/README.md`, which also
 /// gives the variants measured and not kept). An importer that wants the accuracy sets
 /// `time.tolerance`.
