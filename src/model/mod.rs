@@ -138,10 +138,8 @@ impl Muscle {
             x_end: ta.apo_end_x_mm,
             y_bed: -ta.central_apo_thickness_mm / 2.0,
         };
-        confine(&mut prescribed, &mesh, walls, cfg.geometry.confinement);
-        if cfg.geometry.tendon_bed {
-            bed(&mut prescribed, &mesh, walls);
-        }
+        let g = &cfg.geometry;
+        confine(&mut prescribed, &mesh, walls, g.confinement, g.tendon_bed);
         let compartments = mesh.compartments.clone();
         let mut sys = FeSystem::new(mesh, &cfg.materials, &prescribed)
             .map_err(|e| ModelError::InvalidParameter(e.to_string()))?;
@@ -1053,24 +1051,17 @@ struct Walls {
     y_bed: f64,
 }
 
-/// Marks the depth y of the free tendon's deep-face nodes (beyond the end of the central
-/// aponeurosis) as held: the tendon's bed ([`crate::ta::TaParams::tendon_bed`]).
-fn bed(prescribed: &mut [bool], mesh: &crate::mesh::Mesh, w: Walls) {
-    let eps = 1e-6;
-    for (nd, x) in mesh.nodes.iter().enumerate() {
-        if x[0] > w.x_end + eps && x[1] <= w.y_bed + eps {
-            prescribed[3 * nd + 1] = true;
-        }
-    }
-}
-
-/// Marks the displacement components the sliding walls of `c` hold (see
-/// [`Confinement`]): y on the superficial face, z on the two sides, for the belly's nodes
-/// only (x up to the end of the central aponeurosis).
-fn confine(prescribed: &mut [bool], mesh: &crate::mesh::Mesh, w: Walls, c: Confinement) {
+/// Marks the displacement components the sliding walls hold: those of `c` (see
+/// [`Confinement`]), y on the superficial face and z on the two sides, for the belly's
+/// nodes (x up to the end of the central aponeurosis); and with `bed` y on the free
+/// tendon's deep face beyond it ([`crate::ta::TaParams::tendon_bed`]).
+fn confine(prescribed: &mut [bool], mesh: &crate::mesh::Mesh, w: Walls, c: Confinement, bed: bool) {
     let eps = 1e-6;
     for (nd, x) in mesh.nodes.iter().enumerate() {
         if x[0] > w.x_end + eps {
+            if bed && x[1] <= w.y_bed + eps {
+                prescribed[3 * nd + 1] = true;
+            }
             continue;
         }
         if matches!(c, Confinement::Fascia | Confinement::Compartment) && x[1] >= w.y_top - eps {
