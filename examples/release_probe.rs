@@ -14,7 +14,10 @@
 //! false); `--residual-ls` Newton's line search on ‖R‖ instead of the step's
 //! potential (the earlier method); `--consistent-tangent` the tangent's initial-stress
 //! term at each trial point's own pressure (the method before
-//! `Simulation::frozen_geometric_pressure`).
+//! `Simulation::frozen_geometric_pressure`); `--start-pressure` the start's pressure on
+//! steps without inertia too (the method before
+//! `Simulation::linearised_geometric_pressure`); `--level N` the mesh level,
+//! `--quasi-static` and `--houbolt` the integrator, in place of the preset's.
 use myofem::model::{ModelConfig, Muscle};
 use myofem::params::Fidelity;
 
@@ -44,6 +47,15 @@ fn main() {
     );
     let continuation = !args.iter().any(|a| a == "--no-continuation");
     let mut cfg = ModelConfig::preset(f);
+    if let Some(i) = args.iter().position(|a| a == "--level") {
+        cfg.mesh_level = args[i + 1].parse().expect("--level: 0..3");
+    }
+    if args.iter().any(|a| a == "--quasi-static") {
+        cfg.time.integrator = myofem::params::IntegratorKind::QuasiStatic;
+    }
+    if args.iter().any(|a| a == "--houbolt") {
+        cfg.time.integrator = myofem::params::IntegratorKind::Houbolt;
+    }
     if let Some(i) = args.iter().position(|a| a == "--max-step") {
         cfg.time.max_step = args[i + 1].parse().expect("--max-step: seconds");
     }
@@ -79,6 +91,9 @@ fn main() {
     }
     if args.iter().any(|a| a == "--consistent-tangent") {
         m.set_frozen_geometric_pressure(false);
+    }
+    if args.iter().any(|a| a == "--start-pressure") {
+        m.set_linearised_geometric_pressure(false);
     }
     if args.iter().any(|a| a == "--no-passive-start") {
         m.set_passive_starts(false);

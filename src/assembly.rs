@@ -410,6 +410,35 @@ impl FeSystem {
         self.geometric_pressure = Some(p);
     }
 
+    /// Sets the pressure of the tangent's initial-stress term to each element's pressure
+    /// at `to` as the linearisation at `from` predicts it (all dofs),
+    ///
+    /// ```text
+    /// p_e = λ_e + κ_e (Θ_e(from) + Θ_e′(from)·(to − from) − 1),
+    /// ```
+    ///
+    /// for the evaluations until [`FeSystem::release_geometric_pressure`]: the pressure at
+    /// `to` without the second-order part of the volume change from `from` (see
+    /// `Simulation::solve_from`). With `to = from` it is the consistent pressure at `from`;
+    /// it differs from the pressure at `to` by O(‖to − from‖²). An element whose
+    /// deformation gradient is singular at `from` takes its pressure at `to`.
+    pub fn linearise_geometric_pressure(&mut self, from: &[f64], to: &[f64]) {
+        let p = (0..self.mesh.hexes.len())
+            .map(|e| {
+                let x = self.element_x(e, from);
+                let y = self.element_x(e, to);
+                let dx: [[f64; 3]; 8] =
+                    std::array::from_fn(|a| std::array::from_fn(|i| y[a][i] - x[a][i]));
+                let theta = match self.refs[e].volume_ratio_and_derivative(&x, &dx) {
+                    Some((t, dt)) => t + dt,
+                    None => self.refs[e].volume_ratio(&y),
+                };
+                self.vol[e].pressure(theta, self.lambda[e])
+            })
+            .collect();
+        self.geometric_pressure = Some(p);
+    }
+
     /// Back to the consistent tangent (each element's current pressure).
     pub fn release_geometric_pressure(&mut self) {
         self.geometric_pressure = None;

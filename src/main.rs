@@ -61,8 +61,8 @@ commands:
                        and, with .venv present, DIR/convergence.png (default DIR:
                        docs/convergence)
   envelope [--presets fast,default,reference] [--reduced P,..] [--tiny P,..] [--no-continuation]
-           [--residual-search] [--fibre-damping B] [--step-tol MM] [--random-steps N (2000)]
-           [--seed S] [--out DIR]
+           [--residual-search] [--start-pressure] [--fibre-damping B] [--step-tol MM]
+           [--random-steps N (2000)] [--seed S] [--out DIR]
                        stability map: one step with an activation change (0 → a, a → 0,
                        0.9 → 0.1) over lengths, MTU velocities −1…1 m/s and steps 1–20 ms,
                        per preset (those in --reduced, default: default, on a smaller
@@ -72,6 +72,8 @@ commands:
                        results/envelope); --no-continuation measures the method without
                        the within-step relaxation and continuation, --residual-search
                        with Newton's line search on |R| on every step (the earlier one),
+                       --start-pressure with the start's geometric pressure in the
+                       tangent on steps without inertia too (the earlier method),
                        --fibre-damping with materials.fibre_damping = B on the presets,
                        --step-tol with time.tolerance = MM (error-controlled steps)
   train-rom [MODEL OPTIONS] [--trajectories N (4)] [--duration S (1.5)] [--seed S]
@@ -582,6 +584,7 @@ fn envelope(args: &[String]) -> CliResult<()> {
             "--tiny" => tiny = list(val()?)?,
             "--no-continuation" => continuation = false,
             "--residual-search" => potential_search = false,
+            "--start-pressure" => edits.start_pressure = true,
             "--fibre-damping" => {
                 edits.fibre_damping = Some(
                     val()?

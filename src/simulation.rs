@@ -186,6 +186,11 @@ pub struct Simulation {
     /// starts from until an iterate is as well balanced (see [`Simulation::solve_from`];
     /// `true` unless switched off to measure the consistent tangent, the method before).
     pub frozen_geometric_pressure: bool,
+    /// Whether, on steps without inertia, the tangent at an iterate less balanced than the
+    /// start takes the pressure linearised from the last tangent's point instead of the
+    /// start's (see [`Simulation::solve_from`]; `true` unless switched off to measure the
+    /// start's pressure, the method before).
+    pub linearised_geometric_pressure: bool,
     /// Whether an interval whose activation jumps (by more than [`ACTIVATION_JUMP`] on
     /// some line) takes its first fixed Houbolt step as two halves (`true` unless
     /// switched off to measure without).
@@ -348,6 +353,10 @@ struct StepProblem<'a> {
     balanced: Option<f64>,
     /// The last observed iterate was that balanced: the next tangent takes its pressure.
     refreeze: bool,
+    /// On steps without inertia ([`Simulation::linearises_geometric_pressure`]): the point
+    /// the last tangent was factorised at (all dofs; the start before the first), from
+    /// which the next tangent's pressure is linearised when it is not balanced.
+    linearised_from: Option<Vec<f64>>,
 }
 
 impl StepProblem<'_> {
@@ -393,6 +402,11 @@ impl Problem for StepProblem<'_> {
         self.scatter(u);
         if self.refreeze && self.sys.geometric_pressure.is_some() {
             self.sys.freeze_geometric_pressure(&self.full);
+        } else if let Some(from) = self.linearised_from.as_ref() {
+            self.sys.linearise_geometric_pressure(from, &self.full);
+        }
+        if let Some(from) = self.linearised_from.as_mut() {
+            from.clone_from(&self.full);
         }
         self.sys
             .evaluate(&self.full, self.load, r, true, None)
@@ -449,6 +463,7 @@ impl Simulation {
             continuation_stages: 12,
             pseudo_transient: PTC_BETA,
             frozen_geometric_pressure: true,
+            linearised_geometric_pressure: true,
             halve_at_jumps: true,
             passive: Vec::new(),
             passive_starts: true,
@@ -1256,6 +1271,29 @@ impl Simulation {
     /// factorisations, 0 → 0.5 at +1 m/s in 1 ms 209 → 7, 0.9 → 0.1 at +0.3 m/s 45 → 5, a
     /// held step at 0.3 m/s 6 → 3.
     ///
+    /// On steps without inertia ([`Simulation::linearised_geometric_pressure`]) the
+    /// tangent at an iterate less balanced than the start takes instead the pressure
+    /// linearised from the point the last tangent was factorised at
+    /// ([`FeSystem::linearise_geometric_pressure`]): that point's pressure plus κ Θ′·Δu,
+    /// what the last linear solve predicted, without the second-order volume error. Why:
+    /// without inertia the step ends on the new equilibrium, and after an activation
+    /// change the pressure there differs from the start's by the order of the active
+    /// stress released or added. With the start's pressure the tangent is off by that
+    /// much, and the iteration converged only linearly (`fast`, 1 → 0 at 285 mm, −0.3 m/s,
+    /// 10 ms: ‖R‖ falling by about 0.6 per iteration, 17 factorisations) or wandered
+    /// (0.9 → 0.1 at 304 mm, +1 m/s, 1 ms: solved from a kept passive equilibrium, 17).
+    /// Linearised: 7 and 8, both direct; over the `fast` map (`myofem envelope --presets
+    /// fast`) 3 949 → 3 179 factorisations inside the ranges, every case direct. With
+    /// inertia (Houbolt, and the relaxation's pseudo-inertia) the step's motion is bounded
+    /// and the start's pressure is the better guess: linearised there, the `default` map
+    /// went from 2 cut-backs to 64 and the `reference` map from 1 to 4. The split is the
+    /// integrator's, not the mesh's: `release_probe default … --quasi-static` gains
+    /// (0.9 → 0.1 at 304 mm, +1 m/s, 1 ms: 96 → 10; 0 → 1 at 340 mm, 10 ms: 83 → 18), and
+    /// `release_probe fast … --houbolt` loses (1 → 0 at 318 mm, 10 ms: 11 → 52).
+    /// Accumulating only the first-order increments from the start, instead of starting
+    /// again from each tangent's own point, was far worse (17 → 91 on the first case): it
+    /// never corrects the path's second-order errors.
+    ///
     /// Why: an activation jump moves the central aponeurosis a millimetre or more within
     /// one 3.3 ms step, and the full Newton step that gets there linearises the volume of
     /// the thin superficial aponeurosis (κ = 3·10⁵ MPa). At the trial point its
@@ -1285,6 +1323,16 @@ impl Simulation {
     /// time steps (a fibre rate: Houbolt, quasi-static) unless switched off.
     fn freezes_geometric_pressure(&self, load: &Load) -> bool {
         self.frozen_geometric_pressure && load.rate.is_some()
+    }
+
+    /// Whether the solves of a step under `load` linearise the geometric pressure from the
+    /// last tangent's point instead of keeping the start's (see
+    /// [`Simulation::solve_from`]): on steps that freeze it and have no inertia, real or
+    /// the relaxation's pseudo-inertia.
+    fn linearises_geometric_pressure(&self, load: &Load) -> bool {
+        self.freezes_geometric_pressure(load)
+            && self.linearised_geometric_pressure
+            && load.inertia.is_none()
     }
 
     /// [`Simulation::solve_from`] with the geometric pressure frozen or not.
@@ -1350,6 +1398,7 @@ impl Simulation {
         let solver = self.solver;
         let max_updates = if volume { self.max_volume_updates } else { 0 };
         let vol_tol = self.volume_tol;
+        let linearised = self.linearises_geometric_pressure(load);
         let mut prob = StepProblem {
             sys: &mut self.sys,
             chol: &mut self.chol,
@@ -1361,6 +1410,7 @@ impl Simulation {
             offset,
             balanced,
             refreeze: false,
+            linearised_from: linearised.then(|| start.to_vec()),
         };
         for round in 0..=max_updates {
             let stats = match solver {
@@ -1414,6 +1464,9 @@ impl Simulation {
                 prob.sys.freeze_geometric_pressure(&prob.full);
                 prob.balanced = None;
                 prob.refreeze = false;
+                if let Some(from) = prob.linearised_from.as_mut() {
+                    from.clone_from(&prob.full);
+                }
             }
         }
         prob.scatter(&u_free);

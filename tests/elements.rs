@@ -604,3 +604,85 @@ fn parallel_assembly_is_bit_identical_to_serial() {
         .zip(&sys.values)
         .all(|(a, b)| a.to_bits() == b.to_bits()));
 }
+
+/// Θ′(x)·dx of `Hex8Ref::volume_ratio_and_derivative` against central differences of Θ
+/// along dx, on a distorted element.
+#[test]
+fn the_volume_ratios_derivative_matches_central_differences() {
+    let mut rng = Rng(23);
+    let X = distorted_hex(&mut rng);
+    let r = Hex8Ref::new(&X).unwrap();
+    let x: [[f64; 3]; 8] =
+        std::array::from_fn(|a| std::array::from_fn(|i| X[a][i] * 1.05 + 0.1 * rng.symmetric()));
+    let dx: [[f64; 3]; 8] = std::array::from_fn(|_| std::array::from_fn(|_| rng.symmetric()));
+    let (theta, dtheta) = r.volume_ratio_and_derivative(&x, &dx).unwrap();
+    assert!((theta - r.volume_ratio(&x)).abs() < 1e-14);
+    let h = 1e-6;
+    let at = |s: f64| {
+        let y: [[f64; 3]; 8] =
+            std::array::from_fn(|a| std::array::from_fn(|i| x[a][i] + s * dx[a][i]));
+        r.volume_ratio(&y)
+    };
+    let fd = (at(h) - at(-h)) / (2.0 * h);
+    assert!(dtheta.abs() > 1e-2, "a trivial direction: dΘ = {dtheta}");
+    assert!(
+        (fd - dtheta).abs() < 1e-7 * (1.0 + dtheta.abs()),
+        "dΘ = {dtheta} against {fd} by differences"
+    );
+}
+
+/// `FeSystem::linearise_geometric_pressure(from, to)` is the pressure at `to` without
+/// the second-order part of the volume change from `from`: at `to = from` each element's
+/// own pressure; along u + ε d its gap to the pressure at `to` falls fourfold when ε
+/// halves, while its gap to the pressure at `from` (the start's, the frozen one) falls
+/// only twofold.
+#[test]
+fn the_linearised_geometric_pressure_is_the_pressure_less_its_second_order_part() {
+    let mesh = Mesh::block([3, 2, 2], [30.0, 20.0, 15.0], Tissue::Muscle);
+    let m = mask(&mesh, &[("x0", &[0, 1, 2])]);
+    let mut sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
+    let mut rng = Rng(5);
+    let n = 3 * sys.mesh.nodes.len();
+    let u: Vec<f64> = (0..n)
+        .map(|d| if m[d] { 0.0 } else { 0.5 * rng.symmetric() })
+        .collect();
+    let d: Vec<f64> = (0..n)
+        .map(|i| if m[i] { 0.0 } else { rng.symmetric() })
+        .collect();
+    let pressure_at = |sys: &mut FeSystem, v: &[f64]| {
+        sys.freeze_geometric_pressure(v);
+        sys.geometric_pressure.take().unwrap()
+    };
+    let linearised = |sys: &mut FeSystem, from: &[f64], to: &[f64]| {
+        sys.linearise_geometric_pressure(from, to);
+        sys.geometric_pressure.take().unwrap()
+    };
+    let gap = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |g, (x, y)| g.max((x - y).abs()))
+    };
+    let own = pressure_at(&mut sys, &u);
+    assert!(gap(&linearised(&mut sys, &u, &u), &own) < 1e-9);
+    let step = |eps: f64| -> Vec<f64> { u.iter().zip(&d).map(|(a, b)| a + eps * b).collect() };
+    let gaps = |sys: &mut FeSystem, eps: f64| {
+        let to = step(eps);
+        let lin = linearised(sys, &u, &to);
+        (gap(&lin, &pressure_at(sys, &to)), gap(&lin, &own))
+    };
+    let (second, first) = gaps(&mut sys, 0.02);
+    let (second_half, first_half) = gaps(&mut sys, 0.01);
+    assert!(
+        second > 0.0 && second < 0.1 * first,
+        "{second} against {first}"
+    );
+    let (r2, r1) = (second / second_half, first / first_half);
+    assert!(
+        (3.6..4.4).contains(&r2),
+        "second-order gap fell {r2}× on halving ε"
+    );
+    assert!(
+        (1.8..2.2).contains(&r1),
+        "first-order gap fell {r1}× on halving ε"
+    );
+}

@@ -811,8 +811,10 @@ fn fast_unconfined() -> ModelConfig {
 /// on the unconfined model, with the consistent tangent: without the passive start every
 /// method fails at every step size a halving master tries (the measured dead ends of the
 /// envelope map); with it the step converges within the step onto the passive force of
-/// the new length. With the start's geometric pressure in the tangent (the default) the
-/// same releases converge within the step as well.
+/// the new length. With the start's geometric pressure in the tangent the same releases
+/// converge within the step as well. (With the pressure linearised from the last tangent,
+/// the default, the release at −0.05 m/s converges directly, in 6 factorisations, onto
+/// another of this unsupported model's passive equilibria: −12.4 N against −8.6 N.)
 #[test]
 fn a_release_on_the_slack_tendon_is_solved_from_the_kept_passive_equilibrium() {
     let cfg = fast_unconfined();
@@ -835,7 +837,13 @@ fn a_release_on_the_slack_tendon_is_solved_from_the_kept_passive_equilibrium() {
     for v in [-0.05, 0.0, 0.05] {
         let rep = release_in_one_step(&cfg, |m| m.set_frozen_geometric_pressure(false), 1.0, l, v);
         assert!(rep.passive_start >= 1, "{rep:?}");
-        release_in_one_step(&cfg, |_| {}, 1.0, l, v);
+        release_in_one_step(
+            &cfg,
+            |m| m.set_linearised_geometric_pressure(false),
+            1.0,
+            l,
+            v,
+        );
     }
 }
 
@@ -849,31 +857,62 @@ fn fast_unsupported_tendon() -> ModelConfig {
 
 /// The dearest release of the `fast` map inside the declared ranges with the free tendon
 /// off its bed (1 → 0 at 285 mm while the MTU shortens at 1 m/s, one 1 ms step; `myofem
-/// envelope --presets fast`, docs/envelope/without-tendon-bed/): the nearest kept passive
-/// equilibrium is 6 mm away (the lead-in's start), its direct solve fails, and the walk
-/// from it doubles a stage after one solved in few iterations (`WALK_GROW_ITERATIONS`,
-/// `src/simulation.rs`): within the step, onto the passive force of the new length (the
-/// slack muscle pushes on its buckled tendon), in at most 60 factorisations (51
-/// measured; 69 in fixed stages of 0.5 mm).
+/// envelope --presets fast`, docs/envelope/without-tendon-bed/), where the slack muscle
+/// has two passive equilibria: the buckled band's and the straight band's.
+/// - With the start's geometric pressure in the tangent (the method the walk was built
+///   for: `set_linearised_geometric_pressure(false)`) the direct solve fails, and the
+///   nearest kept passive equilibrium is 6 mm away (the lead-in's start). The walk from it
+///   doubles a stage after one solved in few iterations (`WALK_GROW_ITERATIONS`,
+///   `src/simulation.rs`): within the step, onto the passive force of the new length from
+///   an independent initialisation (the buckled band), in at most 60 factorisations (51
+///   measured; 69 in fixed stages of 0.5 mm).
+/// - With the pressure linearised from the last tangent (the default) the direct solve
+///   converges (8 measured), onto the straight band's equilibrium: the passive force on
+///   the tendon's bed, where the band cannot buckle.
 #[test]
 fn the_walk_from_a_distant_passive_equilibrium_grows_its_stages() {
     let cfg = fast_unsupported_tendon();
     let (l, v, h) = (0.285, -1.0, 0.001);
-    let mut m = muscle(&cfg);
-    let t = cli::envelope::lead_in(&mut m, l, v, 1.0).expect("moving active state");
-    let r = m.step(t, h, &inputs(&m, l, v, 0.0));
-    assert!(r.is_ok(), "{r:?}");
-    let rep = m.last_report().clone();
-    println!("{rep:?}");
-    assert_eq!(rep.cutbacks, 0, "{rep:?}");
+    let passive = |cfg: &ModelConfig| {
+        let mut p = muscle(cfg);
+        p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
+        p.tendon_force()
+    };
+    let release = |linearised: bool| {
+        let mut m = muscle(&cfg);
+        m.set_linearised_geometric_pressure(linearised);
+        let t = cli::envelope::lead_in(&mut m, l, v, 1.0).expect("moving active state");
+        let r = m.step(t, h, &inputs(&m, l, v, 0.0));
+        assert!(r.is_ok(), "{r:?}");
+        let rep = m.last_report().clone();
+        println!(
+            "linearised {linearised}: {:.3} N, {rep:?}",
+            m.tendon_force()
+        );
+        assert_eq!(rep.cutbacks, 0, "{rep:?}");
+        (m.tendon_force(), rep)
+    };
+    let near = |a: f64, b: f64| (a - b).abs() <= 1e-3 * b.abs() + 0.05;
+
+    let (walked, rep) = release(false);
     assert!(rep.passive_start >= 1, "{rep:?}");
     assert!(rep.factorizations <= 60, "{rep:?}");
-    let mut p = muscle(&cfg);
-    p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
-    let (released, passive) = (m.tendon_force(), p.tendon_force());
+    let buckled = passive(&cfg);
     assert!(
-        (released - passive).abs() <= 1e-3 * passive.abs() + 0.05,
-        "released {released} N against passive {passive} N"
+        near(walked, buckled),
+        "walked to {walked} N against passive {buckled} N"
+    );
+
+    let (direct, rep) = release(true);
+    assert_eq!((rep.passive_start, rep.pseudo_transient), (0, 0), "{rep:?}");
+    let straight = passive(&ModelConfig::preset(myofem::params::Fidelity::Fast));
+    assert!(
+        near(direct, straight),
+        "{direct} N against {straight} N on the bed"
+    );
+    assert!(
+        straight < buckled - 1.0,
+        "straight {straight} N, buckled {buckled} N"
     );
 }
 
@@ -1067,6 +1106,38 @@ fn a_newton_direction_grown_a_thousandfold_is_recomputed_from_the_consistent_tan
         (force - consistent).abs() < 1e-3,
         "{force} N against {consistent} N"
     );
+}
+
+/// Two hard `fast` (quasi-static) steps of the stability map, each one 1 → 0 or
+/// 0.9 → 0.1 step while the MTU moves: at 285 mm shortening at 0.3 m/s over 10 ms, and at
+/// 304 mm lengthening at 1 m/s over 1 ms. Without inertia the new equilibrium's pressure
+/// differs from the start's by the released active stress, and with the start's pressure
+/// in the tangent the first converged only linearly (17 factorisations) and the second
+/// wandered and was solved from a kept passive equilibrium (17). With the pressure
+/// linearised from the last tangent's point (`Simulation::linearised_geometric_pressure`,
+/// the default) each converges directly within 5× a held-activation step from the same
+/// moving state, onto the state the start's pressure reaches.
+#[test]
+fn a_quasi_static_release_converges_directly_with_the_pressure_linearised_from_the_last_tangent() {
+    let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
+    for (lvh, a) in [
+        ((0.285, -0.3, 0.01), (1.0, 0.0)),
+        ((0.304, 1.0, 0.001), (0.9, 0.1)),
+    ] {
+        let (ordinary, _, _) = one_step(&cfg, lvh, (a.0, a.0), |_| {});
+        let (hard, rep, force) = one_step(&cfg, lvh, a, |_| {});
+        let (before, _, start) =
+            one_step(&cfg, lvh, a, |m| m.set_linearised_geometric_pressure(false));
+        println!(
+            "{lvh:?} {a:?}: {hard} factorisations, held {ordinary}, start's pressure \
+             {before}; {force:.4} N ({start:.4} N): {rep:?}"
+        );
+        assert_direct_within_5x(&rep, hard, ordinary);
+        assert!(
+            (force - start).abs() < 1e-3,
+            "{force} N against {start} N with the start's pressure"
+        );
+    }
 }
 
 /// The reported release in one step of `fast` (on the unconfined model, where it needs a

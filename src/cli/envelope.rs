@@ -220,6 +220,9 @@ pub struct Edits {
     pub fibre_damping: Option<f64>,
     /// `time.tolerance`, the local error tolerance of the internal steps (mm).
     pub step_tol: Option<f64>,
+    /// Steps without inertia keep the start's geometric pressure in the tangent (the
+    /// method before `Simulation::linearised_geometric_pressure`).
+    pub start_pressure: bool,
 }
 
 /// Runs the grid on one preset. With `continuation = false` the within-step
@@ -243,6 +246,9 @@ pub fn sweep(
         cfg.time.tolerance = t;
     }
     let mut m = Muscle::new(&cfg)?;
+    if edits.start_pressure {
+        m.set_linearised_geometric_pressure(false);
+    }
     if !potential_search {
         m.set_energy_line_search(false);
     }
@@ -536,13 +542,19 @@ pub fn render(rows: &[CaseRow]) -> String {
     for p in &presets {
         let rs: Vec<CaseRow> = rows.iter().filter(|r| r.preset == *p).cloned().collect();
         for c in costs(&rs) {
+            // No case inside the ranges needed a remedy: no median to give.
+            let hard_med = if c.hard_median_factorizations.is_nan() {
+                "none".to_string()
+            } else {
+                format!("{:.1}", c.hard_median_factorizations)
+            };
             s += &format!(
-                "{:<10} {:>6.0} {:>9.1} {:>10.2} {:>9.1} {:>9.2} {:>6.1} {:>9} {:>10.2} {:>7.1}  {}\n",
+                "{:<10} {:>6.0} {:>9.1} {:>10.2} {:>9} {:>9.2} {:>6.1} {:>9} {:>10.2} {:>7.1}  {}\n",
                 p,
                 c.step_s * 1e3,
                 c.ordinary_factorizations,
                 c.ordinary_wall_s * 1e3,
-                c.hard_median_factorizations,
+                hard_med,
                 c.ratio_median,
                 c.ratio_p90,
                 c.hardest_factorizations,

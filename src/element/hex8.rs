@@ -152,6 +152,25 @@ impl Hex8Ref {
         }
         v / self.volume
     }
+
+    /// Θ at the nodal positions `x` and its derivative along the nodal displacement
+    /// `dx`: dΘ = Σ_q J_q tr(F_q⁻¹ dF_q) w_q / V_e, dF_q = Σ_a dx_a ⊗ ∂N_a/∂X.
+    pub fn volume_ratio_and_derivative(
+        &self,
+        x: &[[f64; 3]; 8],
+        dx: &[[f64; 3]; 8],
+    ) -> Option<(f64, f64)> {
+        let (mut v, mut dv) = (0.0, 0.0);
+        for q in 0..8 {
+            let F = self.deformation_gradient(q, x);
+            let dF = self.deformation_gradient(q, dx);
+            let J = F.determinant();
+            let Finv = F.try_inverse()?;
+            v += J * self.w[q];
+            dv += J * (Finv * dF).trace() * self.w[q];
+        }
+        Some((v / self.volume, dv / self.volume))
+    }
 }
 
 /// Output of one element evaluation.

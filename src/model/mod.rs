@@ -237,6 +237,17 @@ impl Muscle {
         self.sim.frozen_geometric_pressure = on;
     }
 
+    /// Whether, on steps without inertia, Newton's tangent takes the geometric pressure
+    /// linearised from the last tangent's point instead of the start's (see
+    /// `Simulation::linearised_geometric_pressure`; on unless switched off, which the
+    /// envelope tool and `release_probe` compare against). Converged states are the same
+    /// either way. The cached initial equilibria are dropped.
+    pub fn set_linearised_geometric_pressure(&mut self, on: bool) {
+        self.init_cache.clear();
+        self.cache = None;
+        self.sim.linearised_geometric_pressure = on;
+    }
+
     /// Whether a communication step whose activation jumps takes its first fixed Houbolt
     /// step as two halves (see `Simulation::halve_at_jumps`; on unless switched off, to
     /// measure without). The cached initial equilibria are dropped.
