@@ -274,7 +274,8 @@ pub(crate) const DIVERGED_AFTER: usize = 4;
 /// (the dearest `default` release, 1 → 0 at 318 mm isometric, 10 ms: |R| 38, 4·10⁴,
 /// 4.7·10⁴, 4.1·10⁴, 2.7·10², converged at the 6th), which the rule of 4 gave up, cut
 /// back and relaxed: 57 factorisations against 16 with 5 or 6 (`release_probe default 1
-/// 0 0 0.01 0.318`). The reduced model keeps 4 (its tangent has no such term).
+/// 0 0 0.01 0.318`). The reduced model keeps 4 (its tangent has no such term). An
+/// attempt still contracting by then is kept going (`contracting`, `src/solver/nonlinear.rs`).
 const FROZEN_SHORTER_AFTER: usize = 6;
 /// The gain in ‖R‖ a [`Remedies::Shorter`] attempt must show after [`DIVERGED_AFTER`]
 /// iterations (see there).
@@ -415,18 +416,6 @@ impl Problem for StepProblem<'_> {
         self.chol
             .factorize(&self.sys.values)
             .map_err(|_| EvalError::Singular)
-    }
-    /// With the geometric pressure frozen at an earlier iterate's (`refreeze` false), the
-    /// tangent at `u` with `u`'s own pressure: the consistent one. Later tangents keep
-    /// that pressure until an iterate is as well balanced as the start, as after any
-    /// balanced iterate.
-    fn refactorize_consistent(&mut self, u: &[f64], r: &mut [f64]) -> Result<bool, EvalError> {
-        if self.sys.geometric_pressure.is_none() || self.refreeze {
-            return Ok(false);
-        }
-        self.refreeze = true;
-        self.residual_and_factorize(u, r)?;
-        Ok(true)
     }
     fn solve(&mut self, rhs: &mut [f64]) {
         self.chol.solve(rhs);

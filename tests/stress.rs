@@ -1080,40 +1080,14 @@ fn a_release_on_the_slack_tendon_on_its_bed_converges_directly() {
     );
 }
 
-/// Activation 0 → 0.5 at 304 mm while the MTU lengthens at 1 m/s, one 10 ms `fast` step:
-/// with the start's geometric pressure in the tangent the fourth Newton direction is
-/// 127 mm after 0.037 mm, a near-singular mode the non-monotone line search would take
-/// (and the relaxation then had to finish the step: 33 factorisations). Recomputed from the
-/// consistent tangent (`DIRECTION_GROWTH`, `src/solver/nonlinear.rs`) the direct solve
-/// converges: no relaxation, no continuation, within 5× a held-activation step from the
-/// same moving state (11 against 5 measured), onto the equilibrium the consistent tangent
-/// reaches throughout (with its remedies, 63 factorisations).
-#[test]
-fn a_newton_direction_grown_a_thousandfold_is_recomputed_from_the_consistent_tangent() {
-    let cfg = ModelConfig::preset(myofem::params::Fidelity::Fast);
-    let lvh = (0.304, 1.0, 0.01);
-    let (ordinary, _, _) = one_step(&cfg, lvh, (0.0, 0.0), |_| {});
-    let (hard, rep, force) = one_step(&cfg, lvh, (0.0, 0.5), |_| {});
-    let (_, _, consistent) = one_step(&cfg, lvh, (0.0, 0.5), |m| {
-        m.set_frozen_geometric_pressure(false)
-    });
-    println!(
-        "rise {hard} factorisations, held {ordinary}, {force:.4} N ({consistent:.4} N \
-         consistent): {rep:?}"
-    );
-    assert_direct_within_5x(&rep, hard, ordinary);
-    assert!(
-        (force - consistent).abs() < 1e-3,
-        "{force} N against {consistent} N"
-    );
-}
-
-/// Two hard `fast` (quasi-static) steps of the stability map, each one 1 → 0 or
-/// 0.9 → 0.1 step while the MTU moves: at 285 mm shortening at 0.3 m/s over 10 ms, and at
-/// 304 mm lengthening at 1 m/s over 1 ms. Without inertia the new equilibrium's pressure
-/// differs from the start's by the released active stress, and with the start's pressure
-/// in the tangent the first converged only linearly (17 factorisations) and the second
-/// wandered and was solved from a kept passive equilibrium (17). With the pressure
+/// Three hard `fast` (quasi-static) steps of the stability map, each one activation change
+/// while the MTU moves: 1 → 0 at 285 mm shortening at 0.3 m/s over 10 ms, 0.9 → 0.1 at
+/// 304 mm lengthening at 1 m/s over 1 ms, and 0 → 0.5 there over 10 ms. Without inertia
+/// the new equilibrium's pressure differs from the start's by the active stress released
+/// or added, and with the start's pressure in the tangent the first converged only
+/// linearly (17 factorisations), the second wandered and was solved from a kept passive
+/// equilibrium (17), and the third took a 127 mm Newton direction along a nearly singular
+/// mode of that tangent and was relaxed (33). With the pressure
 /// linearised from the last tangent's point (`Simulation::linearised_geometric_pressure`,
 /// the default) each converges directly within 5× a held-activation step from the same
 /// moving state, onto the state the start's pressure reaches.
@@ -1123,6 +1097,7 @@ fn a_quasi_static_release_converges_directly_with_the_pressure_linearised_from_t
     for (lvh, a) in [
         ((0.285, -0.3, 0.01), (1.0, 0.0)),
         ((0.304, 1.0, 0.001), (0.9, 0.1)),
+        ((0.304, 1.0, 0.01), (0.0, 0.5)),
     ] {
         let (ordinary, _, _) = one_step(&cfg, lvh, (a.0, a.0), |_| {});
         let (hard, rep, force) = one_step(&cfg, lvh, a, |_| {});
@@ -1138,6 +1113,23 @@ fn a_quasi_static_release_converges_directly_with_the_pressure_linearised_from_t
             "{force} N against {start} N with the start's pressure"
         );
     }
+}
+
+/// A `default` (Houbolt) release, 1 → 0 at 340 mm isometric in one 10 ms step: the
+/// second attempt of its first internal step comes down from the trial point's spike only
+/// linearly and is still above its start after 6 iterations, the rule for giving up an
+/// attempt that a shorter step can retry. It was given up and cut back (40
+/// factorisations); kept going while it contracts (`contracting`,
+/// `src/solver/nonlinear.rs`) it converges directly, with no cut-back, within 5× the held
+/// step from the same ringing state (27 against 22 measured).
+#[test]
+fn a_linearly_converging_houbolt_release_is_kept_going_not_cut_back() {
+    let cfg = ModelConfig::preset(myofem::params::Fidelity::Default);
+    let lvh = (0.34, 0.0, 0.01);
+    let (ordinary, _, _) = one_step(&cfg, lvh, (1.0, 1.0), |_| {});
+    let (hard, rep, force) = one_step(&cfg, lvh, (1.0, 0.0), |_| {});
+    println!("{hard} factorisations, held {ordinary}, {force:.3} N: {rep:?}");
+    assert_direct_within_5x(&rep, hard, ordinary);
 }
 
 /// The reported release in one step of `fast` (on the unconfined model, where it needs a

@@ -14,13 +14,6 @@ pub trait Problem {
     fn solve(&mut self, rhs: &mut [f64]);
     /// Called with ‖R‖ after every iteration (diagnostics; default: ignored).
     fn observe(&mut self, _residual: f64) {}
-    /// Re-factorises the consistent Jacobian at `u` (its residual into `r`) when the last
-    /// factorisation was of a modified one, and says whether it did (default: there is
-    /// no modified one). Newton calls it when a direction grows by more than
-    /// [`DIRECTION_GROWTH`].
-    fn refactorize_consistent(&mut self, _u: &[f64], _r: &mut [f64]) -> Result<bool, EvalError> {
-        Ok(false)
-    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -81,6 +74,8 @@ pub struct Settings {
     /// Give up (`NoConvergence`) when ‖R‖ is still above ‖R₀‖/10 after this many
     /// iterations: an iteration that has not gained an order of magnitude by then is
     /// wandering, and the caller has a better remedy (continuation) than more iterations.
+    /// Not while the iteration is contracting fast enough to get there within
+    /// `max_iterations` ([`contracting`]): that one is converging, if linearly.
     pub diverged_after: usize,
     /// The gain in ‖R‖ that [`Settings::diverged_after`] asks for: given up when ‖R‖ is
     /// still above ‖R₀‖ / `diverged_gain` (10: an order of magnitude; 1: no net progress).
@@ -143,22 +138,6 @@ fn newton_direction<P: Problem>(p: &mut P, r: &[f64], d: &mut [f64]) -> f64 {
     p.solve(d);
     max_abs(d)
 }
-
-/// A Newton direction whose largest entry is more than this many times the previous
-/// direction's is recomputed from the consistent tangent when the factorised one was a
-/// modified tangent ([`Problem::refactorize_consistent`]). Near a solution successive
-/// Newton directions shrink; a thousandfold growth means the modified tangent is nearly
-/// singular along some mode. The case that showed it: a `fast` quasi-static step, 0 → 0.5
-/// at 304 mm while lengthening at 1 m/s, whose fourth direction with the start's
-/// geometric pressure was 127 mm after 0.037 mm (a bending of the belly at the
-/// aponeurosis–tendon junction); the non-monotone line search took it (‖R‖ 4.0·10² →
-/// 8.7·10⁴ N, under the largest of the last five), and the relaxation had to finish the
-/// step: 33 → 11 factorisations at 10 ms, 38 → 16 at 20 ms, the same force. Over the
-/// `fast` map (`myofem envelope --presets fast`) these two cases are the only ones that
-/// changed, and the `default` map did not change at all; at a growth of 100 two other
-/// cases got dearer by one factorisation, at 10 six (by 1–11: the trigger then fires on
-/// iterations that were converging).
-const DIRECTION_GROWTH: f64 = 1e3;
 
 /// Residual norms the non-monotone line search compares against.
 const NONMONOTONE_MEMORY: usize = 5;
@@ -340,22 +319,11 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         Err(done) => return Ok(done),
     };
     let mut rn = r0;
-    let mut last_direction = f64::INFINITY;
     while st.iterations < s.max_iterations {
         p.residual_and_factorize(u, &mut r)
             .map_err(SolveError::Eval)?;
         st.factorizations += 1;
-        let mut direction = newton_direction(p, &r, &mut d);
-        // A direction far longer than the last one is not trusted from a modified
-        // tangent: recomputed once from the consistent one at the same iterate.
-        if direction > DIRECTION_GROWTH * last_direction
-            && p.refactorize_consistent(u, &mut r)
-                .map_err(SolveError::Eval)?
-        {
-            st.factorizations += 1;
-            direction = newton_direction(p, &r, &mut d);
-        }
-        last_direction = direction;
+        let direction = newton_direction(p, &r, &mut d);
         st.iterations += 1;
         let rref = if s.full_first_step && st.iterations == 1 {
             f64::INFINITY
@@ -382,7 +350,13 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
             return Ok(st);
         }
         if stagnates(&st.residuals)
-            || (st.iterations >= s.diverged_after && rn * s.diverged_gain > r0)
+            || (st.iterations >= s.diverged_after
+                && rn * s.diverged_gain > r0
+                && !contracting(
+                    &st.residuals,
+                    r0 / s.diverged_gain,
+                    s.max_iterations - st.iterations,
+                ))
         {
             break;
         }
@@ -391,6 +365,35 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         iterations: st.iterations,
         residual: rn,
     })
+}
+
+/// Whether the iteration is converging, if only linearly, fast enough to reach ‖R‖ ≤
+/// `goal` within `left` more iterations: each of the last two iterations reduced ‖R‖, and
+/// at the slower of their two rates ρ the goal is `ln(‖R‖/goal) / ln(1/ρ)` iterations
+/// away, no more than `left`. `residuals[0]` is ‖R₀‖.
+///
+/// An iteration that [`Settings::diverged_after`] would give up for lack of gain is kept
+/// going while this holds: it is not wandering but converging linearly, as Newton does on
+/// a tangent that is off by a fixed amount. The case that showed it: `reference`,
+/// 0.9 → 0.1 at 318 mm isometric in one 10 ms step (Houbolt, the start's geometric
+/// pressure in the tangent): the second half of its first internal step came down from
+/// the trial point's spike by a factor 0.5–0.7 per iteration (8.3·10³ → 639 N in 6
+/// iterations), was given up, cut back and its 0.625 ms sub-steps relaxed, 129
+/// factorisations; kept going, 35 (`release_probe reference 0.9 0.1 0 0.01 0.318`). The
+/// only other cases of the three stability maps it changes are two `default` releases,
+/// 1 → 0 at 340 mm isometric, 40 → 27 and 69 → 41. A rate threshold below 1 changes
+/// nothing down to 0.8; at 0.7 the `reference` case is given up again, at 0.5 both
+/// `default` ones too.
+fn contracting(residuals: &[f64], goal: f64, left: usize) -> bool {
+    let k = residuals.len() - 1;
+    if k < 2 {
+        return false;
+    }
+    let rate = (residuals[k] / residuals[k - 1]).max(residuals[k - 1] / residuals[k - 2]);
+    if rate.is_nan() || rate >= 1.0 {
+        return false;
+    }
+    (residuals[k] / goal).ln() / (1.0 / rate).ln() <= left as f64
 }
 
 /// Iterations a solve is given before [`stagnates`] may stop it, and the window.
@@ -529,6 +532,92 @@ pub fn broyden<P: Problem>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// R(u) = u − b, solved on a modified Jacobian: the first factorisation is 10⁻³ I
+    /// (its full first step overshoots a thousandfold, a trial point's spike), every later
+    /// one 1.25 I (off by a fixed factor: linear convergence, ‖R‖ falling fivefold per
+    /// iteration).
+    struct Chord {
+        b: Vec<f64>,
+        factorisations: usize,
+        scale: f64,
+    }
+
+    impl Problem for Chord {
+        fn n(&self) -> usize {
+            self.b.len()
+        }
+        fn residual(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+            for ((ri, ui), bi) in r.iter_mut().zip(u).zip(&self.b) {
+                *ri = ui - bi;
+            }
+            Ok(())
+        }
+        fn residual_and_factorize(&mut self, u: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+            self.factorisations += 1;
+            self.scale = if self.factorisations == 1 { 1e-3 } else { 1.25 };
+            self.residual(u, r)
+        }
+        fn solve(&mut self, rhs: &mut [f64]) {
+            for v in rhs.iter_mut() {
+                *v /= self.scale;
+            }
+        }
+    }
+
+    /// An attempt that `diverged_after` would give up (4 iterations, still above its
+    /// start) is kept going while it contracts, and converges; with too few iterations
+    /// left for its rate it is given up as before.
+    #[test]
+    fn a_linearly_converging_attempt_is_kept_past_diverged_after() {
+        let run = |max_iterations| {
+            let mut p = Chord {
+                b: vec![1.0, -2.0],
+                factorisations: 0,
+                scale: 1.0,
+            };
+            let mut u = vec![0.0; 2];
+            let s = Settings {
+                abs_tol: 1e-6,
+                max_iterations,
+                diverged_after: 4,
+                diverged_gain: 1.0,
+                // The full first step is taken, and the later ones too (‖R‖ falls).
+                energy_line_search: false,
+                ..Settings::default()
+            };
+            (newton(&mut p, &mut u, &s), u)
+        };
+        let (res, u) = run(25);
+        let st = res.expect("kept going, it converges");
+        assert!(st.iterations > 4, "{st:?}");
+        assert!(
+            st.residuals[1] > 100.0 * st.residuals[0],
+            "no spike: {st:?}"
+        );
+        assert!(
+            (u[0] - 1.0).abs() < 1e-6 && (u[1] + 2.0).abs() < 1e-6,
+            "{u:?}"
+        );
+        // The spike, 2.2·10³ against the start's 2.2, is 18 after the fourth iteration; at
+        // a fivefold fall per iteration it needs 1.3 more to regain the start: not within 1.
+        match run(5).0 {
+            Err(SolveError::NoConvergence { iterations, .. }) => assert_eq!(iterations, 4),
+            other => panic!("given up after 4 iterations, not {other:?}"),
+        }
+    }
+
+    #[test]
+    fn contracting_asks_for_two_falls_and_the_goal_within_the_iterations_left() {
+        // Halving: 250 → 1 in ln 250 / ln 2 = 7.97 iterations.
+        assert!(contracting(&[1.0, 1000.0, 500.0, 250.0], 1.0, 8));
+        assert!(!contracting(&[1.0, 1000.0, 500.0, 250.0], 1.0, 7));
+        // The slower of the last two rates counts.
+        assert!(!contracting(&[1.0, 1000.0, 990.0, 250.0], 1.0, 8));
+        // A rise in the last two is no contraction.
+        assert!(!contracting(&[1.0, 1000.0, 600.0, 700.0], 1.0, 100));
+        assert!(!contracting(&[1.0, 1000.0], 1.0, 100));
+    }
 
     /// Fibres in series, node 0 held and the free end pulled by `f`: fibre i carries
     /// `N_i(e) = F_i tanh(e/ε) + c e` at elongation e, the saturating law of the
