@@ -423,6 +423,11 @@ impl Problem for StepProblem<'_> {
             d.push(rhs.iter().fold(0.0f64, |m, v| m.max(v.abs())));
         }
     }
+    /// With the geometric pressure frozen (or linearised), the start's ‖R‖: below it the
+    /// tangent is the consistent one.
+    fn linear_until(&self) -> Option<f64> {
+        self.sys.geometric_pressure.as_ref().and(self.balanced)
+    }
     fn observe(&mut self, residual: f64) {
         let balanced = *self.balanced.get_or_insert(residual);
         self.refreeze = residual <= balanced;

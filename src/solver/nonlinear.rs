@@ -14,6 +14,13 @@ pub trait Problem {
     fn solve(&mut self, rhs: &mut [f64]);
     /// Called with ‖R‖ after every iteration (diagnostics; default: ignored).
     fn observe(&mut self, _residual: f64) {}
+    /// ‖R‖ down to which the iteration converges only linearly by construction, when its
+    /// tangent is a modified one that becomes the consistent one below it (default: none).
+    /// An attempt still above its start after [`Settings::diverged_after`] iterations is
+    /// kept going while it contracts towards this ([`contracting`]).
+    fn linear_until(&self) -> Option<f64> {
+        None
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -74,8 +81,9 @@ pub struct Settings {
     /// Give up (`NoConvergence`) when ‖R‖ is still above ‖R₀‖/10 after this many
     /// iterations: an iteration that has not gained an order of magnitude by then is
     /// wandering, and the caller has a better remedy (continuation) than more iterations.
-    /// Not while the iteration is contracting fast enough to get there within
-    /// `max_iterations` ([`contracting`]): that one is converging, if linearly.
+    /// Not while an iteration on a modified tangent is contracting fast enough to get
+    /// back to where its tangent becomes the consistent one within `max_iterations`
+    /// ([`Problem::linear_until`], [`contracting`]): that one is converging, if linearly.
     pub diverged_after: usize,
     /// The gain in ‖R‖ that [`Settings::diverged_after`] asks for: given up when ‖R‖ is
     /// still above ‖R₀‖ / `diverged_gain` (10: an order of magnitude; 1: no net progress).
@@ -352,11 +360,9 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
         if stagnates(&st.residuals)
             || (st.iterations >= s.diverged_after
                 && rn * s.diverged_gain > r0
-                && !contracting(
-                    &st.residuals,
-                    r0 / s.diverged_gain,
-                    s.max_iterations - st.iterations,
-                ))
+                && !p.linear_until().is_some_and(|goal| {
+                    contracting(&st.residuals, goal, s.max_iterations - st.iterations)
+                }))
         {
             break;
         }
@@ -373,8 +379,13 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
 /// away, no more than `left`. `residuals[0]` is ‖R₀‖.
 ///
 /// An iteration that [`Settings::diverged_after`] would give up for lack of gain is kept
-/// going while this holds: it is not wandering but converging linearly, as Newton does on
-/// a tangent that is off by a fixed amount. The case that showed it: `reference`,
+/// going while this holds towards [`Problem::linear_until`], where its modified tangent
+/// becomes the consistent one: it is not wandering but converging linearly, as Newton
+/// does on a tangent that is off by a fixed amount, and quadratically from there. (Towards
+/// the give-up goal ‖R₀‖/gain instead, a stage of the walk from a kept passive
+/// equilibrium, on the consistent tangent, crawled on at 0.6 per iteration to the
+/// iteration limit and failed there: 51 → 70 factorisations on the walk's test case.)
+/// The case that showed it: `reference`,
 /// 0.9 → 0.1 at 318 mm isometric in one 10 ms step (Houbolt, the start's geometric
 /// pressure in the tangent): the second half of its first internal step came down from
 /// the trial point's spike by a factor 0.5–0.7 per iteration (8.3·10³ → 639 N in 6
@@ -541,6 +552,8 @@ mod tests {
         b: Vec<f64>,
         factorisations: usize,
         scale: f64,
+        /// Says its tangent is a modified one down to the start's ‖R‖.
+        modified: bool,
     }
 
     impl Problem for Chord {
@@ -563,18 +576,23 @@ mod tests {
                 *v /= self.scale;
             }
         }
+        fn linear_until(&self) -> Option<f64> {
+            self.modified.then(|| norm(&self.b))
+        }
     }
 
     /// An attempt that `diverged_after` would give up (4 iterations, still above its
-    /// start) is kept going while it contracts, and converges; with too few iterations
-    /// left for its rate it is given up as before.
+    /// start) is kept going while it contracts towards `linear_until`, and converges; with
+    /// too few iterations left for its rate, or on a problem that has no modified tangent,
+    /// it is given up as before.
     #[test]
     fn a_linearly_converging_attempt_is_kept_past_diverged_after() {
-        let run = |max_iterations| {
+        let run_on = |max_iterations, modified| {
             let mut p = Chord {
                 b: vec![1.0, -2.0],
                 factorisations: 0,
                 scale: 1.0,
+                modified,
             };
             let mut u = vec![0.0; 2];
             let s = Settings {
@@ -588,6 +606,7 @@ mod tests {
             };
             (newton(&mut p, &mut u, &s), u)
         };
+        let run = |max_iterations| run_on(max_iterations, true);
         let (res, u) = run(25);
         let st = res.expect("kept going, it converges");
         assert!(st.iterations > 4, "{st:?}");
@@ -601,9 +620,11 @@ mod tests {
         );
         // The spike, 2.2·10³ against the start's 2.2, is 18 after the fourth iteration; at
         // a fivefold fall per iteration it needs 1.3 more to regain the start: not within 1.
-        match run(5).0 {
-            Err(SolveError::NoConvergence { iterations, .. }) => assert_eq!(iterations, 4),
-            other => panic!("given up after 4 iterations, not {other:?}"),
+        for res in [run(5).0, run_on(25, false).0] {
+            match res {
+                Err(SolveError::NoConvergence { iterations, .. }) => assert_eq!(iterations, 4),
+                other => panic!("given up after 4 iterations, not {other:?}"),
+            }
         }
     }
 
