@@ -580,16 +580,33 @@ fn inertia_block_of_the_jacobian_is_the_derivative_of_the_inertia_residual() {
     }
 }
 
-#[test]
-fn parallel_assembly_is_bit_identical_to_serial() {
-    let mesh = Mesh::block([6, 4, 3], [30.0, 20.0, 15.0], Tissue::Muscle);
+/// A muscle block of `divisions` hex8 (30 × 20 × 15 mm) held on its x = 0 face, and a
+/// random displacement of its free dofs of up to `amplitude` mm (seeded `rng`); returns
+/// the system, its mask of held dofs and the displacement.
+fn displaced_block(
+    divisions: [usize; 3],
+    rng: &mut Rng,
+    amplitude: f64,
+) -> (FeSystem, Vec<bool>, Vec<f64>) {
+    let mesh = Mesh::block(divisions, [30.0, 20.0, 15.0], Tissue::Muscle);
     let m = mask(&mesh, &[("x0", &[0, 1, 2])]);
-    let mut sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
-    let mut rng = Rng(1);
+    let sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
     let n = 3 * sys.mesh.nodes.len();
     let u: Vec<f64> = (0..n)
-        .map(|d| if m[d] { 0.0 } else { 0.3 * rng.symmetric() })
+        .map(|d| {
+            if m[d] {
+                0.0
+            } else {
+                amplitude * rng.symmetric()
+            }
+        })
         .collect();
+    (sys, m, u)
+}
+
+#[test]
+fn parallel_assembly_is_bit_identical_to_serial() {
+    let (mut sys, _, u) = displaced_block([6, 4, 3], &mut Rng(1), 0.3);
     let load = Load::default();
     let nf = sys.n_free();
     let mut r1 = vec![0.0; nf];
@@ -638,15 +655,9 @@ fn the_volume_ratios_derivative_matches_central_differences() {
 /// only twofold.
 #[test]
 fn the_linearised_geometric_pressure_is_the_pressure_less_its_second_order_part() {
-    let mesh = Mesh::block([3, 2, 2], [30.0, 20.0, 15.0], Tissue::Muscle);
-    let m = mask(&mesh, &[("x0", &[0, 1, 2])]);
-    let mut sys = FeSystem::new(mesh, &Materials::default(), &m).unwrap();
     let mut rng = Rng(5);
-    let n = 3 * sys.mesh.nodes.len();
-    let u: Vec<f64> = (0..n)
-        .map(|d| if m[d] { 0.0 } else { 0.5 * rng.symmetric() })
-        .collect();
-    let d: Vec<f64> = (0..n)
+    let (mut sys, m, u) = displaced_block([3, 2, 2], &mut rng, 0.5);
+    let d: Vec<f64> = (0..u.len())
         .map(|i| if m[i] { 0.0 } else { rng.symmetric() })
         .collect();
     let pressure_at = |sys: &mut FeSystem, v: &[f64]| {
