@@ -385,9 +385,9 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
 /// the give-up goal ‖R₀‖/gain instead, a stage of the walk from a kept passive
 /// equilibrium, on the consistent tangent, crawled on at 0.6 per iteration to the
 /// iteration limit and failed there: 51 → 70 factorisations on the walk's test case.)
-/// The case that showed it: `reference`,
-/// 0.9 → 0.1 at 318 mm isometric in one 10 ms step (Houbolt, the start's geometric
-/// pressure in the tangent): the second half of its first internal step came down from
+/// The case that showed it: `reference`, 0.9 → 0.1 at 318 mm isometric in one 10 ms step
+/// (Houbolt, the start's geometric pressure in the tangent): the second half of its
+/// first internal step came down from
 /// the trial point's spike by a factor 0.5–0.7 per iteration (8.3·10³ → 639 N in 6
 /// iterations), was given up, cut back and its 0.625 ms sub-steps relaxed, 129
 /// factorisations; kept going, 35 (`release_probe reference 0.9 0.1 0 0.01 0.318`). The
