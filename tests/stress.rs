@@ -37,6 +37,19 @@ fn muscle(cfg: &ModelConfig) -> Muscle {
     Muscle::new(cfg).expect("level-0 muscle builds")
 }
 
+/// Tendon force (N) of an independent passive initialisation of `cfg` at `l` m.
+fn passive_force(cfg: &ModelConfig, l: f64) -> f64 {
+    let mut p = muscle(cfg);
+    p.initialize(&inputs(&p, l, 0.0, 0.0)).unwrap();
+    p.tendon_force()
+}
+
+/// Whether a force `f` (N) after a release is the passive force `passive` to the
+/// solver's tolerance (10⁻³ of it, plus 0.05 N).
+fn on_passive_force(f: f64, passive: f64) -> bool {
+    (f - passive).abs() <= 1e-3 * passive.abs() + 0.05
+}
+
 /// MTU length (m) at ankle angle `theta` (deg).
 fn l_at(theta: f64) -> f64 {
     mtu_length_mm(theta) * 1e-3
@@ -873,41 +886,32 @@ fn fast_unsupported_tendon() -> ModelConfig {
 fn the_walk_from_a_distant_passive_equilibrium_grows_its_stages() {
     let cfg = fast_unsupported_tendon();
     let (l, v, h) = (0.285, -1.0, 0.001);
-    let passive = |cfg: &ModelConfig| {
-        let mut p = muscle(cfg);
-        p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
-        p.tendon_force()
-    };
     let release = |linearised: bool| {
-        let mut m = muscle(&cfg);
-        m.set_linearised_geometric_pressure(linearised);
-        let t = cli::envelope::lead_in(&mut m, l, v, 1.0).expect("moving active state");
-        let r = m.step(t, h, &inputs(&m, l, v, 0.0));
-        assert!(r.is_ok(), "{r:?}");
-        let rep = m.last_report().clone();
-        println!(
-            "linearised {linearised}: {:.3} N, {rep:?}",
-            m.tendon_force()
-        );
+        let (_, rep, force) = one_step(&cfg, (l, v, h), (1.0, 0.0), |m| {
+            m.set_linearised_geometric_pressure(linearised)
+        });
+        println!("linearised {linearised}: {force:.3} N, {rep:?}");
         assert_eq!(rep.cutbacks, 0, "{rep:?}");
-        (m.tendon_force(), rep)
+        (force, rep)
     };
-    let near = |a: f64, b: f64| (a - b).abs() <= 1e-3 * b.abs() + 0.05;
 
     let (walked, rep) = release(false);
     assert!(rep.passive_start >= 1, "{rep:?}");
     assert!(rep.factorizations <= 60, "{rep:?}");
-    let buckled = passive(&cfg);
+    let buckled = passive_force(&cfg, l + v * h);
     assert!(
-        near(walked, buckled),
+        on_passive_force(walked, buckled),
         "walked to {walked} N against passive {buckled} N"
     );
 
     let (direct, rep) = release(true);
     assert_eq!((rep.passive_start, rep.pseudo_transient), (0, 0), "{rep:?}");
-    let straight = passive(&ModelConfig::preset(myofem::params::Fidelity::Fast));
+    let straight = passive_force(
+        &ModelConfig::preset(myofem::params::Fidelity::Fast),
+        l + v * h,
+    );
     assert!(
-        near(direct, straight),
+        on_passive_force(direct, straight),
         "{direct} N against {straight} N on the bed"
     );
     assert!(
@@ -1071,11 +1075,9 @@ fn a_release_on_the_slack_tendon_on_its_bed_converges_directly() {
     let (hard, rep, released) = one_step(&cfg, (l, v, h), (1.0, 0.0), |_| {});
     println!("release {hard} factorisations, held {ordinary}: {rep:?}");
     assert_direct_within_5x(&rep, hard, ordinary);
-    let mut p = muscle(&cfg);
-    p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
-    let passive = p.tendon_force();
+    let passive = passive_force(&cfg, l + v * h);
     assert!(
-        (released - passive).abs() <= 1e-3 * passive.abs() + 0.05,
+        on_passive_force(released, passive),
         "released {released} N against passive {passive} N"
     );
 }
@@ -1158,9 +1160,7 @@ fn release_in_one_step(
     assert!(r.is_ok(), "release {a} → 0 at {l} m, {v} m/s: {r:?}");
     let rep = m.last_report().clone();
     let released = m.tendon_force();
-    let mut p = muscle(cfg);
-    p.initialize(&inputs(&p, l + v * h, 0.0, 0.0)).unwrap();
-    let passive = p.tendon_force();
+    let passive = passive_force(cfg, l + v * h);
     println!(
         "release {a} → 0 at {l} m, {v:+} m/s: {active:.1} N → {released:.2} N (passive \
          {passive:.2} N); {} cut-backs, {} continuation stages, {} passive starts, {} \
@@ -1170,7 +1170,7 @@ fn release_in_one_step(
     assert!(active > passive + 100.0, "{active} vs {passive}");
     assert_eq!(rep.cutbacks, 0, "solved within the step: {rep:?}");
     assert!(
-        (released - passive).abs() <= 1e-3 * passive.abs() + 0.05,
+        on_passive_force(released, passive),
         "released {released} N against passive {passive} N"
     );
     rep
@@ -1258,9 +1258,7 @@ fn reference_partial_release_at_318_mm_converges_in_one_10ms_step() {
     let r = m.step(t + h, h, &inputs(&m, l, 0.0, 0.1));
     assert!(r.is_ok(), "the step after the release: {r:?}");
     let held = m.tendon_force();
-    let mut p = muscle(&cfg);
-    p.initialize(&inputs(&p, l, 0.0, 0.0)).unwrap();
-    let passive = p.tendon_force();
+    let passive = passive_force(&cfg, l);
     println!(
         "reference 0.9 → 0.1 at {l} m: {active:.1} N → {released:.1} N → {held:.1} N \
          (passive {passive:.1} N); {} cut-backs, {} factorisations",

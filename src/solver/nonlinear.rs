@@ -387,10 +387,10 @@ pub fn newton<P: Problem>(p: &mut P, u: &mut [f64], s: &Settings) -> Result<Stat
 /// iteration limit and failed there: 51 → 70 factorisations on the walk's test case.)
 /// The case that showed it: `reference`, 0.9 → 0.1 at 318 mm isometric in one 10 ms step
 /// (Houbolt, the start's geometric pressure in the tangent): the second half of its
-/// first internal step came down from
-/// the trial point's spike by a factor 0.5–0.7 per iteration (8.3·10³ → 639 N in 6
-/// iterations), was given up, cut back and its 0.625 ms sub-steps relaxed, 129
-/// factorisations; kept going, 35 (`release_probe reference 0.9 0.1 0 0.01 0.318`). The
+/// first internal step came down from the trial point's spike by a factor 0.5–0.7 per
+/// iteration (8.3·10³ → 639 N in 6 iterations), was given up, cut back and its 0.625 ms
+/// sub-steps relaxed, 129 factorisations; kept going, 35 (`release_probe reference 0.9
+/// 0.1 0 0.01 0.318`). The
 /// only other cases of the three stability maps it changes are two `default` releases,
 /// 1 → 0 at 340 mm isometric, 40 → 27 and 69 → 41. A rate threshold below 1 changes
 /// nothing down to 0.8; at 0.7 the `reference` case is given up again, at 0.5 both
